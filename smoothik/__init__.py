@@ -1,0 +1,64 @@
+"""smoothik — hierarchical inverse kinematics that keeps articulated bodies out of obstacles
+smoothly (progressive Cartesian inequality constraints, two-pass prioritized IK).
+
+Quick start::
+
+    import smoothik as sik
+    robot = sik.load_robot("chain15")
+    ik = sik.IK(robot, mode="progressive")
+    levels = [sik.Level([sik.PositionTask("tip", [0.3, 0.4, 0.0])])]
+    result = ik.step(robot.q0, levels, obstacles=[sik.Sphere([0.8, 0.2, 0], 0.15, zone=0.1)])
+"""
+
+from smoothik import errors, viscosity
+from smoothik.correction import correct_displacement
+from smoothik.geometry import Capsule, Cylinder, HalfSpace, MovingObstacle, Sphere, moving
+from smoothik.hierarchy import HierarchySolution, HierarchySolver, solve_hierarchy
+from smoothik.observers import Observer
+from smoothik.promotion import Promotion
+from smoothik.robot import Kinematics, Robot, load_robot
+from smoothik.tasks import (
+    CoMTask,
+    FrameTask,
+    JointTask,
+    Level,
+    OrientationTask,
+    PositionTask,
+    PostureTask,
+    Task,
+)
+from smoothik.two_pass import IK, MODES, SolveResult, StepResult
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "IK",
+    "MODES",
+    "Capsule",
+    "CoMTask",
+    "Cylinder",
+    "FrameTask",
+    "HalfSpace",
+    "HierarchySolution",
+    "HierarchySolver",
+    "JointTask",
+    "Kinematics",
+    "Level",
+    "MovingObstacle",
+    "Observer",
+    "OrientationTask",
+    "PositionTask",
+    "PostureTask",
+    "Promotion",
+    "Robot",
+    "SolveResult",
+    "Sphere",
+    "StepResult",
+    "Task",
+    "correct_displacement",
+    "errors",
+    "load_robot",
+    "moving",
+    "solve_hierarchy",
+    "viscosity",
+]

@@ -1,0 +1,106 @@
+"""Command line: ``smoothik run``, ``smoothik scenes``.
+
+Errors in what the user typed (unknown scene or mode, bad numbers) end with exit code 2 and a
+one-line message, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+
+from smoothik.errors import SmoothIKError
+from smoothik.two_pass import MODES
+
+
+def _parser() -> argparse.ArgumentParser:
+    from smoothik.observers import OBSERVER_MOTIONS
+    from smoothik.scenes import DEFAULT_SCENE
+
+    parser = argparse.ArgumentParser(
+        prog="smoothik",
+        description="Hierarchical IK with progressive Cartesian inequality constraints.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="run a scene and report what happened")
+    run.add_argument(
+        "scene",
+        nargs="?",
+        default=DEFAULT_SCENE,
+        help=f"scene name (default: {DEFAULT_SCENE}; see `smoothik scenes`)",
+    )
+    run.add_argument("--steps", type=int, default=None, help="number of updates")
+    run.add_argument("--mode", default=None, help=f"avoidance mode: {', '.join(MODES)}")
+    run.add_argument(
+        "--observer-motion",
+        default="jacobian",
+        help=f"how observer displacements are found: {', '.join(OBSERVER_MOTIONS)}",
+    )
+    run.add_argument("--json", action="store_true", help="print one JSON object")
+
+    sub.add_parser("scenes", help="list the scenes")
+    return parser
+
+
+def _print_summary(summary: dict, description: str) -> None:
+    print(f"{summary['scene']}: {description}")
+    print(
+        f"  robot {summary['robot']} (nv = {summary['nv']}), mode {summary['mode']}, "
+        f"{summary['steps']} updates, observer motion {summary['observer_motion']}"
+    )
+    upd = summary["update_ms"]
+    print(f"  update time: median {upd['median']:.3f} ms, p95 {upd['p95']:.3f} ms")
+    clearance = summary["min_clearance_m"]
+    if clearance is not None:
+        verdict = "penetrated an obstacle" if clearance < -1e-3 else "stayed out of the obstacles"
+        print(
+            f"  smallest observer clearance {clearance * 1e3:+.1f} mm: the body {verdict}; "
+            f"up to {summary['promoted_max']} observers promoted in one update"
+        )
+    print("  final task errors:")
+    for name, err in summary["final_errors"].items():
+        print(f"    {name:<28s} {err:.4g}")
+    for key in ("verdict",):
+        if key in summary:
+            print(f"  {summary[key]}")
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from smoothik.scenes import get_scene, run_scene
+
+    scene = get_scene(args.scene)
+    run = run_scene(scene, mode=args.mode, steps=args.steps, observer_motion=args.observer_motion)
+    summary = run.summary()
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        _print_summary(summary, scene.description)
+    return 0
+
+
+def _cmd_scenes(args: argparse.Namespace) -> int:
+    from smoothik.scenes import get_scene, scene_names
+
+    for name in scene_names():
+        scene = get_scene(name)
+        print(f"{name:<22s} {scene.robot:<8s} {scene.description}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``smoothik`` console script; returns the exit code."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    commands = {"run": _cmd_run, "scenes": _cmd_scenes}
+    try:
+        return commands[args.command](args)
+    except SmoothIKError as exc:
+        print(f"smoothik: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,319 @@
+"""Progressive directional viscosity: correcting a desired displacement (DESIGN §3).
+
+For a point ``p`` with desired displacement ``Δ`` [m] and obstacles ``k = 0..K−1`` of zone
+thickness ``D_k`` [m], let ``d0_k`` be the signed distance [m] of ``p``, ``d'_k`` that of the end
+point ``p' = p + Δ``, ``n_k`` the unit normal at ``p'`` (from the obstacle toward the point),
+``Δn = n_k·Δ`` the normal part and ``Δt = Δ − Δn n_k`` the tangential part.  Per obstacle:
+
+* hard collision, ``d'_k < 0`` (the end point is inside the obstacle): the end point is pushed
+  onto the surface along the repulsive direction, ``Δc_k = Δ − d'_k n_k``, ``η_k = 1``;
+* moving away (``Δn ≥ 0``) or ending outside the zone (``d'_k ≥ D_k``): no correction from ``k``;
+* ending inside the zone (``0 ≤ d'_k < D_k``) while approaching (``Δn < 0``):
+  ``η_k = law(d'_k, D_k)`` and only the part ``Δn_in`` of ``Δn`` that lies inside the zone is
+  damped, ``Δc_k = Δt + (Δn_out + (1 − η_k) Δn_in) n_k = Δ − η_k Δn_in n_k``.  When ``p``
+  started inside the zone (``d0_k < D_k``), ``Δn_out = 0`` and ``Δn_in = Δn``, i.e.
+  ``Δc_k = Δt + (1 − η_k) Δn n_k``.  Partial entry (``d0_k ≥ D_k``): ``Δn_out =
+  max(Δn, −(d0_k − D_k))`` is the part that brings ``p`` to the zone border, kept as asked.
+
+Several acting obstacles (``η_k > 0``) are combined by the viscosity-weighted average
+``Δc = Σ η_k Δc_k / Σ η_k`` (the paper's "normalized vector average").
+
+Interpretation and safety beyond the paper
+------------------------------------------
+* The hard branch takes precedence over the "moving away" rule: a desired end point inside an
+  obstacle is always pushed onto its surface, even when ``Δn ≥ 0`` (e.g. an obstacle moved onto a
+  point at rest).  Without it a point engulfed by a moving obstacle would never be pushed out.
+* The weighted average can undo part of a hard push (or, in overlapping zones, push the end point
+  into another obstacle).  After averaging, every obstacle whose *linearly predicted* corrected
+  end distance ``d'_k + n_k·(Δc − Δ)`` is negative is projected out, the most violated first
+  (``Δc ← Δc − pred_k n_k``), at most :data:`MAX_SAFETY_PUSHES` times.  These projections do not
+  change ``state`` or ``eta``; their number is reported in :attr:`Correction.pushes`.  The linear
+  model is exact for half-spaces and first-order for curved surfaces.
+
+Distances, normals and displacements are in metres, world axes (LOCAL_WORLD_ALIGNED).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal, TypeAlias
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from smoothik import geometry, viscosity
+from smoothik.errors import InvalidInput
+from smoothik.viscosity import ViscosityLaw
+
+FloatArray: TypeAlias = NDArray[np.float64]
+CorrectionState: TypeAlias = Literal["free", "zone", "hard"]
+
+MAX_SAFETY_PUSHES = 8
+"""Bound on the sequential safety projections after averaging (see the module docstring)."""
+
+SAFETY_TOLERANCE = 1e-12
+"""[m] predicted penetration below which no safety projection is made (rounding noise)."""
+
+_BUILTIN_LAWS = (viscosity.linear, viscosity.smoothstep)
+
+
+@dataclass(frozen=True, slots=True)
+class Correction:
+    """The outcome of :func:`correct` (DESIGN §3).
+
+    Attributes
+    ----------
+    delta : ndarray, shape (3,)
+        Corrected displacement [m] (read-only).
+    state : {"free", "zone", "hard"}
+        ``"hard"`` if any obstacle had the end point inside it, else ``"zone"`` if any zone
+        damped the displacement, else ``"free"`` (``delta`` is then the asked displacement).
+    eta : ndarray, shape (K,)
+        Viscosity applied per obstacle: 1 for a hard collision, ``law(d', D)`` for a zone, 0
+        where nothing was applied (read-only).
+    closest : int
+        Index of the acting obstacle (``eta > 0``) with the smallest end distance; -1 if free.
+    end_distance : ndarray, shape (K,)
+        Signed end distances ``d'`` [m] of the uncorrected end point (read-only copy).
+    pushes : int
+        Number of safety projections made after averaging (0 in the paper's cases).
+    """
+
+    delta: FloatArray
+    state: CorrectionState
+    eta: FloatArray
+    closest: int
+    end_distance: FloatArray
+    pushes: int = 0
+
+
+def _readonly(arr: FloatArray) -> FloatArray:
+    arr.setflags(write=False)
+    return arr
+
+
+def _bad(name: str, value: object, expected: str) -> InvalidInput:
+    return InvalidInput(name, value, expected)
+
+
+def correct(
+    delta: ArrayLike,
+    start_distance: ArrayLike,
+    end_distance: ArrayLike,
+    end_normal: ArrayLike,
+    zone: ArrayLike,
+    law: ViscosityLaw = viscosity.linear,
+    *,
+    hard_only: bool = False,
+) -> Correction:
+    """Correct one point's desired displacement against K obstacles (DESIGN §3).
+
+    Vectorised over the obstacles (no Python loop over them); see the module docstring for the
+    rules, the weighted average and the safety projections.
+
+    Parameters
+    ----------
+    delta : array_like, shape (3,)
+        Desired displacement ``Δ`` [m].
+    start_distance : array_like, shape (K,)
+        Signed distances ``d0`` [m] of the start point to each obstacle.
+    end_distance : array_like, shape (K,)
+        Signed distances ``d'`` [m] of the end point ``p + Δ``.
+    end_normal : array_like, shape (K, 3)
+        Unit normals at the end point, from each obstacle toward the point.
+    zone : array_like, shape (K,) or scalar
+        Zone thicknesses ``D`` [m], ``> 0``.
+    law : ViscosityLaw
+        ``η(d', D)``, vectorised (default :func:`smoothik.viscosity.linear`).  Custom laws are
+        checked to return values in ``[0, 1]`` where they are used.
+    hard_only : bool
+        Apply only the hard branch (the product's ``hard`` mode): zones are ignored.
+
+    Returns
+    -------
+    Correction
+
+    Raises
+    ------
+    InvalidInput
+        Wrong shapes, non-finite values, ``zone ≤ 0``, or a custom law returning values outside
+        ``[0, 1]``.
+    """
+    dlt = np.asarray(delta, dtype=np.float64)
+    d0 = np.asarray(start_distance, dtype=np.float64)
+    d1 = np.asarray(end_distance, dtype=np.float64)
+    nrm = np.asarray(end_normal, dtype=np.float64)
+    dz = np.asarray(zone, dtype=np.float64)
+    if dlt.shape != (3,):
+        raise _bad("delta", delta, "a displacement of 3 finite numbers [m]")
+    if d1.ndim != 1:
+        raise _bad("end_distance", end_distance, "a vector of K signed distances [m]")
+    n_obs = d1.shape[0]
+    if d0.shape != (n_obs,):
+        raise _bad("start_distance", start_distance, f"a vector of {n_obs} signed distances [m]")
+    if nrm.shape != (n_obs, 3):
+        raise _bad("end_normal", end_normal, f"an ({n_obs}, 3) array of unit normals")
+    if dz.shape != (n_obs,):
+        if dz.ndim != 0:
+            raise _bad("zone", zone, f"a vector of {n_obs} zone thicknesses > 0 [m]")
+        dz = np.full(n_obs, float(dz))
+
+    if n_obs == 0:
+        return _free(dlt, d1)
+    # One cheap finiteness screen (Python floats: no numpy warnings): NaN/inf anywhere in the
+    # inputs make the sum non-finite.
+    if not math.isfinite(
+        sum(dlt.tolist() + d0.tolist() + d1.tolist() + nrm.ravel().tolist() + dz.tolist())
+    ):
+        _raise_non_finite(dlt, d0, d1, nrm, dz)
+    dn = nrm.dot(dlt)  # normal parts Δn
+    if dz[dz.argmin()] <= 0.0:
+        raise _bad("zone", zone, "zone thicknesses > 0 [m]")
+
+    # margin_k < 0 exactly when obstacle k acts: d' < 0 (hard), or d' < D while approaching.
+    margin = d1 if hard_only else d1 - dz * np.less(dn, 0.0)
+    if not margin[margin.argmin()] < 0.0:
+        return _free(dlt, d1)
+
+    acting = np.less(margin, 0.0)
+    hard = np.less(d1, 0.0)
+    if hard_only:
+        eta = hard.astype(np.float64)
+        # Σ η_k Δc_k / Σ η_k = Δ + shift, with Δc_k = Δ − d'_k n_k on the hard ones.
+        pull = d1 * eta
+    else:
+        eta_law = law(d1, dz)
+        if law in _BUILTIN_LAWS:  # η = 1 where d' ≤ 0, so the hard entries need no override
+            eta = np.where(acting, eta_law, 0.0)
+        else:
+            zone_hit = acting & ~hard
+            eta_law = _checked_law_output(eta_law, zone_hit, n_obs)
+            eta = np.where(hard, 1.0, np.where(zone_hit, eta_law, 0.0))
+            acting = np.greater(eta, 0.0)
+        # Δn_in: the part of Δn (< 0) inside the zone.  Started inside (d0 < D): all of it;
+        # partial entry (d0 ≥ D): Δn_in = Δn − max(Δn, −(d0 − D)) = min(0, Δn + (d0 − D)).
+        dn_in = np.minimum(np.maximum(d0 - dz, 0.0) + dn, 0.0)
+        # Δc_k = Δ − pull_k / η_k n_k:  pull = d' (hard, η = 1) or η² Δn_in (zone).
+        pull = np.where(hard, d1, (eta * eta) * dn_in)
+    weight = sum(eta.tolist())
+    if weight <= 0.0:  # a custom law gave η = 0 for every zone entry
+        return _free(dlt, d1)
+    shift = pull.dot(nrm) * (-1.0 / weight)
+
+    # Safety beyond the paper: project out of every obstacle still predicted to be penetrated.
+    pushes = 0
+    predicted = d1 + nrm.dot(shift)
+    while pushes < MAX_SAFETY_PUSHES:
+        k = int(predicted.argmin())
+        depth = float(predicted[k])
+        if depth >= -SAFETY_TOLERANCE:
+            break
+        shift = shift - depth * nrm[k]
+        predicted = predicted - depth * nrm.dot(nrm[k])
+        pushes += 1
+
+    state: CorrectionState = "hard" if d1[d1.argmin()] < 0.0 else "zone"
+    closest = int(np.where(acting, d1, np.inf).argmin())
+    return Correction(
+        _readonly(dlt + shift), state, _readonly(eta), closest, _readonly(d1.copy()), pushes
+    )
+
+
+def _free(dlt: FloatArray, d1: FloatArray) -> Correction:
+    return Correction(
+        _readonly(dlt.copy()), "free", _readonly(np.zeros(d1.shape[0])), -1, _readonly(d1.copy())
+    )
+
+
+def _raise_non_finite(
+    dlt: FloatArray, d0: FloatArray, d1: FloatArray, nrm: FloatArray, dz: FloatArray
+) -> None:
+    for name, arr in (
+        ("delta", dlt),
+        ("start_distance", d0),
+        ("end_distance", d1),
+        ("end_normal", nrm),
+        ("zone", dz),
+    ):
+        if not np.isfinite(arr).all():
+            raise _bad(name, arr, "finite values (no NaN or inf)")
+    raise _bad("delta", dlt, "values small enough for their sums to stay finite")
+
+
+def _checked_law_output(value: object, zone_hit: NDArray[np.bool_], n_obs: int) -> FloatArray:
+    try:
+        eta = np.broadcast_to(np.asarray(value, dtype=np.float64), (n_obs,))
+    except (TypeError, ValueError):
+        raise _bad("law(d, D)", value, f"{n_obs} viscosities in [0, 1]") from None
+    used = eta[zone_hit]
+    if not (np.isfinite(used).all() and (used >= 0.0).all() and (used <= 1.0).all()):
+        raise _bad("law(d, D)", value, "viscosities in [0, 1] inside the zone")
+    return eta
+
+
+def correct_displacement(
+    point: ArrayLike,
+    delta: ArrayLike,
+    obstacles: geometry.Obstacle | Sequence[geometry.Obstacle],
+    law: ViscosityLaw | str = viscosity.linear,
+    *,
+    radius: float = 0.0,
+    hard_only: bool = False,
+) -> NDArray[np.float64]:
+    """The corrected displacement [m] of a point, or of a sphere around it (DESIGN §3).
+
+    A pure function: the start and end distances and the end normals are computed with the
+    closed forms of :func:`smoothik.geometry.point_distances` (minus ``radius``), then
+    :func:`correct` is applied.
+
+    Parameters
+    ----------
+    point : array_like, shape (3,)
+        Current position [m] (world frame).
+    delta : array_like, shape (3,)
+        Desired displacement [m].
+    obstacles : Obstacle or sequence of Obstacle
+        World-frame obstacles; an empty sequence leaves ``delta`` unchanged.
+    law : ViscosityLaw or str
+        Viscosity law or its name in :data:`smoothik.viscosity.LAWS`.
+    radius : float
+        Radius [m] of the sphere centred on ``point``, ``>= 0`` (0 for a point).
+    hard_only : bool
+        Only push end points out of obstacles; ignore the zones.
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        The corrected displacement (a new array).
+    """
+    p = geometry._vec3(point, "point")
+    dlt = geometry._vec3(delta, "delta")
+    r = geometry._scalar(radius, "radius", minimum=0.0)
+    eta_law = viscosity.get_law(law)
+    if isinstance(obstacles, geometry.MovingObstacle):
+        raise _bad("obstacles", obstacles, "obstacles at one instant (use MovingObstacle.at(t))")
+    if isinstance(obstacles, geometry._OBSTACLE_TYPES):
+        obs: list[geometry.Obstacle] = [obstacles]
+    else:
+        try:
+            obs = list(obstacles)
+        except TypeError:
+            raise _bad("obstacles", obstacles, "an obstacle or a sequence of obstacles") from None
+    if not obs:
+        return np.array(dlt)
+    distance, normal = geometry.sphere_distances(obs, np.stack((p, p + dlt)), r)
+    zone = np.array([o.zone for o in obs])
+    result = correct(dlt, distance[0], distance[1], normal[1], zone, eta_law, hard_only=hard_only)
+    return np.array(result.delta)
+
+
+__all__ = [
+    "MAX_SAFETY_PUSHES",
+    "SAFETY_TOLERANCE",
+    "Correction",
+    "CorrectionState",
+    "correct",
+    "correct_displacement",
+]

@@ -1,0 +1,109 @@
+"""One typed exception hierarchy for smoothik.
+
+Every error raised on purpose by smoothik derives from :class:`SmoothIKError`, carries the
+offending value and, where it helps, what would have been valid.  Input errors also derive from
+:class:`ValueError` so that generic callers that catch ``ValueError`` keep working.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+
+class SmoothIKError(Exception):
+    """Base class of every error raised by smoothik."""
+
+
+class InvalidInput(SmoothIKError, ValueError):
+    """An argument is malformed: wrong shape, non-finite, out of range.
+
+    Attributes:
+        name: the argument's name.
+        value: the offending value.
+        expected: what would have been valid, in words.
+    """
+
+    def __init__(self, name: str, value: Any, expected: str) -> None:
+        self.name = name
+        self.value = value
+        self.expected = expected
+        shown = repr(value)
+        if len(shown) > 200:
+            shown = shown[:197] + "..."
+        super().__init__(f"invalid {name}: {shown}; expected {expected}")
+
+
+class ShapeMismatch(InvalidInput):
+    """Blocks of a level (or a configuration) have incompatible shapes."""
+
+
+class EmptyStack(InvalidInput):
+    """A hierarchy was given no level, or only levels without rows."""
+
+    def __init__(self, value: Any = ()) -> None:
+        super().__init__("levels", value, "at least one level with at least one row")
+
+
+class FrameNotFound(SmoothIKError, KeyError):
+    """A frame name does not exist in the model; lists the closest existing names."""
+
+    def __init__(self, frame: str, existing: Iterable[str]) -> None:
+        self.frame = frame
+        self.existing = tuple(existing)
+        self.close = tuple(difflib.get_close_matches(frame, self.existing, n=5, cutoff=0.4))
+        hint = f"; did you mean {', '.join(map(repr, self.close))}?" if self.close else ""
+        super().__init__(f"frame {frame!r} not found in the model ({len(self.existing)} frames){hint}")
+
+    def __str__(self) -> str:  # KeyError would otherwise quote the message
+        return str(self.args[0])
+
+
+class JointNotFound(FrameNotFound):
+    """A joint name does not exist in the model; lists the closest existing names."""
+
+    def __init__(self, joint: str, existing: Iterable[str]) -> None:
+        super().__init__(joint, existing)
+        self.args = (str(self.args[0]).replace("frame", "joint", 1),)
+
+
+class RobotLoadError(SmoothIKError):
+    """A robot could not be loaded: unknown name, missing or unparsable URDF."""
+
+    def __init__(self, name_or_path: str, reason: str, known: Sequence[str] = ()) -> None:
+        self.name_or_path = name_or_path
+        self.reason = reason
+        self.known = tuple(known)
+        close = difflib.get_close_matches(name_or_path, self.known, n=5, cutoff=0.4)
+        hint = f"; did you mean {', '.join(map(repr, close))}?" if close else ""
+        super().__init__(f"cannot load robot {name_or_path!r}: {reason}{hint}")
+
+
+class UnknownName(InvalidInput):
+    """A name (scene, mode, policy, law, ...) is not one of the known ones."""
+
+    def __init__(self, kind: str, value: str, known: Sequence[str]) -> None:
+        self.known = tuple(known)
+        super().__init__(kind, value, "one of " + ", ".join(map(repr, self.known)))
+
+
+class SolverError(SmoothIKError):
+    """A QP of the hierarchy could not be solved to tolerance.
+
+    Attributes:
+        level: index of the failing level (0 = highest priority).
+        status: the solver's status string.
+        residual: the primal residual the solver reached (inf when unknown).
+        detail: free text (problem size, iterations).
+    """
+
+    def __init__(self, level: int, status: str, residual: float = float("inf"), detail: str = "") -> None:
+        self.level = level
+        self.status = status
+        self.residual = residual
+        self.detail = detail
+        extra = f" ({detail})" if detail else ""
+        super().__init__(
+            f"QP of level {level} failed: status {status}, primal residual {residual:.3g}{extra}"
+        )

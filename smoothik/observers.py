@@ -1,0 +1,227 @@
+"""Observers: primitives on the links that watch the obstacles (DESIGN §4.3).
+
+An :class:`Observer` is a sphere, capsule or cylinder fixed in a frame of the robot.  Each
+update, :func:`observe` measures every observer–obstacle pair at ``q`` and
+:func:`observer_motion` finds the displacement that the first solution ``Δθ₁`` induces on each
+pair's *anchor* (the point of the observer that faces the obstacle) — either through the
+anchor's Jacobian (``"jacobian"``: cheap, for few observers) or exactly, from the kinematics of
+a copy at ``q ⊕ Δθ₁`` (``"exact"``: for long chains with an observer on every segment).
+
+Sphere observers — the common case — take a vectorised closed form; capsules and cylinders go
+through coal, one query per pair.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from smoothik.errors import InvalidInput, UnknownName
+from smoothik.geometry import (
+    Capsule,
+    Cylinder,
+    DistanceQuery,
+    Obstacle,
+    ObserverShape,
+    Sphere,
+    sphere_distances,
+)
+from smoothik.robot import Kinematics, Robot
+
+OBSERVER_MOTIONS = ("jacobian", "exact")
+
+
+@dataclass(frozen=True)
+class Observer:
+    """A primitive attached to a frame, checked against every obstacle.
+
+    Args:
+        frame: name of the frame the shape is fixed to.
+        shape: a :class:`~smoothik.Sphere`, :class:`~smoothik.Capsule` or
+            :class:`~smoothik.Cylinder` in the frame's coordinates [m]; its ``zone`` is unused.
+        name: label in results (default: ``"<frame>:<shape kind>"``).
+    """
+
+    frame: str
+    shape: ObserverShape
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.shape, (Sphere, Capsule, Cylinder)):
+            raise InvalidInput("shape", self.shape, "a Sphere, Capsule or Cylinder")
+        if not isinstance(self.frame, str) or not self.frame:
+            raise InvalidInput("frame", self.frame, "a frame name")
+        if not self.name:
+            object.__setattr__(self, "name", f"{self.frame}:{type(self.shape).__name__.lower()}")
+
+
+@dataclass(frozen=True)
+class ObserverSet:
+    """Observers resolved against a robot once (frame indices, sphere arrays).
+
+    Built by :meth:`from_observers`; reused across updates while the observers do not change.
+    """
+
+    observers: tuple[Observer, ...]
+    frame_ids: np.ndarray  # (N,)
+    sphere_index: np.ndarray  # indices of sphere observers
+    other_index: np.ndarray  # indices of capsule / cylinder observers
+    sphere_centres_local: np.ndarray  # (Ns, 3)
+    radii: np.ndarray  # (N,) sphere radius; 0 for other shapes (anchors are on the surface)
+    query: DistanceQuery = field(compare=False, repr=False)
+
+    @classmethod
+    def from_observers(cls, robot: Robot, observers: Sequence[Observer]) -> ObserverSet:
+        obs = tuple(observers)
+        for o in obs:
+            if not isinstance(o, Observer):
+                raise InvalidInput("observers", o, "smoothik.Observer objects")
+        fids = np.array([robot.frame_id(o.frame) for o in obs], dtype=int)
+        sph = np.array([i for i, o in enumerate(obs) if isinstance(o.shape, Sphere)], dtype=int)
+        oth = np.array([i for i, o in enumerate(obs) if not isinstance(o.shape, Sphere)], dtype=int)
+        centres = np.array([obs[i].shape.center for i in sph]).reshape(-1, 3)
+        radii = np.array([o.shape.radius if isinstance(o.shape, Sphere) else 0.0 for o in obs])
+        return cls(obs, fids, sph, oth, centres, radii, DistanceQuery())
+
+    def __len__(self) -> int:
+        return len(self.observers)
+
+
+@dataclass(frozen=True)
+class ObserverState:
+    """Every observer–obstacle pair at one configuration.
+
+    Attributes:
+        anchors: (N, K, 3) world anchor points [m] (sphere centres; for other shapes the
+            witness point on the observer's surface).
+        local_anchors: (N, K, 3) the same points in their frame's coordinates.
+        distances: (N, K) signed distances observer–obstacle [m] (negative: penetration).
+        normals: (N, K, 3) unit normals from the obstacle toward the observer.
+    """
+
+    anchors: np.ndarray
+    local_anchors: np.ndarray
+    distances: np.ndarray
+    normals: np.ndarray
+
+    def min_clearance(self) -> float:
+        """Smallest signed observer–obstacle distance [m] (inf when nothing to measure)."""
+        return float(self.distances.min()) if self.distances.size else float("inf")
+
+
+def _placements(
+    robot: Robot, frame_ids: np.ndarray, oMf: Sequence
+) -> tuple[np.ndarray, np.ndarray]:
+    R = np.empty((len(frame_ids), 3, 3))
+    p = np.empty((len(frame_ids), 3))
+    for j, fid in enumerate(frame_ids):
+        placement = oMf[int(fid)]
+        R[j] = placement.rotation
+        p[j] = placement.translation
+    return R, p
+
+
+def _measure(
+    oset: ObserverSet, obstacles: Sequence[Obstacle], R: np.ndarray, p: np.ndarray
+) -> ObserverState:
+    """Distances of every pair for frame rotations ``R`` (N,3,3) and positions ``p`` (N,3)."""
+    n, k = len(oset), len(obstacles)
+    anchors = np.empty((n, k, 3))
+    local = np.empty((n, k, 3))
+    dist = np.empty((n, k))
+    normals = np.empty((n, k, 3))
+    s = oset.sphere_index
+    if s.size:
+        centres = p[s] + np.einsum("nij,nj->ni", R[s], oset.sphere_centres_local)
+        d, nrm = sphere_distances(obstacles, centres, oset.radii[s])
+        dist[s] = d
+        normals[s] = nrm
+        anchors[s] = centres[:, None, :]
+        local[s] = oset.sphere_centres_local[:, None, :]
+    for i in oset.other_index:
+        shape = oset.observers[i].shape
+        for j, obstacle in enumerate(obstacles):
+            prox = oset.query.shape_distance(obstacle, shape, R[i], p[i])
+            dist[i, j] = prox.distance
+            normals[i, j] = prox.normal
+            anchors[i, j] = prox.point_other
+            local[i, j] = R[i].T @ (prox.point_other - p[i])
+    return ObserverState(anchors, local, dist, normals)
+
+
+def observe(oset: ObserverSet, kin: Kinematics, obstacles: Sequence[Obstacle]) -> ObserverState:
+    """Every observer–obstacle pair at the configuration of ``kin``."""
+    R, p = _placements(kin.robot, oset.frame_ids, kin.data.oMf)
+    return _measure(oset, obstacles, R, p)
+
+
+@dataclass(frozen=True)
+class ObserverMotion:
+    """Displacement of every pair's anchor under ``Δθ`` and where it would end.
+
+    Attributes:
+        displacement: (N, K, 3) anchor displacement [m] (world axes).
+        end_distances: (N, K) signed distance at the end of the displacement [m].
+        end_normals: (N, K, 3) unit normals there (obstacle → observer).
+    """
+
+    displacement: np.ndarray
+    end_distances: np.ndarray
+    end_normals: np.ndarray
+
+
+def anchor_jacobian(
+    kin: Kinematics, oset: ObserverSet, i: int, local_anchor: np.ndarray
+) -> np.ndarray:
+    """(3, nv) Jacobian of the world position of observer ``i``'s anchor."""
+    return kin.point_jacobian(int(oset.frame_ids[i]), local_anchor)
+
+
+def observer_motion(
+    oset: ObserverSet,
+    kin: Kinematics,
+    state: ObserverState,
+    obstacles: Sequence[Obstacle],
+    dq: np.ndarray,
+    how: str,
+) -> ObserverMotion:
+    """Displacement induced by ``dq`` on each anchor, by Jacobian or exactly (DESIGN §4.3)."""
+    if how == "jacobian":
+        disp = np.empty_like(state.anchors)
+        for i in range(len(oset)):
+            if i in oset.sphere_index:
+                disp[i] = anchor_jacobian(kin, oset, i, state.local_anchors[i, 0]) @ dq
+            else:
+                for j in range(len(obstacles)):
+                    disp[i, j] = anchor_jacobian(kin, oset, i, state.local_anchors[i, j]) @ dq
+        end_d, end_n = _end_by_translation(oset, state, obstacles, disp)
+        return ObserverMotion(disp, end_d, end_n)
+    if how == "exact":
+        oMf = kin.robot.frame_placements_at(kin.robot.integrate(kin.q, dq))
+        R, p = _placements(kin.robot, oset.frame_ids, oMf)
+        moved = p[:, None, :] + np.einsum("nij,nkj->nki", R, state.local_anchors)
+        disp = moved - state.anchors
+        end = _measure(oset, obstacles, R, p)
+        # Spheres: the exact end state; other shapes: the same pair re-measured at the new pose.
+        return ObserverMotion(disp, end.distances, end.normals)
+    raise UnknownName("observer_motion", how, OBSERVER_MOTIONS)
+
+
+def _end_by_translation(
+    oset: ObserverSet, state: ObserverState, obstacles: Sequence[Obstacle], disp: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    end_d = np.empty_like(state.distances)
+    end_n = np.empty_like(state.normals)
+    s = oset.sphere_index
+    if s.size:
+        d, nrm = sphere_distances(obstacles, state.anchors[s, 0] + disp[s, 0], oset.radii[s])
+        end_d[s] = d
+        end_n[s] = nrm
+    o = oset.other_index
+    if o.size:
+        # First-order prediction for capsules/cylinders (the anchor translates, normal kept).
+        end_d[o] = state.distances[o] + np.einsum("nkj,nkj->nk", state.normals[o], disp[o])
+        end_n[o] = state.normals[o]
+    return end_d, end_n

@@ -1,0 +1,158 @@
+"""Promotion: colliding observers become high-priority position effectors (DESIGN §4.4).
+
+An observer whose motion under the first solution would enter an obstacle's smooth zone (or
+the obstacle itself) is *promoted*, for this update only, to a position effector that asks for
+its corrected displacement.  A *policy* decides the priority levels of the promoted effectors;
+it is a plain function from the promotions to groups (levels, highest first), all placed above
+the user's levels.  New policies are new functions in :data:`POLICIES`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from smoothik.correction import correct
+from smoothik.errors import UnknownName
+from smoothik.geometry import Obstacle
+from smoothik.observers import (
+    Observer,
+    ObserverMotion,
+    ObserverSet,
+    ObserverState,
+    anchor_jacobian,
+)
+from smoothik.robot import Kinematics
+from smoothik.viscosity import ViscosityLaw
+
+
+@dataclass(frozen=True)
+class Promotion:
+    """One observer promoted to a position effector for the second pass.
+
+    Attributes:
+        observer: the observer.
+        obstacle_index: index (in the update's obstacles) of the closest obstacle it would reach.
+        obstacle: that obstacle.
+        distance: signed distance to it now [m].
+        end_distance: signed distance at the end of its uncorrected displacement [m].
+        state: ``"hard"`` (would end inside an obstacle) or ``"zone"`` (inside a smooth zone).
+        delta: displacement [m] the first solution would give its anchor.
+        corrected: the corrected displacement [m] it asks for in the second pass.
+        level: index of its level in the second-pass stack (0 = highest); set by the policy.
+        jacobian: (3, nv) Jacobian of its anchor point.
+    """
+
+    observer: Observer
+    obstacle_index: int
+    obstacle: Obstacle
+    distance: float
+    end_distance: float
+    state: str
+    delta: np.ndarray
+    corrected: np.ndarray
+    level: int = -1
+    jacobian: np.ndarray = field(default_factory=lambda: np.zeros((3, 0)), repr=False)
+
+
+PromotionPolicy = Callable[[Sequence[Promotion]], list[list[Promotion]]]
+
+
+def paper(promotions: Sequence[Promotion]) -> list[list[Promotion]]:
+    """The paper's policy: hard-colliding observers in one level above all others, then one
+    level per smooth-colliding observer, sorted by distance — the closest highest."""
+    hard = [p for p in promotions if p.state == "hard"]
+    smooth = sorted((p for p in promotions if p.state != "hard"), key=lambda p: p.end_distance)
+    return ([hard] if hard else []) + [[p] for p in smooth]
+
+
+def single_level(promotions: Sequence[Promotion]) -> list[list[Promotion]]:
+    """Hard-colliding observers in one level, every smooth-colliding one in one shared level
+    below it (fewer levels: cheaper, but smooth effectors then trade off against each other)."""
+    hard = [p for p in promotions if p.state == "hard"]
+    smooth = [p for p in promotions if p.state != "hard"]
+    return [g for g in (hard, smooth) if g]
+
+
+POLICIES: dict[str, PromotionPolicy] = {"paper": paper, "single-level": single_level}
+
+
+def get_policy(policy: str | PromotionPolicy) -> PromotionPolicy:
+    """A policy by name (``"paper"``, ``"single-level"``) or a callable used as is."""
+    if callable(policy):
+        return policy
+    try:
+        return POLICIES[policy]
+    except KeyError:
+        raise UnknownName("promotion", policy, tuple(POLICIES)) from None
+
+
+def promoted_levels(
+    groups: list[list[Promotion]],
+) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[Promotion]]:
+    """Level blocks ``(A, b)`` for the promoted groups, and the promotions with their level set."""
+    blocks = []
+    placed = []
+    for level, group in enumerate(groups):
+        A = np.vstack([p.jacobian for p in group])
+        b = np.concatenate([p.corrected for p in group])
+        blocks.append((A, b))
+        placed += [replace(p, level=level) for p in group]
+    return blocks, placed
+
+
+def find_promotions(
+    oset: ObserverSet,
+    kin: Kinematics,
+    state: ObserverState,
+    motion: ObserverMotion,
+    obstacles: Sequence[Obstacle],
+    law: ViscosityLaw,
+    hard_only: bool,
+) -> list[Promotion]:
+    """Observers whose displacement would enter a zone (or an obstacle), with their correction.
+
+    Each observer's anchor displacement toward its closest obstacle (smallest end distance) is
+    corrected against every obstacle (DESIGN §3); observers moving away, or ending outside every
+    zone (outside every obstacle in ``hard_only`` mode), are not promoted.
+    """
+    if not len(oset) or not obstacles:
+        return []
+    zones = np.array([o.zone for o in obstacles])
+    d_end = motion.end_distances
+    # Cheap vectorised screen: an observer can only be promoted if it ends inside some zone
+    # (or some obstacle) while moving toward it.
+    approach = np.einsum("nkj,nkj->nk", motion.end_normals, motion.displacement) < 0.0
+    limit = 0.0 if hard_only else zones
+    candidates = np.flatnonzero(np.any(approach & (d_end < limit), axis=1))
+    promotions = []
+    for i in candidates:
+        k = int(np.argmin(d_end[i]))
+        delta = motion.displacement[i, k]
+        result = correct(
+            delta,
+            state.distances[i],
+            d_end[i],
+            motion.end_normals[i],
+            zones,
+            law,
+            hard_only=hard_only,
+        )
+        if result.state == "free":
+            continue
+        promotions.append(
+            Promotion(
+                observer=oset.observers[i],
+                obstacle_index=k,
+                obstacle=obstacles[k],
+                distance=float(state.distances[i, k]),
+                end_distance=float(d_end[i, k]),
+                state=result.state,
+                delta=delta,
+                corrected=result.delta,
+                jacobian=anchor_jacobian(kin, oset, int(i), state.local_anchors[i, k]),
+            )
+        )
+    return promotions

@@ -1,0 +1,379 @@
+"""Robots: loading a URDF model and computing its kinematics once per update.
+
+:func:`load_robot` accepts a URDF path, an example-robot-data name (``"talos"``, ``"g1"``, ...)
+or the name of a model shipped in ``models/`` (``"chain15"``, ``"human22"``, or ``"chainN"`` for
+a generated N-joint chain).  A :class:`Robot` owns the Pinocchio ``model`` and ``data``;
+:meth:`Robot.compute_kinematics` is the single place where kinematics is computed for a
+configuration, and returns a :class:`Kinematics` view that tasks and observers read from.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from smoothik.errors import FrameNotFound, InvalidInput, JointNotFound, RobotLoadError
+
+#: Folder of the models shipped with smoothik (``models/`` at the repository root).
+MODELS_DIR = Path(os.environ.get("SMOOTHIK_MODELS", Path(__file__).resolve().parents[1] / "models"))
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+class Kinematics:
+    """Kinematic quantities of one robot at one configuration ``q``.
+
+    Built by :meth:`Robot.compute_kinematics`, which runs Pinocchio once (joint placements and
+    Jacobians, frame placements, centre of mass and its Jacobian).  Every accessor only reads
+    those results, in the LOCAL_WORLD_ALIGNED convention: linear parts are velocities of the
+    frame origin (or point) in world axes [m per unit of Δq], angular parts are world-frame
+    angular velocities [rad per unit of Δq].  The view is valid until the next call to
+    ``compute_kinematics`` on the same robot data.
+    """
+
+    __slots__ = ("robot", "q", "data", "com", "com_jacobian")
+
+    def __init__(self, robot: Robot, q: np.ndarray, data: pin.Data, with_com: bool) -> None:
+        model = robot.model
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        self.robot = robot
+        self.q = q
+        self.data = data
+        if with_com:
+            # Reuses the joint Jacobians computed above instead of a second forward pass.
+            self.com_jacobian = pin.jacobianCenterOfMass(model, data, False)
+            self.com = data.com[0]
+        else:
+            self.com_jacobian = np.zeros((3, model.nv))
+            self.com = np.full(3, np.nan)
+
+    def frame_placement(self, frame_id: int) -> pin.SE3:
+        """World placement of a frame (translation in metres)."""
+        return self.data.oMf[frame_id]
+
+    def frame_jacobian(self, frame_id: int) -> np.ndarray:
+        """(6, nv) frame Jacobian in LOCAL_WORLD_ALIGNED: rows [linear; angular]."""
+        return pin.getFrameJacobian(self.robot.model, self.data, frame_id, _LWA)
+
+    def point_position(self, frame_id: int, local_point: np.ndarray) -> np.ndarray:
+        """World position [m] of a point given in the frame's coordinates."""
+        placement = self.data.oMf[frame_id]
+        return placement.translation + placement.rotation @ local_point
+
+    def point_jacobian(self, frame_id: int, local_point: np.ndarray) -> np.ndarray:
+        """(3, nv) Jacobian of the world position of a point fixed in a frame."""
+        J = self.frame_jacobian(frame_id)
+        offset = self.data.oMf[frame_id].rotation @ local_point
+        # v_point = v_origin + ω × r = v_origin − [r]× ω
+        return J[:3] - _skew(offset) @ J[3:]
+
+
+@dataclass(frozen=True)
+class ShippedModel:
+    """A model in ``models/``: its file, base type and reference posture.
+
+    ``reference_joints`` sets joint angles [rad] of the reference posture; when
+    ``ground_frames`` is given the floating base is lifted so that the lowest of those frames
+    lies on z = 0 (feet on the ground).
+    """
+
+    filename: str
+    floating_base: bool
+    reference_joints: tuple[tuple[str, float], ...] = ()
+    ground_frames: tuple[str, ...] = ()
+
+
+SHIPPED_MODELS: dict[str, ShippedModel] = {
+    "chain15": ShippedModel("chain15.urdf", floating_base=False),
+    "human22": ShippedModel(
+        "human22.urdf",
+        floating_base=True,
+        # A relaxed stance: slightly bent hips, knees and ankles, like Talos' half_sitting.
+        reference_joints=(
+            ("left_hip_flexion", 0.1),
+            ("right_hip_flexion", 0.1),
+            ("left_knee_flexion", 0.2),
+            ("right_knee_flexion", 0.2),
+            ("left_ankle_flexion", 0.1),
+            ("right_ankle_flexion", 0.1),
+            ("left_elbow_flexion", 0.2),
+            ("right_elbow_flexion", 0.2),
+        ),
+        ground_frames=("left_sole", "right_sole"),
+    ),
+}
+
+
+class Robot:
+    """A kinematic model with its Pinocchio data and a reference configuration.
+
+    Attributes:
+        name: model name (file stem or example-robot-data name).
+        model: the Pinocchio model.
+        data: the Pinocchio data used by :meth:`compute_kinematics`.
+        q0: reference configuration (e.g. Talos' ``half_sitting``; else neutral), shape (nq,).
+        floating_base: True when the first joint is a free flyer.
+    """
+
+    def __init__(
+        self, model: pin.Model, q0: np.ndarray | None = None, name: str = "", source: str = ""
+    ) -> None:
+        self.model = model
+        self.data = model.createData()
+        # A second data for "look-ahead" kinematics (exact observer motion at q ⊕ Δq).
+        self.lookahead_data = model.createData()
+        self.name = name or model.name
+        self.source = source
+        self.floating_base = (
+            model.njoints > 1 and model.joints[1].shortname() == "JointModelFreeFlyer"
+        )
+        self.frame_names: tuple[str, ...] = tuple(f.name for f in model.frames)
+        self.joint_names: tuple[str, ...] = tuple(model.names[1:])
+        self._frame_ids = {name: i for i, name in enumerate(self.frame_names)}
+        self.q0 = pin.neutral(model) if q0 is None else self.validate_q(q0, "q0").copy()
+        self.q0.setflags(write=False)
+        self.lower_limits = model.lowerPositionLimit.copy()
+        self.upper_limits = model.upperPositionLimit.copy()
+
+    # -- sizes -------------------------------------------------------------------------------
+    @property
+    def nq(self) -> int:
+        """Size of a configuration vector."""
+        return int(self.model.nq)
+
+    @property
+    def nv(self) -> int:
+        """Size of the tangent space (Δq)."""
+        return int(self.model.nv)
+
+    def __repr__(self) -> str:
+        base = "floating" if self.floating_base else "fixed"
+        return f"Robot({self.name!r}, nq={self.nq}, nv={self.nv}, {base} base)"
+
+    # -- names -------------------------------------------------------------------------------
+    def frame_id(self, name: str) -> int:
+        """Index of a frame; raises :class:`FrameNotFound` listing close names."""
+        try:
+            return self._frame_ids[name]
+        except KeyError:
+            raise FrameNotFound(name, self.frame_names) from None
+
+    def joint_id(self, name: str) -> int:
+        """Index of a joint in ``model.joints``; raises :class:`JointNotFound`."""
+        if name not in self.joint_names:
+            raise JointNotFound(name, self.joint_names)
+        return int(self.model.getJointId(name))
+
+    # -- configurations ------------------------------------------------------------------------
+    def validate_q(self, q: object, name: str = "q") -> np.ndarray:
+        """Return ``q`` as a float array of size nq; raises :class:`InvalidInput` otherwise."""
+        arr = np.asarray(q, dtype=float)
+        if arr.shape != (self.nq,):
+            raise InvalidInput(name, q, f"a vector of size nq={self.nq}")
+        if not np.all(np.isfinite(arr)):
+            raise InvalidInput(name, q, "finite values")
+        return arr
+
+    def neutral(self) -> np.ndarray:
+        """Pinocchio's neutral configuration."""
+        return pin.neutral(self.model)
+
+    def integrate(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """``q ⊕ dq`` on the configuration manifold (a floating base stays a valid pose)."""
+        return pin.integrate(self.model, q, dq)
+
+    def difference(self, q_from: np.ndarray, q_to: np.ndarray) -> np.ndarray:
+        """Tangent vector ``v`` such that ``integrate(q_from, v) == q_to``."""
+        return pin.difference(self.model, q_from, q_to)
+
+    def random_configuration(self, rng: np.random.Generator, margin: float = 0.0) -> np.ndarray:
+        """A random configuration within the joint limits (floating base near ``q0``)."""
+        q = self.q0.copy()
+        for jid in range(1, self.model.njoints):
+            joint = self.model.joints[jid]
+            if joint.nq == 1:
+                i = joint.idx_q
+                lo, hi = self.lower_limits[i], self.upper_limits[i]
+                if np.isfinite(lo) and np.isfinite(hi):
+                    span = hi - lo
+                    q[i] = rng.uniform(lo + margin * span, hi - margin * span)
+                else:
+                    q[i] = rng.uniform(-np.pi, np.pi)
+        return q
+
+    # -- kinematics ------------------------------------------------------------------------------
+    def compute_kinematics(self, q: np.ndarray, *, with_com: bool = True) -> Kinematics:
+        """Run Pinocchio once for ``q`` and return the :class:`Kinematics` view.
+
+        The single place where kinematics is computed per update (placements, frame Jacobians,
+        centre of mass and its Jacobian).
+        """
+        return Kinematics(self, self.validate_q(q), self.data, with_com)
+
+    def frame_placements_at(self, q: np.ndarray) -> list[pin.SE3]:
+        """Frame placements at ``q`` computed on the look-ahead data (``data`` is untouched).
+
+        Used for the exact observer motion at ``q ⊕ Δθ`` (DESIGN §4.3).
+        """
+        pin.framesForwardKinematics(self.model, self.lookahead_data, q)
+        return self.lookahead_data.oMf  # type: ignore[no-any-return]
+
+
+# -- loading ------------------------------------------------------------------------------------
+
+
+def _erd_share_dir() -> Path | None:
+    try:
+        import example_robot_data as erd
+    except ImportError:  # pragma: no cover - dependency of the package
+        return None
+    return Path(erd.getModelPath(os.path.join("talos_data", "robots", "talos_reduced.urdf"))).parent
+
+
+def _package_dirs(urdf: Path) -> list[str]:
+    dirs = [str(urdf.parent), str(urdf.parent.parent)]
+    share = _erd_share_dir()
+    if share is not None:
+        dirs.append(str(share))
+    return dirs
+
+
+def _build_from_urdf(path: Path, floating_base: bool) -> pin.Model:
+    if not path.is_file():
+        raise RobotLoadError(str(path), "no such file")
+    try:
+        if floating_base:
+            return pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer())
+        return pin.buildModelFromUrdf(str(path))
+    except (RuntimeError, ValueError) as exc:
+        raise RobotLoadError(str(path), f"the URDF does not parse ({exc})") from exc
+
+
+def _reference_q(model: pin.Model) -> np.ndarray | None:
+    configs = model.referenceConfigurations  # no .keys() in Pinocchio 4: iterate entries
+    if "half_sitting" in configs:
+        return np.array(configs["half_sitting"])
+    for entry in configs:
+        return np.array(entry.data())
+    return None
+
+
+def _shipped_q0(model: pin.Model, spec: ShippedModel) -> np.ndarray:
+    q = pin.neutral(model)
+    for joint, angle in spec.reference_joints:
+        if model.existJointName(joint):
+            q[model.joints[model.getJointId(joint)].idx_q] = angle
+    if spec.ground_frames and model.joints[1].shortname() == "JointModelFreeFlyer":
+        data = model.createData()
+        pin.framesForwardKinematics(model, data, q)
+        heights = [
+            data.oMf[model.getFrameId(f)].translation[2]
+            for f in spec.ground_frames
+            if model.existFrame(f)
+        ]
+        if heights:
+            q[2] -= min(heights)
+    return q
+
+
+def known_robot_names() -> list[str]:
+    """Names accepted by :func:`load_robot` besides URDF paths."""
+    names = list(SHIPPED_MODELS)
+    try:
+        import example_robot_data as erd
+
+        names += list(erd.ROBOTS)
+    except ImportError:  # pragma: no cover
+        pass
+    return names
+
+
+def load_robot(name_or_path: str | os.PathLike[str], *, floating_base: bool | None = None) -> Robot:
+    """Load a robot model.
+
+    Args:
+        name_or_path: a URDF file path; the name of a model shipped in ``models/``
+            (``"chain15"``, ``"human22"``, or ``"chainN"`` for a generated chain of N revolute
+            joints); or an example-robot-data name (``"talos"``, ``"g1"``, ``"romeo"``, ...).
+        floating_base: add a free-flyer root joint. ``None`` keeps the model's own default
+            (example-robot-data's choice, the shipped model's, fixed for a bare URDF path).
+
+    Returns:
+        The :class:`Robot`, with ``q0`` set to the model's reference posture (``half_sitting``
+        when the SRDF has one), else the neutral configuration.
+
+    Raises:
+        RobotLoadError: unknown name, missing file, or a URDF that does not parse.
+    """
+    key = os.fspath(name_or_path)
+    if key in SHIPPED_MODELS:
+        spec = SHIPPED_MODELS[key]
+        fb = spec.floating_base if floating_base is None else floating_base
+        model = _build_from_urdf(MODELS_DIR / spec.filename, fb)
+        return Robot(
+            model, _shipped_q0(model, spec), name=key, source=str(MODELS_DIR / spec.filename)
+        )
+    if key.startswith("chain") and key[5:].isdigit():
+        from smoothik.models import chain_urdf
+
+        n = int(key[5:])
+        if n < 1:
+            raise RobotLoadError(key, "a chain needs at least one joint")
+        xml = chain_urdf(n)
+        model = (
+            pin.buildModelFromXML(xml, pin.JointModelFreeFlyer())
+            if floating_base
+            else pin.buildModelFromXML(xml)
+        )
+        return Robot(model, None, name=key, source="generated")
+    if key.endswith((".urdf", ".xml")) or os.sep in key:
+        path = Path(key).expanduser()
+        model = _build_from_urdf(path, bool(floating_base))
+        return Robot(model, _reference_q(model), name=path.stem, source=str(path))
+    return _load_example_robot_data(key, floating_base)
+
+
+def _load_example_robot_data(name: str, floating_base: bool | None) -> Robot:
+    try:
+        import example_robot_data as erd
+    except ImportError as exc:  # pragma: no cover
+        raise RobotLoadError(name, "example-robot-data-loaders is not installed") from exc
+    loader = erd.ROBOTS.get(name)
+    if loader is None:
+        raise RobotLoadError(
+            name,
+            "not a URDF path, a shipped model nor an example-robot-data name",
+            known_robot_names(),
+        )
+    if not loader.urdf_filename:
+        raise RobotLoadError(name, "only URDF-based example-robot-data models are supported")
+    rel = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
+    root = loader.model_path or erd.getModelPath(rel)
+    urdf = Path(root) / rel
+    fb = loader.free_flyer if floating_base is None else floating_base
+    model = _build_from_urdf(urdf, fb)
+    if loader.srdf_filename:
+        srdf = Path(root) / loader.path / loader.srdf_subpath / loader.srdf_filename
+        try:
+            pin.loadReferenceConfigurations(model, str(srdf), False)
+        except (RuntimeError, ValueError):
+            pass  # no reference posture: q0 falls back to neutral
+    return Robot(model, _reference_q(model), name=name, source=str(urdf))
+
+
+def frame_ids(robot: Robot, names: Iterable[str]) -> list[int]:
+    """Indices of several frames (raises :class:`FrameNotFound` on the first unknown one)."""
+    return [robot.frame_id(n) for n in names]
+
+
+__all__ = ["Kinematics", "Robot", "load_robot", "known_robot_names", "MODELS_DIR", "frame_ids"]

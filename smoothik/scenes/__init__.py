@@ -1,0 +1,25 @@
+"""Case studies, registered by name for :func:`run_scene` and ``smoothik run``."""
+
+from smoothik.scenes import chain, talos  # noqa: F401  (registers the scenes)
+from smoothik.scenes.base import (
+    Scene,
+    SceneRun,
+    SceneSetup,
+    get_scene,
+    register,
+    run_scene,
+    scene_names,
+)
+
+DEFAULT_SCENE = "talos-reach"
+
+__all__ = [
+    "DEFAULT_SCENE",
+    "Scene",
+    "SceneRun",
+    "SceneSetup",
+    "get_scene",
+    "register",
+    "run_scene",
+    "scene_names",
+]

@@ -1,0 +1,204 @@
+"""Scenes: a robot, its levels, obstacles and observers, run for a number of updates.
+
+A :class:`Scene` is a named recipe; :func:`run_scene` runs it in one avoidance mode and
+returns a :class:`SceneRun` with the measured outcomes (task errors, clearances, update times)
+that the CLI prints and the tests check.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from smoothik.errors import InvalidInput, UnknownName
+from smoothik.geometry import Obstacle
+from smoothik.observers import Observer, ObserverSet, observe
+from smoothik.robot import Robot
+from smoothik.tasks.base import Level
+from smoothik.two_pass import IK, MODES, task_errors
+
+
+@dataclass
+class SceneSetup:
+    """Everything one run of a scene needs.
+
+    Attributes:
+        robot: the robot.
+        q0: initial configuration.
+        levels: ``levels(i, q)`` → the user's levels for update ``i`` (targets may move).
+        obstacles: ``obstacles(i)`` → the obstacles at update ``i`` (they may move).
+        observers: observers on the robot.
+        ik_options: keyword arguments for :class:`~smoothik.IK` (step bounds, damping, ...).
+        metrics: extra figures computed from the run (name → function of the run).
+        goal_task: name of the task whose final error says whether the goal was reached.
+    """
+
+    robot: Robot
+    q0: np.ndarray
+    levels: Callable[[int, np.ndarray], Sequence[Level]]
+    obstacles: Callable[[int], Sequence[Obstacle]] = lambda i: ()
+    observers: Sequence[Observer] = ()
+    ik_options: dict[str, Any] = field(default_factory=dict)
+    metrics: dict[str, Callable[[SceneRun], float]] = field(default_factory=dict)
+    goal_task: str = ""
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A named scene: ``build()`` makes its :class:`SceneSetup`."""
+
+    name: str
+    description: str
+    robot: str
+    default_steps: int
+    build: Callable[[], SceneSetup]
+    default_mode: str = "progressive"
+
+
+@dataclass
+class SceneRun:
+    """Measured outcome of one scene run.
+
+    Attributes:
+        trajectory: configurations, the initial one first (steps + 1 of them).
+        clearance: (steps + 1,) smallest observer–obstacle distance at each configuration [m].
+        errors: per configuration, task name → error norm [m or rad].
+        update_s: wall time of each update [s].
+        promoted: number of promoted observers at each update.
+        level_residuals: per update, the user levels' residuals.
+    """
+
+    scene: str
+    robot: str
+    nv: int
+    mode: str
+    observer_motion: str
+    steps: int
+    trajectory: list[np.ndarray]
+    clearance: np.ndarray
+    errors: list[dict[str, float]]
+    update_s: np.ndarray
+    promoted: np.ndarray
+    level_residuals: list[np.ndarray]
+    setup: SceneSetup
+    extra: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def final_errors(self) -> dict[str, float]:
+        return self.errors[-1]
+
+    @property
+    def min_clearance(self) -> float:
+        return float(np.min(self.clearance)) if self.clearance.size else float("inf")
+
+    def summary(self) -> dict[str, Any]:
+        """The JSON object of ``smoothik run --json``."""
+        ms = self.update_s * 1e3
+        out: dict[str, Any] = {
+            "scene": self.scene,
+            "robot": self.robot,
+            "nv": self.nv,
+            "mode": self.mode,
+            "observer_motion": self.observer_motion,
+            "steps": self.steps,
+            "final_errors": {k: float(v) for k, v in self.final_errors.items()},
+            "update_ms": {"median": float(np.median(ms)), "p95": float(np.percentile(ms, 95))},
+            "min_clearance_m": _finite_or_none(self.min_clearance),
+            "promoted_max": int(self.promoted.max(initial=0)),
+        }
+        out.update({k: float(v) for k, v in self.extra.items()})
+        return out
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
+_REGISTRY: dict[str, Scene] = {}
+
+
+def register(scene: Scene) -> Scene:
+    """Add a scene to the registry used by :func:`get_scene` and the CLI."""
+    _REGISTRY[scene.name] = scene
+    return scene
+
+
+def scene_names() -> list[str]:
+    return list(_REGISTRY)
+
+
+def get_scene(name: str) -> Scene:
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise UnknownName("scene", name, tuple(_REGISTRY)) from None
+
+
+def run_scene(
+    name: str | Scene,
+    *,
+    mode: str | None = None,
+    steps: int | None = None,
+    observer_motion: str = "jacobian",
+    setup: SceneSetup | None = None,
+    **ik_overrides: Any,
+) -> SceneRun:
+    """Run a scene for ``steps`` updates in one mode (default: the scene's own)."""
+    scene = name if isinstance(name, Scene) else get_scene(name)
+    mode = scene.default_mode if mode is None else mode
+    if mode not in MODES:
+        raise UnknownName("mode", mode, MODES)
+    steps = scene.default_steps if steps is None else steps
+    if not (isinstance(steps, int) and steps >= 1):
+        raise InvalidInput("steps", steps, "an integer ≥ 1")
+    setup = scene.build() if setup is None else setup
+    robot = setup.robot
+    ik = IK(
+        robot, mode=mode, observer_motion=observer_motion, **{**setup.ik_options, **ik_overrides}
+    )
+    oset = ObserverSet.from_observers(robot, setup.observers)
+    q = setup.q0.copy()
+    trajectory = [q]
+    clearance = []
+    errors = []
+    update_s = []
+    promoted = []
+    residuals = []
+    for i in range(steps):
+        levels = setup.levels(i, q)
+        obstacles = setup.obstacles(i)
+        t0 = time.perf_counter()
+        result = ik.step(q, levels, obstacles, setup.observers)
+        update_s.append(time.perf_counter() - t0)
+        clearance.append(result.min_clearance)
+        errors.append(task_errors(levels, robot.compute_kinematics(q)))
+        promoted.append(len(result.promoted))
+        residuals.append(result.user_residuals)
+        q = result.q
+        trajectory.append(q)
+    # The final configuration, measured against the obstacles of the last update.
+    kin = robot.compute_kinematics(q)
+    final_levels = setup.levels(steps, q)
+    errors.append(task_errors(final_levels, kin))
+    clearance.append(observe(oset, kin, setup.obstacles(max(steps - 1, 0))).min_clearance())
+    run = SceneRun(
+        scene.name,
+        robot.name,
+        robot.nv,
+        mode,
+        observer_motion,
+        steps,
+        trajectory,
+        np.array(clearance),
+        errors,
+        np.array(update_s),
+        np.array(promoted),
+        residuals,
+        setup,
+    )
+    run.extra = {k: fn(run) for k, fn in setup.metrics.items()}
+    return run

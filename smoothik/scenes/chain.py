@@ -1,0 +1,94 @@
+"""The paper's chain case studies (section 4.1 and 4.2): a 15-joint chain and a sphere.
+
+``chain-sphere``: the tip reaches a goal next to the base; a sphere sits where the folding
+chain would pass.  ``chain-moving-sphere``: a sphere sweeps through the chain while the tip is
+held at its start; the chain is pushed aside and comes back.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from smoothik.geometry import Sphere, moving
+from smoothik.models import CHAIN_SEGMENT_LENGTH_M
+from smoothik.observers import Observer
+from smoothik.robot import load_robot
+from smoothik.scenes.base import Scene, SceneRun, SceneSetup, register
+from smoothik.tasks import Level, PositionTask, PostureTask
+
+N_JOINTS = 15
+#: Radius of the observer sphere at the middle of every segment [m].
+OBSERVER_RADIUS_M = 0.04
+#: Thickness D of the obstacles' smooth collision zone [m].
+ZONE_M = 0.10
+
+
+def chain_observers(n: int = N_JOINTS, radius: float = OBSERVER_RADIUS_M) -> list[Observer]:
+    """One sphere observer at the middle of each segment, and one at the tip."""
+    half = CHAIN_SEGMENT_LENGTH_M / 2
+    obs = [Observer(f"link_{k}", Sphere([half, 0.0, 0.0], radius), name=f"segment {k}")
+           for k in range(1, n + 1)]
+    obs.append(Observer("tip", Sphere([0.0, 0.0, 0.0], radius), name="tip"))
+    return obs
+
+
+def _tip_metric(run: SceneRun) -> float:
+    return run.final_errors["tip"]
+
+
+def chain_sphere_setup(goal: tuple[float, float, float] = (0.15, 0.30, 0.0),
+                       centre: tuple[float, float, float] = (0.55, 0.35, 0.0),
+                       radius: float = 0.15, zone: float = ZONE_M) -> SceneSetup:
+    """The tip of the straight chain (along +x) reaches ``goal``, next to the base; a sphere
+    of ``radius`` at ``centre`` with a smooth zone ``zone`` is in the way of the folding chain.
+    Levels: tip position (1), posture (2)."""
+    robot = load_robot("chain15")
+    obstacle = Sphere(centre, radius, zone=zone)
+    levels = [
+        Level([PositionTask("tip", goal, name="tip", gain=0.5, max_step=0.02)], name="reach"),
+        Level([PostureTask(np.zeros(robot.nq), gain=0.05, name="posture")], name="posture"),
+    ]
+    return SceneSetup(robot=robot, q0=robot.q0.copy(), levels=lambda i, q: levels,
+                      obstacles=lambda i: (obstacle,), observers=chain_observers(),
+                      ik_options={"max_joint_step": 0.1}, goal_task="tip",
+                      metrics={"tip_error_m": _tip_metric})
+
+
+register(Scene("chain-sphere", "A 15-joint chain reaches with its tip a goal next to its base; "
+               "a sphere sits in the way (paper §4.1).", "chain15", 300, chain_sphere_setup))
+
+
+#: Updates of the moving-sphere scene, and when the sphere has passed.
+MOVING_STEPS = 400
+SWEEP_STEPS = 250
+
+
+def chain_moving_sphere_setup(radius: float = 0.12, zone: float = ZONE_M,
+                              y_from: float = -0.6, y_to: float = 0.6,
+                              x: float = 0.9, speed_steps: int = SWEEP_STEPS) -> SceneSetup:
+    """A sphere sweeps across the straight chain (from ``y_from`` to ``y_to`` at ``x``, in
+    ``speed_steps`` updates, then stays away); the tip is held at its start (level 1) with the
+    posture below (level 2)."""
+    robot = load_robot("chain15")
+    q0 = robot.q0.copy()
+    kin = robot.compute_kinematics(q0)
+    tip0 = kin.frame_placement(robot.frame_id("tip")).translation.copy()
+    path = moving(Sphere([x, y_from, 0.0], radius, zone=zone),
+                  lambda t: np.array([0.0, (y_to - y_from) * min(t, 1.0), 0.0]))
+    levels = [
+        Level([PositionTask("tip", tip0, name="tip", gain=0.5, max_step=0.02)], name="hold tip"),
+        Level([PostureTask(q0, gain=0.05, name="posture")], name="posture"),
+    ]
+    return SceneSetup(robot=robot, q0=q0, levels=lambda i, q: levels,
+                      obstacles=lambda i: (path.at(i / speed_steps),),
+                      observers=chain_observers(), ik_options={"max_joint_step": 0.1},
+                      goal_task="tip", metrics={"tip_error_m": _tip_metric,
+                                                "max_tip_deviation_m": _max_tip_error})
+
+
+def _max_tip_error(run: SceneRun) -> float:
+    return max(e["tip"] for e in run.errors)
+
+
+register(Scene("chain-moving-sphere", "A sphere sweeps through the chain while its tip is held "
+               "at its start (paper §4.2).", "chain15", MOVING_STEPS, chain_moving_sphere_setup))

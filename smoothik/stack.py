@@ -1,0 +1,132 @@
+"""The user's levels as numeric blocks, and the correction of their position effectors.
+
+:func:`build_stack` turns ``Level`` objects into ``(A, b, w)`` blocks for
+:mod:`smoothik.hierarchy`; :func:`correct_effectors` is pass 1's correction (DESIGN §4.2):
+the asked displacement of every position effector is corrected against the obstacles.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from smoothik.correction import correct
+from smoothik.errors import EmptyStack, InvalidInput
+from smoothik.geometry import Capsule, Cylinder, HalfSpace, MovingObstacle, Obstacle, Sphere, sphere_distances
+from smoothik.robot import Kinematics
+from smoothik.tasks.base import Level, Task
+from smoothik.viscosity import ViscosityLaw
+
+Block = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+@dataclass(frozen=True)
+class EffectorRef:
+    """Where a position effector sits in the stack: level, first row, world point [m]."""
+
+    task: Task
+    level: int
+    row: int
+    point: np.ndarray
+
+
+@dataclass(frozen=True)
+class Stack:
+    """Numeric blocks of the levels (highest first) and the effectors they contain."""
+
+    blocks: tuple[Block, ...]
+    effectors: tuple[EffectorRef, ...]
+    names: tuple[str, ...]
+
+
+def validate_levels(levels: Sequence[Level]) -> tuple[Level, ...]:
+    """The levels as a tuple; raises :class:`InvalidInput` / :class:`EmptyStack`."""
+    if isinstance(levels, Level):
+        levels = (levels,)
+    items = tuple(levels)
+    for lv in items:
+        if not isinstance(lv, Level):
+            raise InvalidInput("levels", lv, "smoothik.Level objects (Level([task, ...]))")
+    if not items or all(not lv.tasks for lv in items):
+        raise EmptyStack(items)
+    return items
+
+
+def validate_obstacles(obstacles: Sequence[Obstacle] | Obstacle) -> tuple[Obstacle, ...]:
+    """The obstacles as a tuple; raises :class:`InvalidInput` on anything else.
+
+    A :class:`~smoothik.MovingObstacle` must be resolved first with ``.at(t)``.
+    """
+    if isinstance(obstacles, (Sphere, Capsule, Cylinder, HalfSpace)):
+        return (obstacles,)
+    items = tuple(obstacles)
+    for o in items:
+        if isinstance(o, MovingObstacle):
+            raise InvalidInput("obstacles", o, "static obstacles: call .at(t) on a moving one")
+        if not isinstance(o, (Sphere, Capsule, Cylinder, HalfSpace)):
+            raise InvalidInput("obstacles", o, "Sphere, Capsule, Cylinder or HalfSpace objects")
+    return items
+
+
+def build_stack(levels: Sequence[Level], kin: Kinematics) -> Stack:
+    """Rows of every task at the configuration of ``kin``, stacked level by level."""
+    blocks = []
+    effectors = []
+    for k, level in enumerate(levels):
+        A_parts, b_parts, w_parts = [], [], []
+        row = 0
+        for task in level.tasks:
+            rows = task.compute_rows(kin)
+            if rows.effector is not None:
+                effectors.append(EffectorRef(task, k, row + rows.effector.row, rows.effector.point))
+            A_parts.append(rows.A)
+            b_parts.append(rows.b)
+            w_parts.append(rows.w)
+            row += rows.b.size
+        if A_parts:
+            blocks.append((np.vstack(A_parts), np.concatenate(b_parts), np.concatenate(w_parts)))
+        else:
+            blocks.append((np.zeros((0, kin.robot.nv)), np.zeros(0), np.zeros(0)))
+    return Stack(tuple(blocks), tuple(effectors), tuple(lv.name for lv in levels))
+
+
+@dataclass(frozen=True)
+class EffectorCorrection:
+    """What pass 1 did to one position effector: asked and corrected displacement [m]."""
+
+    task: str
+    state: str  # "free" | "zone" | "hard"
+    asked: np.ndarray
+    corrected: np.ndarray
+
+
+def correct_effectors(
+    stack: Stack, obstacles: Sequence[Obstacle], law: ViscosityLaw, hard_only: bool
+) -> tuple[Stack, tuple[EffectorCorrection, ...]]:
+    """Pass 1: correct every effector's asked displacement against the obstacles (DESIGN §3).
+
+    Effectors are points (radius 0): a goal inside an obstacle is pushed onto its surface, a
+    goal inside a smooth zone has its approach damped.  Returns the stack with corrected
+    right-hand sides, and one record per effector that was changed.
+    """
+    if not stack.effectors or not obstacles:
+        return stack, ()
+    points = np.array([e.point for e in stack.effectors])
+    asked = np.array([stack.blocks[e.level][1][e.row : e.row + 3] for e in stack.effectors])
+    zeros = np.zeros(len(points))
+    d0, _ = sphere_distances(obstacles, points, zeros)
+    d1, n1 = sphere_distances(obstacles, points + asked, zeros)
+    zones = np.array([o.zone for o in obstacles])
+    b_new = [b.copy() for _, b, _ in stack.blocks]
+    records = []
+    for i, eff in enumerate(stack.effectors):
+        result = correct(asked[i], d0[i], d1[i], n1[i], zones, law, hard_only=hard_only)
+        if result.state != "free":
+            b_new[eff.level][eff.row : eff.row + 3] = result.delta
+            records.append(EffectorCorrection(eff.task.name, result.state, asked[i], result.delta))
+    if not records:
+        return stack, ()
+    blocks = tuple((A, b, w) for (A, _, w), b in zip(stack.blocks, b_new))
+    return Stack(blocks, stack.effectors, stack.names), tuple(records)

@@ -1,0 +1,154 @@
+"""The task contract and the level container.
+
+A task maps the kinematics at ``q`` to rows ``A x ≈ b`` of the IK problem in ``x = Δq``
+(tangent space, size nv).  Following first-order task dynamics, ``A = J`` (the Jacobian of the
+task error ``e(q)``) and ``b = −gain · e`` clamped to a maximum step, so that one update removes
+the fraction ``gain`` of the error:  ``J Δq = −gain · e``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from smoothik.errors import InvalidInput
+
+if TYPE_CHECKING:
+    from smoothik.robot import Kinematics
+
+
+def as_vector(value: Any, name: str, size: int | None = None) -> np.ndarray:
+    """A finite float vector (read-only copy); raises :class:`InvalidInput` otherwise."""
+    try:
+        arr = np.array(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise InvalidInput(name, value, "a numeric vector") from None
+    if size is not None and arr.shape != (size,):
+        raise InvalidInput(name, value, f"a vector of {size} numbers")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidInput(name, value, "finite values (no NaN or inf)")
+    arr.setflags(write=False)
+    return arr
+
+
+def as_rotation(value: Any, name: str) -> np.ndarray:
+    """A 3×3 rotation matrix (orthonormal, det +1, to 1e-6)."""
+    try:
+        R = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInput(name, value, "a 3×3 rotation matrix") from None
+    if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+        raise InvalidInput(name, value, "a finite 3×3 rotation matrix")
+    if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+        raise InvalidInput(name, value, "an orthonormal matrix with determinant +1")
+    R.setflags(write=False)
+    return R
+
+
+def clamp_norm(v: np.ndarray, max_norm: float) -> np.ndarray:
+    """``v`` scaled down, if needed, to Euclidean norm ``max_norm``."""
+    norm = float(np.linalg.norm(v))
+    return v * (max_norm / norm) if norm > max_norm else v
+
+
+@dataclass(frozen=True)
+class Effector:
+    """Rows of a task that move a point: a *position effector* of the paper.
+
+    ``rows`` are three consecutive rows of the task whose right-hand side is the point's asked
+    displacement [m] in world axes; pass 1 of an update corrects it against the obstacles.
+    """
+
+    point: np.ndarray  # world position of the point now [m]
+    row: int  # index of the first of the three rows within the task's rows
+
+
+@dataclass(frozen=True)
+class TaskRows:
+    """What one task contributes to its level: ``A x ≈ b`` with per-row weights ``w``."""
+
+    A: np.ndarray  # (m, nv)
+    b: np.ndarray  # (m,)
+    w: np.ndarray  # (m,), > 0
+    effector: Effector | None = None
+
+
+@dataclass(frozen=True)
+class Task:
+    """Base class of tasks: subclasses implement ``compute_error`` and ``compute_jacobian``.
+
+    Attributes:
+        weight: weight of the task's rows within their level (scalar or one per row, > 0).
+        gain: fraction of the error asked per update, in (0, 1].
+        name: label used in results; defaults to a description of the task.
+    """
+
+    weight: float | Sequence[float] = field(default=1.0, kw_only=True)
+    gain: float = field(default=1.0, kw_only=True)
+    name: str = field(default="", kw_only=True)
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.gain) and 0.0 < self.gain <= 1.0):
+            raise InvalidInput("gain", self.gain, "a number in (0, 1]")
+        w = np.asarray(self.weight, dtype=float)
+        if w.ndim > 1 or w.size == 0 or not np.all(np.isfinite(w)) or np.any(w <= 0):
+            raise InvalidInput("weight", self.weight, "a positive number or one per row")
+        if not self.name:
+            object.__setattr__(self, "name", self.default_name())
+
+    # -- contract ------------------------------------------------------------------------------
+    def default_name(self) -> str:
+        return type(self).__name__
+
+    def compute_error(self, kin: Kinematics) -> np.ndarray:
+        """Task error ``e(q)`` (metres / radians); the task is met when it is zero."""
+        raise NotImplementedError
+
+    def compute_jacobian(self, kin: Kinematics) -> np.ndarray:
+        """Jacobian ``∂e/∂Δq`` (m, nv) at ``q`` (LOCAL_WORLD_ALIGNED for Cartesian tasks)."""
+        raise NotImplementedError
+
+    def asked_step(self, error: np.ndarray) -> np.ndarray:
+        """Right-hand side ``b = −gain · e``, clamped by the task's maximum step."""
+        return -self.gain * error
+
+    def effector(self, kin: Kinematics) -> Effector | None:
+        """The position effector carried by this task, if any (see :class:`Effector`)."""
+        return None
+
+    # -- derived -------------------------------------------------------------------------------
+    def compute_rows(self, kin: Kinematics) -> TaskRows:
+        """Rows ``A x ≈ b`` for the level: ``A = J``, ``b = asked_step(e)``, weights ``w``."""
+        error = self.compute_error(kin)
+        A = self.compute_jacobian(kin)
+        w = np.broadcast_to(np.asarray(self.weight, dtype=float), error.shape)
+        if w.shape != error.shape:  # pragma: no cover - broadcast_to raises first
+            raise InvalidInput("weight", self.weight, f"{error.size} weights")
+        return TaskRows(A, self.asked_step(error), w, self.effector(kin))
+
+    def check_weight_size(self, rows: int) -> None:
+        w = np.asarray(self.weight, dtype=float)
+        if w.ndim == 1 and w.size not in (1, rows):
+            raise InvalidInput("weight", self.weight, f"a scalar or {rows} weights")
+
+
+@dataclass(frozen=True)
+class Level:
+    """One priority level: tasks solved together, weighted by their ``weight``.
+
+    Levels are given in order of priority, the first one highest.
+    """
+
+    tasks: tuple[Task, ...]
+    name: str = ""
+
+    def __init__(self, tasks: Task | Sequence[Task], name: str = "") -> None:
+        items = (tasks,) if isinstance(tasks, Task) else tuple(tasks)
+        for t in items:
+            if not isinstance(t, Task):
+                raise InvalidInput("tasks", t, "smoothik tasks (FrameTask, PositionTask, ...)")
+        object.__setattr__(self, "tasks", items)
+        object.__setattr__(self, "name", name or " + ".join(t.name for t in items))

@@ -1,0 +1,170 @@
+"""Cartesian tasks on a frame: position of a point, orientation, full pose.
+
+Errors are expressed in world axes: positions in metres, orientations as the rotation vector
+``log3(R R*ᵀ)`` in radians (the world-frame rotation that takes the target to the current
+orientation).  Jacobians are built from LOCAL_WORLD_ALIGNED frame Jacobians.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin
+
+from smoothik.errors import InvalidInput
+from smoothik.tasks.base import Effector, Task, as_rotation, as_vector, clamp_norm
+
+if TYPE_CHECKING:
+    from smoothik.robot import Kinematics
+
+
+def _check_step(value: float, name: str) -> None:
+    if not (np.isfinite(value) and value > 0):
+        raise InvalidInput(name, value, "a positive number")
+
+
+def _rotation_error_and_jacobian(
+    R: np.ndarray, R_target: np.ndarray, J_angular: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    # e = log3(R R*ᵀ); with δR = [ω]× R (ω world), e(exp(ω)R R*ᵀ) ≈ e + Jlog3(Rerr) Rerrᵀ ω.
+    R_err = R @ R_target.T
+    error = pin.log3(R_err)
+    return error, pin.Jlog3(R_err) @ R_err.T @ J_angular
+
+
+@dataclass(frozen=True)
+class PositionTask(Task):
+    """Bring a point of a frame to a world position.
+
+    Error ``e = p − target`` [m], with ``p`` the world position of ``local_point`` (given in the
+    frame's coordinates).  The asked displacement ``−gain·e`` is clamped to ``max_step`` metres
+    per update.  Its three rows are a *position effector*: pass 1 of an update corrects the
+    asked displacement against obstacles (DESIGN §4.2).
+    """
+
+    frame: str
+    target: Any
+    local_point: Any = (0.0, 0.0, 0.0)
+    max_step: float = field(default=0.05, kw_only=True)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "target", as_vector(self.target, "target", 3))
+        object.__setattr__(self, "local_point", as_vector(self.local_point, "local_point", 3))
+        _check_step(self.max_step, "max_step")
+        super().__post_init__()
+        self.check_weight_size(3)
+
+    def default_name(self) -> str:
+        return f"{self.frame} position"
+
+    def with_target(self, target: Any) -> PositionTask:
+        """A copy with another target (tasks are immutable)."""
+        from dataclasses import replace
+
+        return replace(self, target=target, name=self.name)
+
+    def compute_error(self, kin: Kinematics) -> np.ndarray:
+        fid = kin.robot.frame_id(self.frame)
+        return kin.point_position(fid, self.local_point) - self.target
+
+    def compute_jacobian(self, kin: Kinematics) -> np.ndarray:
+        return kin.point_jacobian(kin.robot.frame_id(self.frame), self.local_point)
+
+    def asked_step(self, error: np.ndarray) -> np.ndarray:
+        return clamp_norm(-self.gain * error, self.max_step)
+
+    def effector(self, kin: Kinematics) -> Effector:
+        fid = kin.robot.frame_id(self.frame)
+        return Effector(kin.point_position(fid, self.local_point), 0)
+
+
+@dataclass(frozen=True)
+class OrientationTask(Task):
+    """Bring a frame's orientation to a world rotation.
+
+    Error ``e = log3(R R*ᵀ)`` [rad] (world axes); the asked rotation ``−gain·e`` is clamped to
+    ``max_step`` radians per update.
+    """
+
+    frame: str
+    target_rotation: Any
+    max_step: float = field(default=0.3, kw_only=True)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "target_rotation", as_rotation(self.target_rotation, "target_rotation")
+        )
+        _check_step(self.max_step, "max_step")
+        super().__post_init__()
+        self.check_weight_size(3)
+
+    def default_name(self) -> str:
+        return f"{self.frame} orientation"
+
+    def compute_error(self, kin: Kinematics) -> np.ndarray:
+        R = kin.frame_placement(kin.robot.frame_id(self.frame)).rotation
+        return pin.log3(R @ self.target_rotation.T)
+
+    def compute_jacobian(self, kin: Kinematics) -> np.ndarray:
+        fid = kin.robot.frame_id(self.frame)
+        R = kin.frame_placement(fid).rotation
+        return _rotation_error_and_jacobian(R, self.target_rotation, kin.frame_jacobian(fid)[3:])[1]
+
+    def asked_step(self, error: np.ndarray) -> np.ndarray:
+        return clamp_norm(-self.gain * error, self.max_step)
+
+
+@dataclass(frozen=True)
+class FrameTask(Task):
+    """Bring a frame to a world pose (position and orientation).
+
+    Error ``e = [p − p*; log3(R R*ᵀ)]`` (metres, radians; world axes).  The asked step is
+    clamped to ``max_step`` metres for the translation and ``max_rotation_step`` radians for the
+    rotation.  Rows 0–2 (translation) are a position effector corrected against obstacles.
+    ``weight`` may be one number or six (e.g. to weigh orientation less than position).
+    """
+
+    frame: str
+    target: pin.SE3
+    max_step: float = field(default=0.05, kw_only=True)
+    max_rotation_step: float = field(default=0.3, kw_only=True)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.target, pin.SE3):
+            raise InvalidInput("target", self.target, "a pinocchio.SE3 placement")
+        as_vector(self.target.translation, "target.translation", 3)
+        as_rotation(self.target.rotation, "target.rotation")
+        _check_step(self.max_step, "max_step")
+        _check_step(self.max_rotation_step, "max_rotation_step")
+        super().__post_init__()
+        self.check_weight_size(6)
+
+    def default_name(self) -> str:
+        return f"{self.frame} pose"
+
+    def compute_error(self, kin: Kinematics) -> np.ndarray:
+        oMf = kin.frame_placement(kin.robot.frame_id(self.frame))
+        return np.concatenate(
+            [
+                oMf.translation - self.target.translation,
+                pin.log3(oMf.rotation @ self.target.rotation.T),
+            ]
+        )
+
+    def compute_jacobian(self, kin: Kinematics) -> np.ndarray:
+        fid = kin.robot.frame_id(self.frame)
+        J = kin.frame_jacobian(fid)
+        R = kin.frame_placement(fid).rotation
+        J_rot = _rotation_error_and_jacobian(R, self.target.rotation, J[3:])[1]
+        return np.vstack([J[:3], J_rot])
+
+    def asked_step(self, error: np.ndarray) -> np.ndarray:
+        step = -self.gain * error
+        return np.concatenate(
+            [clamp_norm(step[:3], self.max_step), clamp_norm(step[3:], self.max_rotation_step)]
+        )
+
+    def effector(self, kin: Kinematics) -> Effector:
+        return Effector(kin.frame_placement(kin.robot.frame_id(self.frame)).translation.copy(), 0)

@@ -1,0 +1,340 @@
+"""One IK update with progressive Cartesian inequality constraints (DESIGN §4).
+
+This file is the method; each step is one call into the module named for it::
+
+    kinematics at q                                    robot.compute_kinematics
+    rows of the user's levels                          stack.build_stack
+    pass 1: correct the effectors' displacements       stack.correct_effectors
+            solve the prioritized stack      → Δθ₁     hierarchy.HierarchySolver
+    observers: displacement induced by Δθ₁             observers.observer_motion
+               correct it, promote the colliders       promotion.find_promotions
+    pass 2: promoted levels above the user's → Δθ₂     promotion.promoted_levels + solver
+    q ← integrate(q, Δθ₂)                              robot.integrate
+
+``max_passes=2`` is the paper.  A larger value re-checks the observers after each pass and
+promotes those the new solution would now push into a zone (a step beyond the paper).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from smoothik.errors import InvalidInput, SolverError, UnknownName
+from smoothik.geometry import Obstacle
+from smoothik.hierarchy import HierarchySolution, HierarchySolver
+from smoothik.limits import JointLimits
+from smoothik.observers import (
+    OBSERVER_MOTIONS,
+    Observer,
+    ObserverSet,
+    observe,
+    observer_motion,
+)
+from smoothik.promotion import (
+    Promotion,
+    PromotionPolicy,
+    find_promotions,
+    get_policy,
+    promoted_levels,
+)
+from smoothik.robot import Kinematics, Robot
+from smoothik.stack import (
+    EffectorCorrection,
+    build_stack,
+    correct_effectors,
+    validate_levels,
+    validate_obstacles,
+)
+from smoothik.tasks.base import Level
+from smoothik.viscosity import ViscosityLaw, get_law
+
+MODES = ("none", "hard", "progressive")
+ON_FAILURE = ("raise", "keep")
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """The outcome of one update.
+
+    Attributes:
+        q: configuration after the update (``integrate(q_in, dq)``).
+        dq: the applied tangent step ``Δθ`` (size nv).
+        solution: the hierarchy solution applied (the last pass).
+        first: pass-1 solution (user levels with corrected effectors).
+        second: the last re-solve with promoted observers, ``None`` when nothing was promoted.
+        promoted: the promoted observers with their level in the re-solved stack.
+        corrected_effectors: pass-1 corrections of the user's position effectors.
+        observer_distances: (N, K) observer–obstacle signed distances at the input ``q`` [m].
+        user_residuals: ‖A_k Δθ − b_k‖ of each user level in the applied solution.
+        timings: seconds spent per stage (``kinematics``, ``tasks``, ``pass1``, ``observers``,
+            ``pass2``, ``integrate``, ``total``).
+        ok: False when a solver failure was caught (``on_failure="keep"``): ``q`` is then the
+            input configuration and ``failure`` holds the error.
+    """
+
+    q: np.ndarray
+    dq: np.ndarray
+    solution: HierarchySolution | None
+    first: HierarchySolution | None
+    second: HierarchySolution | None
+    promoted: tuple[Promotion, ...]
+    corrected_effectors: tuple[EffectorCorrection, ...]
+    observer_distances: np.ndarray
+    user_residuals: np.ndarray
+    timings: dict[str, float] = field(default_factory=dict)
+    ok: bool = True
+    failure: SolverError | None = None
+
+    @property
+    def min_clearance(self) -> float:
+        """Smallest observer–obstacle distance at the input ``q`` [m] (inf if none)."""
+        d = self.observer_distances
+        return float(d.min()) if d.size else float("inf")
+
+
+@dataclass(frozen=True)
+class SolveResult:
+    """The outcome of :meth:`IK.solve`: updates iterated until convergence.
+
+    Attributes:
+        q: final configuration.
+        trajectory: every configuration visited, the initial one first.
+        errors: task name → norm of its final error (metres or radians).
+        iterations: number of updates done.
+        converged: True when the step became smaller than ``tol`` (or every task error did).
+        last: the last :class:`StepResult`.
+    """
+
+    q: np.ndarray
+    trajectory: tuple[np.ndarray, ...]
+    errors: dict[str, float]
+    iterations: int
+    converged: bool
+    last: StepResult | None
+
+
+def task_errors(levels: Sequence[Level], kin: Kinematics) -> dict[str, float]:
+    """Task name → norm of its error at the configuration of ``kin`` [m or rad]."""
+    return {
+        task.name: float(np.linalg.norm(task.compute_error(kin)))
+        for level in levels
+        for task in level.tasks
+    }
+
+
+class IK:
+    """Prioritized IK with smooth obstacle avoidance — one update per :meth:`step`.
+
+    Args:
+        robot: the robot.
+        mode: ``"progressive"`` (the paper's full method), ``"hard"`` (hard collisions only:
+            end points inside an obstacle are pushed onto its surface) or ``"none"``.
+        observer_motion: ``"jacobian"`` (``J_obs Δθ₁``) or ``"exact"`` (kinematics of a copy at
+            ``q ⊕ Δθ₁``), DESIGN §4.3.
+        promotion: ``"paper"`` (hard level, then one level per smooth collider sorted by
+            distance), ``"single-level"``, or a policy function (see :mod:`smoothik.promotion`).
+        viscosity: law ``η(d, D)`` by name (``"linear"``, ``"smoothstep"``) or a callable.
+        damping: Tikhonov damping of every level [1/(unit of Δq)²], keeps steps bounded near
+            singularities.
+        max_joint_step: bound on every component of ``Δq`` per update [rad or m], or None.
+        dt: update period [s]; with the URDF velocity limits it bounds ``Δq`` by ``v_max·dt``.
+        max_passes: 2 as in the paper; more re-check the observers after each pass.
+        on_failure: ``"raise"`` a :class:`SolverError`, or ``"keep"`` the input configuration
+            and flag the :class:`StepResult`.
+        eps_abs: absolute tolerance of every QP.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        *,
+        mode: str = "progressive",
+        observer_motion: str = "jacobian",
+        promotion: str | PromotionPolicy = "paper",
+        viscosity: str | ViscosityLaw = "linear",
+        damping: float = 1e-6,
+        max_joint_step: float | np.ndarray | None = None,
+        dt: float | None = None,
+        max_passes: int = 2,
+        on_failure: str = "raise",
+        eps_abs: float = 1e-9,
+    ) -> None:
+        if not isinstance(robot, Robot):
+            raise InvalidInput("robot", robot, "a smoothik.Robot (see smoothik.load_robot)")
+        if mode not in MODES:
+            raise UnknownName("mode", mode, MODES)
+        if observer_motion not in OBSERVER_MOTIONS:
+            raise UnknownName("observer_motion", observer_motion, OBSERVER_MOTIONS)
+        if on_failure not in ON_FAILURE:
+            raise UnknownName("on_failure", on_failure, ON_FAILURE)
+        if not (np.isfinite(damping) and damping >= 0):
+            raise InvalidInput("damping", damping, "a finite number ≥ 0")
+        if not (isinstance(max_passes, int) and max_passes >= 1):
+            raise InvalidInput("max_passes", max_passes, "an integer ≥ 1")
+        self.robot = robot
+        self.mode = mode
+        self.observer_motion = observer_motion
+        self.policy = get_policy(promotion)
+        self.law = get_law(viscosity)
+        self.damping = float(damping)
+        self.max_passes = max_passes
+        self.on_failure = on_failure
+        self.limits = JointLimits.from_robot(robot, max_joint_step, dt)
+        self.solver = HierarchySolver(eps_abs=eps_abs)
+        self._observer_set: ObserverSet | None = None
+
+    def _observers(self, observers: Sequence[Observer]) -> ObserverSet:
+        # Resolved once and reused while the caller passes the same observer objects.
+        cached = self._observer_set
+        if (
+            cached is None
+            or len(cached.observers) != len(observers)
+            or any(a is not b for a, b in zip(cached.observers, observers))
+        ):
+            cached = ObserverSet.from_observers(self.robot, observers)
+            self._observer_set = cached
+        return cached
+
+    def step(
+        self,
+        q: np.ndarray,
+        levels: Sequence[Level],
+        obstacles: Sequence[Obstacle] = (),
+        observers: Sequence[Observer] = (),
+    ) -> StepResult:
+        """One update from ``q`` (DESIGN §4); ``levels`` are in priority order, highest first."""
+        clock = _Clock()
+        q = self.robot.validate_q(q)
+        levels = validate_levels(levels)
+        obstacles = validate_obstacles(obstacles)
+        oset = self._observers(tuple(observers))
+        avoid = self.mode != "none"
+        hard_only = self.mode == "hard"
+
+        kin = self.robot.compute_kinematics(q)
+        lower, upper = self.limits.bounds(q)
+        clock.lap("kinematics")
+
+        stack = build_stack(levels, kin)
+        corrected: tuple[EffectorCorrection, ...] = ()
+        if avoid:
+            stack, corrected = correct_effectors(stack, obstacles, self.law, hard_only)
+        clock.lap("tasks")
+
+        state = observe(oset, kin, obstacles)
+        try:
+            first = self.solver.solve(stack.blocks, lower, upper, self.damping)
+            clock.lap("pass1")
+            solution, second, promoted = first, None, []
+            for _ in range(self.max_passes - 1):
+                if not (avoid and len(oset) and obstacles):
+                    break
+                motion = observer_motion(
+                    oset, kin, state, obstacles, solution.x, self.observer_motion
+                )
+                seen = {id(p.observer) for p in promoted}
+                fresh = [
+                    p
+                    for p in find_promotions(
+                        oset, kin, state, motion, obstacles, self.law, hard_only
+                    )
+                    if id(p.observer) not in seen
+                ]
+                clock.lap("observers")
+                if not fresh:
+                    break
+                blocks, promoted = promoted_levels(self.policy(promoted + fresh))
+                second = self.solver.solve(tuple(blocks) + stack.blocks, lower, upper, self.damping)
+                solution = second
+                clock.lap("pass2")
+        except SolverError as failure:
+            if self.on_failure == "raise":
+                raise
+            return StepResult(
+                q.copy(),
+                np.zeros(self.robot.nv),
+                None,
+                None,
+                None,
+                (),
+                corrected,
+                state.distances,
+                np.full(len(levels), np.nan),
+                clock.done(),
+                ok=False,
+                failure=failure,
+            )
+
+        q_next = self.robot.integrate(q, solution.x)
+        clock.lap("integrate")
+        n_promoted = len(solution.residuals) - len(levels)
+        return StepResult(
+            q_next,
+            solution.x,
+            solution,
+            first,
+            second,
+            tuple(promoted),
+            corrected,
+            state.distances,
+            solution.residuals[n_promoted:],
+            clock.done(),
+        )
+
+    def solve(
+        self,
+        q: np.ndarray,
+        levels: Sequence[Level],
+        obstacles: Sequence[Obstacle] = (),
+        observers: Sequence[Observer] = (),
+        *,
+        max_iterations: int = 200,
+        tol: float = 1e-6,
+    ) -> SolveResult:
+        """Iterate :meth:`step` until the step is smaller than ``tol`` (∞-norm of ``Δq``) or
+        every task error is below ``tol``; returns the trajectory and the final task errors."""
+        if not (isinstance(max_iterations, int) and max_iterations >= 1):
+            raise InvalidInput("max_iterations", max_iterations, "an integer ≥ 1")
+        if not (np.isfinite(tol) and tol > 0):
+            raise InvalidInput("tol", tol, "a positive number")
+        levels = validate_levels(levels)
+        q = self.robot.validate_q(q).copy()
+        trajectory = [q]
+        last = None
+        converged = False
+        for _ in range(max_iterations):
+            last = self.step(q, levels, obstacles, observers)
+            q = last.q
+            trajectory.append(q)
+            if not last.ok:
+                break
+            if float(np.max(np.abs(last.dq), initial=0.0)) < tol:
+                converged = True
+                break
+        errors = task_errors(levels, self.robot.compute_kinematics(q))
+        if errors and max(errors.values()) < tol:
+            converged = True
+        return SolveResult(q, tuple(trajectory), errors, len(trajectory) - 1, converged, last)
+
+
+class _Clock:
+    """Per-stage wall-clock timings of one update [s]."""
+
+    __slots__ = ("start", "last", "laps")
+
+    def __init__(self) -> None:
+        self.start = self.last = time.perf_counter()
+        self.laps: dict[str, float] = {}
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.laps[name] = self.laps.get(name, 0.0) + now - self.last
+        self.last = now
+
+    def done(self) -> dict[str, float]:
+        self.laps["total"] = time.perf_counter() - self.start
+        return self.laps

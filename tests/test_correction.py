@@ -1,0 +1,528 @@
+"""Progressive directional viscosity and the corrected displacement (DESIGN §3).
+
+The paper's Figure 2 situations, every branch of the correction (free, zone, partial entry,
+hard, overlapping zones, safety projections, hard-only mode), the viscosity laws, and
+properties checked with hypothesis (tangential part kept, never approaching more than asked,
+idempotence).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from smoothik import viscosity
+from smoothik.correction import MAX_SAFETY_PUSHES, Correction, correct, correct_displacement
+from smoothik.errors import InvalidInput, UnknownName
+from smoothik.geometry import (
+    Capsule,
+    Cylinder,
+    HalfSpace,
+    Sphere,
+    moving,
+    point_distances,
+)
+
+EXACT = 1e-15
+
+# --------------------------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------------------------
+
+
+def end_state(obstacle, point, delta):
+    """(d0, d', n') of a point against one obstacle, by the closed form."""
+    prox = point_distances(obstacle, np.stack((point, point + delta)))
+    return prox.distance[0], prox.distance[1], prox.normal[1]
+
+
+def split(delta, n):
+    dn = float(n @ delta)
+    return dn, delta - dn * n
+
+
+# --------------------------------------------------------------------------------------------
+# Figure 2: four points around a sphere
+# --------------------------------------------------------------------------------------------
+
+BALL = Sphere([0.0, 0.0, 0.0], 0.5, zone=0.2)
+
+
+def test_figure2_e1_outside_the_zone_is_unchanged() -> None:
+    p, delta = np.array([0.0, 0.9, 0.0]), np.array([0.1, -0.05, 0.0])  # stays beyond 0.7
+    assert end_state(BALL, p, delta)[1] > BALL.zone
+    np.testing.assert_array_equal(correct_displacement(p, delta, BALL), delta)
+
+
+@pytest.mark.parametrize(
+    ("point", "delta"),
+    [
+        ([0.62, 0.0, 0.0], [-0.03, 0.04, 0.0]),  # e2: oblique approach inside the zone
+        ([0.0, 0.0, 0.66], [0.0, 0.0, -0.06]),  # e3: straight approach inside the zone
+    ],
+)
+def test_figure2_e2_e3_only_the_normal_part_is_damped(point, delta) -> None:
+    p, delta = np.array(point), np.array(delta)
+    d0, d1, n = end_state(BALL, p, delta)
+    assert d0 < BALL.zone and 0.0 <= d1 < BALL.zone
+    eta = viscosity.linear(d1, BALL.zone)
+    dn, dt = split(delta, n)
+    assert dn < 0.0
+    got = correct_displacement(p, delta, BALL)
+    got_n, got_t = split(got, n)
+    np.testing.assert_allclose(got_t, dt, atol=EXACT)  # tangential part unchanged
+    assert got_n == pytest.approx((1.0 - eta) * dn, abs=EXACT)  # normal part × (1 − η)
+    np.testing.assert_allclose(got, dt + (1.0 - eta) * dn * n, atol=EXACT)
+
+
+def test_figure2_e4_moving_away_inside_the_zone_is_unchanged() -> None:
+    p, delta = np.array([-0.55, 0.0, 0.0]), np.array([-0.03, 0.02, 0.0])
+    d0, d1, n = end_state(BALL, p, delta)
+    assert d0 < BALL.zone and d1 < BALL.zone and n @ delta > 0.0
+    np.testing.assert_array_equal(correct_displacement(p, delta, BALL), delta)
+
+
+def test_figure2_all_four_points_in_one_call_each() -> None:
+    """The paper's statement: only e2 and e3 are altered."""
+    cases = {
+        "e1": ([0.0, 0.9, 0.0], [0.1, -0.05, 0.0]),
+        "e2": ([0.62, 0.0, 0.0], [-0.03, 0.04, 0.0]),
+        "e3": ([0.0, 0.0, 0.66], [0.0, 0.0, -0.06]),
+        "e4": ([-0.55, 0.0, 0.0], [-0.03, 0.02, 0.0]),
+    }
+    altered = {
+        name
+        for name, (p, d) in cases.items()
+        if not np.array_equal(correct_displacement(p, d, [BALL]), np.array(d, dtype=float))
+    }
+    assert altered == {"e2", "e3"}
+
+
+# --------------------------------------------------------------------------------------------
+# branches
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("obstacle", "point", "delta"),
+    [
+        (Sphere([0.0, 0.0, 0.0], 0.5), [0.7, 0.1, 0.0], [-0.4, 0.05, 0.1]),
+        (Sphere([1.0, 2.0, 3.0], 0.3), [1.0, 2.0, 3.5], [0.02, 0.0, -0.35]),
+        (HalfSpace([0.0, 0.0, 1.0], 0.0), [0.1, 0.2, 0.3], [0.2, -0.1, -0.5]),
+        (HalfSpace([1.0, 1.0, 0.0], 0.2), [1.0, 0.0, 0.0], [-1.2, 0.3, 0.7]),
+    ],
+)
+def test_hard_collision_lands_on_the_surface(obstacle, point, delta) -> None:
+    p, delta = np.array(point), np.array(delta)
+    d0, d1, n = end_state(obstacle, p, delta)
+    assert d1 < 0.0
+    result = correct(delta, [d0], [d1], [n], [obstacle.zone])
+    assert result.state == "hard" and result.eta[0] == 1.0 and result.closest == 0
+    np.testing.assert_allclose(result.delta, delta - d1 * n, atol=EXACT)
+    landed = point_distances(obstacle, p + result.delta).distance[0]
+    assert abs(landed) < 1e-12
+
+
+def test_hard_collision_of_a_sphere_with_radius() -> None:
+    ball = Sphere([0.0, 0.0, 0.0], 0.5)
+    p, delta = np.array([1.0, 0.0, 0.0]), np.array([-0.6, 0.0, 0.0])
+    got = correct_displacement(p, delta, ball, radius=0.1)
+    assert np.linalg.norm(p + got) == pytest.approx(0.6, abs=1e-12)  # surface + radius
+
+
+def test_hard_takes_precedence_over_moving_away() -> None:
+    """An end point inside an obstacle is pushed out even when Δ points outward (documented)."""
+    floor = HalfSpace([0.0, 0.0, 1.0], 0.0)
+    p = np.array([0.0, 0.0, -0.3])
+    got = correct_displacement(p, [0.1, 0.0, 0.1], floor)  # outward, still ends inside
+    np.testing.assert_allclose(got, [0.1, 0.0, 0.3], atol=EXACT)
+    # a point at rest engulfed by an obstacle (e.g. a moving one) is pushed onto the surface
+    ball = moving(Sphere([0.0, 0.0, 0.0], 0.5), lambda t: [t, 0.0, 0.0])
+    rest = correct_displacement([0.6, 0.0, 0.0], [0.0, 0.0, 0.0], ball.at(0.3))
+    np.testing.assert_allclose(rest, [0.2, 0.0, 0.0], atol=EXACT)
+
+
+def test_partial_entry_damps_only_the_part_inside_the_zone() -> None:
+    """Floor z ≤ 0, D = 0.1; from z = 0.15 down by 0.1: 0.05 to the border kept, 0.05 damped.
+
+    d' = 0.05, η = 1 − 0.05/0.1 = 0.5, Δn_out = −0.05, Δn_in = −0.05:
+    Δc_z = −0.05 + (1 − 0.5)(−0.05) = −0.075; the tangential part is kept.
+    """
+    floor = HalfSpace([0.0, 0.0, 1.0], 0.0, zone=0.1)
+    got = correct_displacement([0.0, 0.0, 0.15], [0.02, 0.0, -0.1], floor)
+    np.testing.assert_allclose(got, [0.02, 0.0, -0.075], atol=EXACT)
+    # the same end point reached from inside the zone is damped entirely: Δc_z = 0.5 × −0.03
+    got_inside = correct_displacement([0.0, 0.0, 0.08], [0.02, 0.0, -0.03], floor)
+    np.testing.assert_allclose(got_inside, [0.02, 0.0, -0.015], atol=EXACT)
+    # starting exactly on the border is a partial entry with nothing outside: all damped
+    on_border = correct_displacement([0.0, 0.0, 0.1], [0.0, 0.0, -0.05], floor)
+    np.testing.assert_allclose(on_border, [0.0, 0.0, -0.025], atol=EXACT)
+
+
+def test_partial_entry_with_the_core_function() -> None:
+    # d0 = 0.3 ≥ D = 0.2, Δn = −0.25 reaching d' = 0.05: Δn_out = −0.1, Δn_in = −0.15, η = 0.75
+    n = np.array([0.0, 1.0, 0.0])
+    delta = np.array([0.1, -0.25, 0.0])
+    result = correct(delta, [0.3], [0.05], [n], [0.2])
+    assert result.state == "zone" and result.eta[0] == pytest.approx(0.75)
+    np.testing.assert_allclose(result.delta, [0.1, -0.1 + 0.25 * -0.15, 0.0], atol=EXACT)
+
+
+def test_overlapping_zones_are_averaged_by_viscosity() -> None:
+    """Floor and wall zones at once: Δc = Σ η_k Δc_k / Σ η_k, each Δc_k by hand."""
+    floor = HalfSpace([0.0, 0.0, 1.0], 0.0, zone=0.1)
+    wall = HalfSpace([1.0, 0.0, 0.0], 0.0, zone=0.2)
+    p, delta = np.array([0.15, 0.0, 0.08]), np.array([-0.1, 0.03, -0.05])
+    # floor: d0 = 0.08 < 0.1 (inside), d' = 0.03, η = 0.7, Δc = Δ − η Δn n
+    c_floor = delta - 0.7 * -0.05 * np.array([0.0, 0.0, 1.0])
+    # wall: d0 = 0.15 < 0.2 (inside), d' = 0.05, η = 0.75
+    c_wall = delta - 0.75 * -0.1 * np.array([1.0, 0.0, 0.0])
+    expected = (0.7 * c_floor + 0.75 * c_wall) / (0.7 + 0.75)
+    got = correct_displacement(p, delta, [floor, wall])
+    np.testing.assert_allclose(got, expected, atol=EXACT)
+    d0 = [0.08, 0.15]
+    result = correct(delta, d0, [0.03, 0.05], [[0, 0, 1], [1, 0, 0]], [0.1, 0.2])
+    np.testing.assert_allclose(result.eta, [0.7, 0.75])
+    assert result.state == "zone" and result.closest == 0 and result.pushes == 0
+    np.testing.assert_allclose(result.end_distance, [0.03, 0.05])
+
+
+def test_obstacles_that_do_not_act_do_not_dilute_the_average() -> None:
+    ball = Sphere([0.0, 0.0, 0.0], 0.5, zone=0.2)
+    far = Sphere([5.0, 0.0, 0.0], 0.5, zone=0.2)
+    away = HalfSpace([0.0, 0.0, -1.0], -0.75, zone=0.2)  # z ≥ 0.75: ends in its zone, moving away
+    p, delta = np.array([0.0, 0.0, 0.66]), np.array([0.0, 0.0, -0.06])
+    alone = correct_displacement(p, delta, ball)
+    np.testing.assert_array_equal(correct_displacement(p, delta, [far, ball, away]), alone)
+    d0, d1, n = zip(*(end_state(o, p, delta) for o in (far, ball, away)), strict=True)
+    assert d1[2] < away.zone and n[2] @ delta > 0.0
+    result = correct(delta, d0, d1, n, 0.2)
+    np.testing.assert_allclose(result.eta[[0, 2]], 0.0)
+    assert result.closest == 1
+
+
+def test_safety_projection_after_averaging_keeps_the_end_point_out() -> None:
+    """Hard on the floor + zone of a perpendicular wall: the average alone would end inside.
+
+    Floor z ≤ 0 (hard, d' = −0.03), wall x ≤ 0 (zone, d' = 0.03, η = 0.7); the average puts the
+    end point at z < 0, so one projection lifts it back to z = 0 (beyond the paper).
+    """
+    floor = HalfSpace([0.0, 0.0, 1.0], 0.0, zone=0.1)
+    wall = HalfSpace([1.0, 0.0, 0.0], 0.0, zone=0.1)
+    p, delta = np.array([0.05, 0.0, 0.02]), np.array([-0.02, 0.0, -0.05])
+    d0, d1, n = zip(*(end_state(o, p, delta) for o in (floor, wall)), strict=True)
+    result = correct(delta, d0, d1, n, [0.1, 0.1])
+    c_floor = np.array([-0.02, 0.0, -0.02])
+    c_wall = np.array([-0.02 + 0.7 * 0.02, 0.0, -0.05])
+    average = (c_floor + 0.7 * c_wall) / 1.7
+    assert p[2] + average[2] < 0.0  # the paper's average alone penetrates the floor
+    assert result.state == "hard" and result.pushes == 1
+    np.testing.assert_allclose(result.delta, [average[0], 0.0, -0.02], atol=EXACT)
+    end = p + result.delta
+    assert abs(end[2]) < 1e-12 and end[0] > 0.0
+
+
+def test_corner_of_two_hard_obstacles_is_left_by_projections() -> None:
+    floor = HalfSpace([0.0, 0.0, 1.0], 0.0)
+    slope = HalfSpace([1.0, 0.0, 1.0], 0.0)
+    p, delta = np.array([0.2, 0.0, 0.2]), np.array([-0.3, 0.1, -0.4])
+    result_delta = correct_displacement(p, delta, [floor, slope])
+    end = p + result_delta
+    for obstacle in (floor, slope):
+        assert point_distances(obstacle, end).distance[0] >= -1e-12
+    d0, d1, n = zip(*(end_state(o, p, delta) for o in (floor, slope)), strict=True)
+    result = correct(delta, d0, d1, n, 0.05)
+    assert result.state == "hard" and 0 < result.pushes <= MAX_SAFETY_PUSHES
+    np.testing.assert_array_equal(result.eta, [1.0, 1.0])
+
+
+def test_hard_only_ignores_zones_but_not_obstacles() -> None:
+    p, delta = np.array([0.0, 0.0, 0.66]), np.array([0.0, 0.0, -0.06])
+    np.testing.assert_array_equal(correct_displacement(p, delta, BALL, hard_only=True), delta)
+    d0, d1, n = end_state(BALL, p, delta)
+    result = correct(delta, [d0], [d1], [n], [BALL.zone], hard_only=True)
+    assert result.state == "free" and result.closest == -1
+    deep = np.array([0.0, 0.0, -0.4])
+    got = correct_displacement(p, deep, BALL, hard_only=True)
+    assert np.linalg.norm(p + got) == pytest.approx(0.5, abs=1e-12)
+    d0, d1, n = end_state(BALL, p, deep)
+    result = correct(deep, [d0, 1.0], [d1, 1.0], [n, [1.0, 0.0, 0.0]], 0.2, hard_only=True)
+    assert result.state == "hard"
+    np.testing.assert_array_equal(result.eta, [1.0, 0.0])
+
+
+def test_free_result_fields() -> None:
+    delta = np.array([0.1, 0.0, 0.0])
+    result = correct(delta, [1.0, 2.0], [1.1, 2.0], [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], 0.1)
+    assert isinstance(result, Correction)
+    assert result.state == "free" and result.closest == -1 and result.pushes == 0
+    np.testing.assert_array_equal(result.delta, delta)
+    assert result.delta is not delta
+    np.testing.assert_array_equal(result.eta, [0.0, 0.0])
+    for arr in (result.delta, result.eta, result.end_distance):
+        assert not arr.flags.writeable
+    empty = correct(delta, [], [], np.zeros((0, 3)), [])
+    assert empty.state == "free" and empty.eta.shape == (0,)
+
+
+def test_correct_displacement_accepts_single_obstacle_sequence_and_empty() -> None:
+    p, delta = np.array([0.0, 0.0, 0.66]), np.array([0.0, 0.0, -0.06])
+    single = correct_displacement(p, delta, BALL)
+    np.testing.assert_array_equal(correct_displacement(p, delta, (BALL,)), single)
+    np.testing.assert_array_equal(correct_displacement(p, delta, [BALL]), single)
+    empty = correct_displacement(p, delta, [])
+    np.testing.assert_array_equal(empty, delta)
+    empty[0] = 1.0  # a fresh array
+    assert delta[0] == 0.0
+    assert correct_displacement(p.tolist(), delta.tolist(), BALL, "smoothstep").shape == (3,)
+
+
+def test_capsule_and_cylinder_obstacles_in_zones() -> None:
+    cap = Capsule([0.0, 0.0, -1.0], [0.0, 0.0, 1.0], 0.2, zone=0.1)
+    got = correct_displacement([0.35, 0.0, 0.0], [-0.1, 0.05, 0.02], cap)
+    # end (0.25, 0.05, 0.02): ρ = √0.065 … only the radial part is damped
+    d0, d1, n = end_state(cap, np.array([0.35, 0.0, 0.0]), np.array([-0.1, 0.05, 0.02]))
+    eta = 1.0 - d1 / 0.1
+    dn, dt = split(np.array([-0.1, 0.05, 0.02]), n)
+    dn_in = min(0.0, dn + (d0 - 0.1))  # partial entry
+    np.testing.assert_allclose(got, dt + (dn - eta * dn_in) * n, atol=EXACT)
+    cyl = Cylinder([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0.2, 1.0, zone=0.1)
+    got = correct_displacement([0.0, 0.1, 0.55], [0.03, 0.0, -0.03], cyl)
+    np.testing.assert_allclose(got, [0.03, 0.0, -0.03 * (1.0 - 0.8)], atol=EXACT)
+
+
+# --------------------------------------------------------------------------------------------
+# viscosity laws
+# --------------------------------------------------------------------------------------------
+
+
+def test_linear_and_smoothstep_values() -> None:
+    D = 0.2
+    d = np.array([-0.1, 0.0, 0.05, 0.1, 0.15, 0.2, 0.3])
+    np.testing.assert_allclose(viscosity.linear(d, D), [1, 1, 0.75, 0.5, 0.25, 0, 0])
+    s = np.array([1, 1, 0.75, 0.5, 0.25, 0, 0])
+    np.testing.assert_allclose(viscosity.smoothstep(d, D), 3 * s**2 - 2 * s**3)
+    np.testing.assert_allclose(viscosity.smoothstep(d, D)[2:5], [0.84375, 0.5, 0.15625])
+    assert float(viscosity.linear(0.05, 0.2)) == pytest.approx(0.75)
+    assert np.ndim(viscosity.smoothstep(0.05, 0.2)) == 0
+    np.testing.assert_allclose(viscosity.linear(0.1, np.array([0.2, 0.4])), [0.5, 0.75])
+
+
+@pytest.mark.parametrize("law", [viscosity.linear, viscosity.smoothstep])
+def test_laws_are_progressive(law) -> None:
+    d = np.linspace(-0.1, 0.3, 401)
+    eta = law(d, 0.2)
+    assert (eta >= 0.0).all() and (eta <= 1.0).all()
+    assert (np.diff(eta) <= 0.0).all()  # η grows toward the surface
+    assert eta[d <= 0.0].min() == 1.0 and eta[d >= 0.2].max() == 0.0
+
+
+def test_smoothstep_changes_the_damping() -> None:
+    p, delta = np.array([0.0, 0.0, 0.66]), np.array([0.0, 0.0, -0.06])  # d' = 0.1, D = 0.2
+    lin = correct_displacement(p, delta, BALL, viscosity.linear)
+    smooth = correct_displacement(p, delta, BALL, "smoothstep")
+    np.testing.assert_allclose(lin, smooth, atol=EXACT)  # both give η = 1/2 mid-zone
+    p2, d2 = np.array([0.0, 0.0, 0.69]), np.array([0.0, 0.0, -0.04])  # d' = 0.15: s = 0.25
+    assert correct_displacement(p2, d2, BALL, "linear")[2] == pytest.approx(-0.04 * 0.75)
+    assert correct_displacement(p2, d2, BALL, "smoothstep")[2] == pytest.approx(-0.04 * 0.84375)
+
+
+def test_custom_callable_law_is_accepted_and_checked() -> None:
+    def constant(d, D):
+        return np.full_like(np.asarray(d, dtype=float), 0.3)
+
+    assert viscosity.get_law(constant) is constant
+    p, delta = np.array([0.0, 0.0, 0.66]), np.array([0.0, 0.0, -0.06])
+    got = correct_displacement(p, delta, BALL, constant)
+    np.testing.assert_allclose(got, [0.0, 0.0, -0.06 * 0.7], atol=EXACT)
+    d0, d1, n = end_state(BALL, p, delta)
+    result = correct(delta, [d0], [d1], [n], [0.2], lambda d, D: 0.0)
+    assert result.state == "free"  # η = 0 everywhere: nothing applied
+    with pytest.raises(InvalidInput, match="law"):
+        correct(delta, [d0], [d1], [n], [0.2], lambda d, D: np.full(1, 1.5))
+    with pytest.raises(InvalidInput, match="law"):
+        correct(delta, [d0], [d1], [n], [0.2], lambda d, D: np.full(1, np.nan))
+
+
+def test_get_law_names() -> None:
+    assert viscosity.get_law("linear") is viscosity.linear
+    assert viscosity.get_law("smoothstep") is viscosity.smoothstep
+    assert set(viscosity.LAWS) == {"linear", "smoothstep"}
+    with pytest.raises(UnknownName) as info:
+        viscosity.get_law("cubic")
+    assert "cubic" in str(info.value) and "'linear'" in str(info.value)
+    with pytest.raises(InvalidInput, match="viscosity law"):
+        viscosity.get_law(3)  # type: ignore[arg-type]
+    with pytest.raises(UnknownName):
+        correct_displacement([0, 0, 1], [0, 0, 0], BALL, "nope")
+
+
+# --------------------------------------------------------------------------------------------
+# properties (hypothesis)
+# --------------------------------------------------------------------------------------------
+
+coords = st.floats(-1.0, 1.0, allow_nan=False, allow_infinity=False)
+vec3 = st.tuples(coords, coords, coords).map(np.array)
+small = st.floats(-0.3, 0.3, allow_nan=False, allow_infinity=False)
+step3 = st.tuples(small, small, small).map(np.array)
+zones = st.floats(0.02, 0.4)
+
+
+@st.composite
+def obstacles(draw):
+    kind = draw(st.sampled_from(["sphere", "capsule", "cylinder", "halfspace"]))
+    zone = draw(zones)
+    c = draw(vec3)
+    if kind == "sphere":
+        return Sphere(c, draw(st.floats(0.05, 0.6)), zone)
+    if kind == "capsule":
+        return Capsule(c, c + draw(vec3), draw(st.floats(0.0, 0.4)), zone)
+    if kind == "cylinder":
+        axis = draw(vec3)
+        assume(np.linalg.norm(axis) > 0.1)
+        return Cylinder(c, axis, draw(st.floats(0.05, 0.5)), draw(st.floats(0.1, 1.5)), zone)
+    normal = draw(vec3)
+    assume(np.linalg.norm(normal) > 0.1)
+    return HalfSpace(normal, draw(st.floats(-0.5, 0.5)), zone)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    obstacles(),
+    vec3,
+    st.floats(0.0, 0.999),
+    st.floats(1e-4, 0.3),
+    step3,
+    st.sampled_from(["linear", "smoothstep"]),
+)
+def test_tangential_part_is_unchanged_in_a_zone(obstacle, q, depth, approach, tang, law) -> None:
+    """Built to end inside the zone while approaching: Δt is kept exactly (to rounding)."""
+    near = point_distances(obstacle, q)
+    n = near.normal[0]
+    end = near.closest[0] + depth * obstacle.zone * n  # 0 ≤ d' < D, same nearest point
+    delta = tang - float(tang @ n) * n - approach * n
+    d0, d1, n1 = end_state(obstacle, end - delta, delta)
+    assume(0.0 <= d1 < obstacle.zone and float(n1 @ delta) < 0.0)
+    result = correct(delta, [d0], [d1], [n1], [obstacle.zone], viscosity.get_law(law))
+    assert result.state == "zone"
+    _, dt = split(delta, n1)
+    _, got_t = split(result.delta, n1)
+    np.testing.assert_allclose(got_t, dt, atol=1e-12)
+
+
+@settings(max_examples=300, deadline=None)
+@given(obstacles(), vec3, step3, st.booleans())
+def test_never_approaches_more_than_asked(obstacle, p, delta, hard_only) -> None:
+    """n·Δc ≥ n·Δ and the approach is at most the one asked (monotonicity)."""
+    d0, d1, n = end_state(obstacle, p, delta)
+    result = correct(delta, [d0], [d1], [n], [obstacle.zone], hard_only=hard_only)
+    dn, got_n = float(n @ delta), float(n @ result.delta)
+    assert got_n >= dn - 1e-12
+    if dn < 0.0 and result.state == "zone":
+        assert dn - 1e-12 <= got_n <= 1e-12  # damped, never reversed
+    if result.state == "free":
+        np.testing.assert_array_equal(result.delta, delta)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(obstacles(), min_size=1, max_size=4), vec3, step3)
+def test_zero_displacement_after_correction_is_zero(obstacle_list, p, delta) -> None:
+    """Idempotence: from a corrected end point outside every zone, Δ = 0 stays 0 exactly."""
+    corrected = correct_displacement(p, delta, obstacle_list)
+    end = p + corrected
+    dist = np.array([point_distances(o, end).distance[0] for o in obstacle_list])
+    if (dist >= np.array([o.zone for o in obstacle_list])).all():
+        np.testing.assert_array_equal(correct_displacement(end, np.zeros(3), obstacle_list), 0.0)
+    if (dist > 1e-9).all():  # outside every obstacle: nothing to push
+        np.testing.assert_array_equal(correct_displacement(end, np.zeros(3), obstacle_list), 0.0)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(obstacles(), min_size=1, max_size=4), vec3, step3)
+def test_corrected_end_is_out_of_every_half_space(obstacle_list, p, delta) -> None:
+    """The safety projections: for half-spaces the linear model is exact."""
+    planes = [o for o in obstacle_list if isinstance(o, HalfSpace)]
+    assume(planes)
+    d0, d1, n = zip(*(end_state(o, p, delta) for o in planes), strict=True)
+    result = correct(delta, d0, d1, n, [o.zone for o in planes])
+    assume(result.pushes < MAX_SAFETY_PUSHES)  # converged (always, for ≤ 4 planes in practice)
+    for plane in planes:
+        assert point_distances(plane, p + result.delta).distance[0] >= -1e-9
+
+
+@settings(max_examples=200, deadline=None)
+@given(obstacles(), vec3, step3)
+def test_weighted_average_formula_matches_a_per_obstacle_loop(obstacle, p, delta) -> None:
+    """The vectorised kernel vs a direct transcription of DESIGN §3 for K copies of zones."""
+    others = [obstacle.translated([0.05, 0.0, 0.0]), obstacle.translated([0.0, -0.04, 0.02])]
+    obs = [obstacle, *others]
+    states = [end_state(o, p, delta) for o in obs]
+    d0 = np.array([s[0] for s in states])
+    d1 = np.array([s[1] for s in states])
+    n = np.array([s[2] for s in states])
+    D = np.array([o.zone for o in obs])
+    result = correct(delta, d0, d1, n, D)
+    num, den, any_hard = np.zeros(3), 0.0, False
+    for k in range(len(obs)):
+        dn = float(n[k] @ delta)
+        dt = delta - dn * n[k]
+        if d1[k] < 0.0:
+            eta, dc, any_hard = 1.0, delta - d1[k] * n[k], True
+        elif dn >= 0.0 or d1[k] >= D[k]:
+            continue
+        else:
+            eta = float(viscosity.linear(d1[k], D[k]))
+            if d0[k] < D[k]:
+                dc = dt + (1.0 - eta) * dn * n[k]
+            else:
+                dn_out = max(dn, -(d0[k] - D[k]))
+                dc = dt + (dn_out + (1.0 - eta) * (dn - dn_out)) * n[k]
+        num, den = num + eta * dc, den + eta
+    if den == 0.0:
+        assert result.state == "free"
+        return
+    assert result.state == ("hard" if any_hard else "zone")
+    if result.pushes == 0:
+        np.testing.assert_allclose(result.delta, num / den, atol=1e-12)
+
+
+# --------------------------------------------------------------------------------------------
+# validation
+# --------------------------------------------------------------------------------------------
+
+N1 = [[1.0, 0.0, 0.0]]
+INVALID = [
+    (lambda: correct([0, 0], [1.0], [1.0], N1, [0.1]), "delta"),
+    (lambda: correct([0, 0, 0], [1.0, 2.0], [1.0], N1, [0.1]), "start_distance"),
+    (lambda: correct([0, 0, 0], [1.0], [[1.0]], N1, [0.1]), "end_distance"),
+    (lambda: correct([0, 0, 0], [1.0], [1.0], [1.0, 0.0, 0.0], [0.1]), "end_normal"),
+    (lambda: correct([0, 0, 0], [1.0], [1.0], N1, [0.1, 0.2]), "zone"),
+    (lambda: correct([0, 0, 0], [1.0], [1.0], N1, [0.0]), "zone"),
+    (lambda: correct([0, 0, 0], [1.0], [1.0], N1, -0.1), "zone"),
+    (lambda: correct([0, np.nan, 0], [1.0], [1.0], N1, [0.1]), "delta"),
+    (lambda: correct([0, 0, 0], [np.inf], [1.0], N1, [0.1]), "start_distance"),
+    (lambda: correct([0, 0, 0], [1.0], [np.nan], N1, [0.1]), "end_distance"),
+    (lambda: correct([0, 0, 0], [1.0], [1.0], [[np.nan, 0, 0]], [0.1]), "end_normal"),
+    (lambda: correct([0, 0, 0], [1.0], [1.0], N1, [np.inf]), "zone"),
+    (lambda: correct_displacement([0, 0], [0, 0, 0], BALL), "point"),
+    (lambda: correct_displacement([0, 0, 0], [0, 0, np.nan], BALL), "delta"),
+    (lambda: correct_displacement([0, 0, 0], [0, 0, 0], BALL, radius=-0.1), "radius"),
+    (lambda: correct_displacement([0, 0, 0], [0, 0, 0], BALL, radius=np.nan), "radius"),
+    (lambda: correct_displacement([0, 0, 0], [0, 0, 0], 3), "obstacles"),
+    (lambda: correct_displacement([0, 0, 0], [0, 0, 0], ["wall"]), "obstacle"),
+    (
+        lambda: correct_displacement([0, 0, 0], [0, 0, 0], moving(BALL, lambda t: [t, 0, 0])),
+        "obstacles",
+    ),
+    (lambda: correct_displacement([0, 0, 0], [0, 0, 0], BALL, law=42), "viscosity law"),
+]
+
+
+@pytest.mark.parametrize(("make", "name"), INVALID)
+def test_invalid_inputs_raise_invalid_input(make, name: str) -> None:
+    with pytest.raises(InvalidInput) as info:
+        make()
+    assert info.value.name == name
+    assert name in str(info.value)

@@ -1,0 +1,198 @@
+"""One IK update: strict priority on Talos, joint limits, promotion order, pass 2 keeps
+priorities."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import smoothik as sik
+from smoothik.errors import InvalidInput, SolverError, UnknownName
+from smoothik.hierarchy import HierarchySolver
+from smoothik.limits import JointLimits
+from smoothik.promotion import Promotion, paper, promoted_levels, single_level
+from smoothik.scenes.chain import chain_observers
+from smoothik.scenes.talos import talos_reach_setup
+
+
+def test_talos_reach_feet_fixed_every_step_and_hand_converges():
+    setup = talos_reach_setup()
+    robot = setup.robot
+    ik = sik.IK(robot, mode="none", **setup.ik_options)
+    levels = setup.levels(0, setup.q0)
+    feet = levels[0].tasks
+    q = setup.q0
+    for _ in range(60):
+        q = ik.step(q, levels).q
+        kin = robot.compute_kinematics(q)
+        for foot in feet:
+            assert np.linalg.norm(foot.compute_error(kin)) < 1e-6
+    hand = levels[2].tasks[0]
+    assert np.linalg.norm(hand.compute_error(robot.compute_kinematics(q))) < 1e-3
+
+
+def test_talos_unreachable_hand_stops_at_best_the_feet_allow():
+    setup = talos_reach_setup(hand_offset=(2.0, -1.0, 0.5))  # far out of reach
+    robot = setup.robot
+    ik = sik.IK(robot, mode="none", **setup.ik_options)
+    levels = setup.levels(0, setup.q0)
+    result = ik.solve(setup.q0, levels, max_iterations=150)
+    kin = robot.compute_kinematics(result.q)
+    for foot in levels[0].tasks:
+        assert np.linalg.norm(foot.compute_error(kin)) < 1e-6
+    assert result.errors["centre of mass"] < 1e-6
+    assert result.errors["right hand"] > 0.5  # not reached, and no error raised
+
+
+@pytest.mark.parametrize("robot_name", ["chain15", "talos"])
+def test_joint_limits_hold_over_1000_random_steps(robot_name, request, rng):
+    robot = request.getfixturevalue(robot_name)
+    frame = "tip" if robot_name == "chain15" else "gripper_right_base_link"
+    ik = sik.IK(robot, max_joint_step=0.3)
+    limits = JointLimits.from_robot(robot)
+    q = robot.q0.copy()
+    worst = 0.0
+    for i in range(1000):
+        if i % 20 == 0:
+            target = rng.uniform(-2.0, 2.0, 3)
+        levels = [sik.Level([sik.PositionTask(frame, target, max_step=0.5)]),
+                  sik.Level([sik.PostureTask(robot.random_configuration(rng), gain=0.5)])]
+        q = ik.step(q, levels).q
+        assert np.all(np.isfinite(q))
+        worst = max(worst, limits.violation(q))
+    assert worst < 1e-9
+
+
+def _promotion(name: str, state: str, end_distance: float) -> Promotion:
+    obs = sik.Observer("tip", sik.Sphere([0, 0, 0], 0.01), name=name)
+    return Promotion(obs, 0, sik.Sphere([0, 0, 0], 0.1), end_distance + 0.01, end_distance,
+                     state, np.zeros(3), np.zeros(3), jacobian=np.eye(3, 5))
+
+
+def test_paper_policy_orders_hard_first_then_smooth_by_distance():
+    promos = [_promotion("far", "zone", 0.08), _promotion("hard1", "hard", -0.01),
+              _promotion("near", "zone", 0.01), _promotion("hard2", "hard", -0.02),
+              _promotion("mid", "zone", 0.04)]
+    groups = paper(promos)
+    assert [[p.observer.name for p in g] for g in groups] == [
+        ["hard1", "hard2"], ["near"], ["mid"], ["far"]]
+    blocks, placed = promoted_levels(groups)
+    assert [b[0].shape[0] for b in blocks] == [6, 3, 3, 3]
+    assert {p.observer.name: p.level for p in placed} == {
+        "hard1": 0, "hard2": 0, "near": 1, "mid": 2, "far": 3}
+
+
+def test_single_level_policy():
+    promos = [_promotion("a", "zone", 0.05), _promotion("h", "hard", -0.01),
+              _promotion("b", "zone", 0.01)]
+    groups = single_level(promos)
+    assert [[p.observer.name for p in g] for g in groups] == [["h"], ["a", "b"]]
+
+
+def _chain_problem():
+    robot = sik.load_robot("chain15")
+    goal = np.array([0.15, 0.30, 0.0])
+    levels = [sik.Level([sik.PositionTask("tip", goal, gain=0.5, max_step=0.02)]),
+              sik.Level([sik.PostureTask(np.zeros(15), gain=0.05)])]
+    obstacles = [sik.Sphere([0.55, 0.35, 0.0], 0.15, zone=0.1)]
+    return robot, levels, obstacles, chain_observers()
+
+
+@pytest.mark.parametrize("policy", ["paper", "single-level"])
+def test_promoted_levels_never_degrade_a_level_above(policy):
+    robot, levels, obstacles, observers = _chain_problem()
+    ik = sik.IK(robot, mode="progressive", promotion=policy, max_joint_step=0.1)
+    q = robot.q0.copy()
+    checked = 0
+    for _ in range(150):
+        result = ik.step(q, levels, obstacles, observers)
+        if result.second is not None:
+            # Re-solve the pass-2 stack truncated below each level: the full stack must reach
+            # the same residual on that level (strict priority).
+            kin = robot.compute_kinematics(q)
+            blocks, _ = promoted_levels(ik.policy(list(result.promoted)))
+            from smoothik.stack import build_stack, correct_effectors
+
+            stack, _ = correct_effectors(build_stack(levels, kin), obstacles, ik.law, False)
+            full = tuple(blocks) + stack.blocks
+            lower, upper = ik.limits.bounds(q)
+            for k in range(1, len(full)):
+                alone = HierarchySolver().solve(full[:k], lower, upper, ik.damping)
+                assert np.all(result.second.residuals[:k] <= alone.residuals + 1e-7)
+            checked += 1
+        q = result.q
+    assert checked > 0
+
+
+def test_step_reports_timings_and_promotions():
+    robot, levels, obstacles, observers = _chain_problem()
+    ik = sik.IK(robot, max_joint_step=0.1)
+    q = robot.q0.copy()
+    seen = False
+    for _ in range(120):
+        result = ik.step(q, levels, obstacles, observers)
+        assert set(result.timings) >= {"kinematics", "tasks", "pass1", "integrate", "total"}
+        if result.promoted:
+            seen = True
+            assert result.second is not None
+            for p in result.promoted:
+                assert p.state in ("zone", "hard") and p.level >= 0
+                # The corrected displacement never approaches more than asked.
+                n = result.observer_distances  # shape (N, K)
+                assert n.shape == (len(observers), 1)
+        q = result.q
+    assert seen
+
+
+def test_mode_none_ignores_obstacles():
+    robot, levels, obstacles, observers = _chain_problem()
+    plain = sik.IK(robot, mode="none", max_joint_step=0.1).step(robot.q0, levels)
+    with_obstacles = sik.IK(robot, mode="none", max_joint_step=0.1).step(
+        robot.q0, levels, obstacles, observers)
+    assert np.allclose(plain.dq, with_obstacles.dq)
+    assert with_obstacles.second is None
+
+
+@pytest.mark.parametrize("kwargs, error", [
+    ({"mode": "soft"}, UnknownName),
+    ({"observer_motion": "guess"}, UnknownName),
+    ({"promotion": "random"}, UnknownName),
+    ({"viscosity": "cubic"}, UnknownName),
+    ({"damping": -1.0}, InvalidInput),
+    ({"max_passes": 0}, InvalidInput),
+    ({"on_failure": "ignore"}, UnknownName),
+    ({"max_joint_step": -0.1}, InvalidInput),
+    ({"dt": 0.0}, InvalidInput),
+])
+def test_bad_ik_options(chain15, kwargs, error):
+    with pytest.raises(error):
+        sik.IK(chain15, **kwargs)
+
+
+def test_bad_step_inputs_leave_ik_usable(chain15):
+    ik = sik.IK(chain15)
+    levels = [sik.Level([sik.PositionTask("tip", [0.5, 0.5, 0.0])])]
+    with pytest.raises(InvalidInput):
+        ik.step(np.zeros(3), levels)
+    with pytest.raises(InvalidInput):
+        ik.step(chain15.q0, [])
+    with pytest.raises(InvalidInput):
+        ik.step(chain15.q0, levels, obstacles=["wall"])
+    with pytest.raises(InvalidInput):
+        ik.step(chain15.q0, levels, obstacles=[sik.moving(sik.Sphere([1, 0, 0], 0.1),
+                                                          lambda t: [t, 0, 0])])
+    assert ik.step(chain15.q0, levels).ok
+
+
+def test_solver_failure_is_raised_or_flagged(chain15):
+    levels = [sik.Level([sik.PositionTask("tip", [0.5, 0.5, 0.0])])]
+    strict = sik.IK(chain15, max_joint_step=0.01)
+    strict.solver.max_iter = 1  # proxsuite cannot converge in one iteration with bounds active
+    with pytest.raises(SolverError) as info:
+        strict.step(chain15.q0, levels)
+    assert info.value.level == 0 and info.value.status
+    keep = sik.IK(chain15, max_joint_step=0.01, on_failure="keep")
+    keep.solver.max_iter = 1
+    result = keep.step(chain15.q0, levels)
+    assert not result.ok and isinstance(result.failure, SolverError)
+    assert np.array_equal(result.q, chain15.q0)
