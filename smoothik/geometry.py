@@ -620,6 +620,138 @@ def sphere_distances(
     return dist, normal
 
 
+class ObstacleBatch:
+    """Obstacles packed by type for batched distance queries (the per-update hot path).
+
+    Built once per update from the update's obstacles; :meth:`sphere_distances` then costs a
+    fixed number of numpy calls per obstacle *type*, whatever the number of obstacles — no
+    Python loop over observer–obstacle pairs.  Results are in the order of ``obstacles``.
+    """
+
+    __slots__ = ("obstacles", "zones", "_groups")
+
+    def __init__(self, obstacles: Sequence[Obstacle]) -> None:
+        self.obstacles = tuple(obstacles)
+        for o in self.obstacles:
+            _kernel(o)  # validates the type
+        self.zones = np.array([o.zone for o in self.obstacles], dtype=np.float64)
+        groups: list[tuple[np.ndarray, Callable[..., tuple[FloatArray, FloatArray]], tuple]] = []
+        for kind, packer in _PACKERS.items():
+            idx = [k for k, o in enumerate(self.obstacles) if type(o) is kind]
+            if idx:
+                batch_kernel, params = packer([self.obstacles[k] for k in idx])
+                groups.append((np.array(idx), batch_kernel, params))
+        self._groups = groups
+
+    def __len__(self) -> int:
+        return len(self.obstacles)
+
+    def sphere_distances(self, centres: FloatArray, radii: FloatArray | float = 0.0
+                         ) -> tuple[FloatArray, FloatArray]:
+        """Signed distances (N, K) [m] and unit normals (N, K, 3) of N balls (no validation:
+        ``centres`` is a finite (N, 3) array, ``radii`` ≥ 0)."""
+        n_points = centres.shape[0]
+        dist = np.empty((n_points, len(self.obstacles)))
+        normal = np.empty((n_points, len(self.obstacles), 3))
+        for idx, batch_kernel, params in self._groups:
+            d, nrm = batch_kernel(centres, *params)
+            dist[:, idx] = d
+            normal[:, idx] = nrm
+        dist -= np.asarray(radii, dtype=np.float64).reshape(-1, 1) if np.ndim(radii) else radii
+        return dist, normal
+
+
+def _unit_last(v: FloatArray, fallback: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Norms over the last axis of ``v`` (N, K, 3) and the normalised vectors (``fallback``
+    (K, 3) where a vector is zero)."""
+    r = np.sqrt(np.einsum("nki,nki->nk", v, v))
+    if r.min(initial=np.inf) > 0.0:
+        return r, v / r[..., None]
+    ok = r > 0.0
+    u = np.where(ok[..., None], v / np.where(ok, r, 1.0)[..., None], fallback[None])
+    return r, u
+
+
+def _pack_spheres(items: list[Sphere]) -> tuple[Callable[..., Any], tuple]:
+    centre = np.array([s.center for s in items])
+    radius = np.array([s.radius for s in items])
+    fallback = np.broadcast_to(_X_AXIS, centre.shape)
+    return _batch_spheres, (centre, radius, fallback)
+
+
+def _batch_spheres(p: FloatArray, centre: FloatArray, radius: FloatArray,
+                   fallback: FloatArray) -> tuple[FloatArray, FloatArray]:
+    r, n = _unit_last(p[:, None, :] - centre[None], fallback)
+    return r - radius, n
+
+
+def _pack_capsules(items: list[Capsule]) -> tuple[Callable[..., Any], tuple]:
+    a = np.array([c.a for c in items])
+    axis = np.array([c._axis for c in items])
+    inv_len2 = np.array([1.0 / c._length2 if c._length2 > 0.0 else 0.0 for c in items])
+    radius = np.array([c.radius for c in items])
+    perp = np.array([c._perp for c in items])
+    return _batch_capsules, (a, axis, inv_len2, radius, perp)
+
+
+def _batch_capsules(p: FloatArray, a: FloatArray, axis: FloatArray, inv_len2: FloatArray,
+                    radius: FloatArray, perp: FloatArray) -> tuple[FloatArray, FloatArray]:
+    w = p[:, None, :] - a[None]
+    t = np.clip(np.einsum("nki,ki->nk", w, axis) * inv_len2, 0.0, 1.0)
+    w -= t[..., None] * axis[None]  # point minus its projection on the segment
+    r, n = _unit_last(w, perp)
+    return r - radius, n
+
+
+def _pack_cylinders(items: list[Cylinder]) -> tuple[Callable[..., Any], tuple]:
+    centre = np.array([c.center for c in items])
+    axis = np.array([c.axis for c in items])
+    radius = np.array([c.radius for c in items])
+    half = np.array([0.5 * c.length for c in items])
+    perp = np.array([c._perp for c in items])
+    return _batch_cylinders, (centre, axis, radius, half, perp)
+
+
+def _batch_cylinders(p: FloatArray, centre: FloatArray, axis: FloatArray, radius: FloatArray,
+                     half: FloatArray, perp: FloatArray) -> tuple[FloatArray, FloatArray]:
+    # Same branches as the single-obstacle kernel ``_cylinder_points``.
+    w = p[:, None, :] - centre[None]
+    z = np.einsum("nki,ki->nk", w, axis)
+    rho, ur = _unit_last(w - z[..., None] * axis[None], perp)
+    e_r = rho - radius
+    e_z = np.abs(z) - half
+    cap = np.where(z >= 0.0, 1.0, -1.0)[..., None] * axis[None]
+    d = np.maximum(e_r, e_z)
+    n = np.where((e_r >= e_z)[..., None], ur, cap)
+    edge = np.minimum(e_r, e_z) > 0.0
+    if edge.any():
+        d_edge = np.hypot(e_r, e_z)
+        n_edge = (e_r[..., None] * ur + e_z[..., None] * cap) / np.where(edge, d_edge,
+                                                                         1.0)[..., None]
+        d = np.where(edge, d_edge, d)
+        n = np.where(edge[..., None], n_edge, n)
+    return d, n
+
+
+def _pack_halfspaces(items: list[HalfSpace]) -> tuple[Callable[..., Any], tuple]:
+    normal = np.array([h.normal for h in items])
+    offset = np.array([h.offset for h in items])
+    return _batch_halfspaces, (normal, offset)
+
+
+def _batch_halfspaces(p: FloatArray, normal: FloatArray,
+                      offset: FloatArray) -> tuple[FloatArray, FloatArray]:
+    return p @ normal.T - offset, np.broadcast_to(normal[None], (p.shape[0],) + normal.shape)
+
+
+_PACKERS: dict[type, Callable[[Any], tuple[Callable[..., Any], tuple]]] = {
+    Sphere: _pack_spheres,
+    Capsule: _pack_capsules,
+    Cylinder: _pack_cylinders,
+    HalfSpace: _pack_halfspaces,
+}
+
+
 # --------------------------------------------------------------------------------------------
 # coal distances
 # --------------------------------------------------------------------------------------------
@@ -732,6 +864,7 @@ __all__ = [
     "Capsule",
     "Cylinder",
     "DistanceQuery",
+    "ObstacleBatch",
     "HalfSpace",
     "MovingObstacle",
     "Obstacle",

@@ -35,20 +35,23 @@ the level reads, in the rotated coordinates :math:`y = V^T z`,
     l - x_{prev} \\le Z V y \\le u - x_{prev},
 
 which is the problem in :math:`z` (:math:`H = M^T M + \\lambda I`, :math:`g_z = -M^T c + \\lambda
-Z^T x_{prev}`) after an orthogonal change of variables.  Without an active bound the solution is
-:math:`y = -g / h` (closed form, no QP).  Otherwise the QP is solved by proxsuite and then
-*polished*: the active set read from proxsuite's multipliers is solved exactly as an
-equality-constrained least-squares problem, so bounds hold to rounding and the result does not
-depend on the warm start.  If polishing cannot be verified (degenerate active set) proxsuite's
-point is kept, shortened towards the feasible :math:`x_{prev}` if needed to respect the bounds.
-Finally :math:`Z \\leftarrow Z V_{:, \\rho:}`; once :math:`r = 0` the remaining levels cannot move
-:math:`x`.
+Z^T x_{prev}`) after an orthogonal change of variables (singular values below the rank threshold
+count as 0).  Without an active bound the solution is :math:`y = -g / h` (closed form, no QP).
+Otherwise proxsuite solves the QP — warm-started from the same level's previous solve, then
+cold if that fails — and, should proxsuite still fail (it reports spurious infeasibility or
+stalls on a few percent of degenerate level problems, where bounds are active at
+:math:`x_{prev}` and the bound rows are dependent), quadprog's exact dual active-set method
+(through qpsolvers) solves it; the level's status says which one did (``"solved"`` or
+``"solved_fallback"``), and a :class:`~smoothik.errors.SolverError` is raised when neither
+reaches a point within the bounds.  Finally :math:`Z \\leftarrow Z V_{:, \\rho:}`; once
+:math:`r = 0` the remaining levels cannot move :math:`x`.
 
 All quantities are in "whatever :math:`x` is" units.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections import OrderedDict
 from collections.abc import Sequence
@@ -69,16 +72,10 @@ LevelBlocks = tuple[np.ndarray, np.ndarray] | tuple[np.ndarray, np.ndarray, floa
 # Every intermediate x stays within [lower - _BOUND_TOL, upper + _BOUND_TOL]; well inside the
 # 1e-9 promised to callers, so tolerances cannot accumulate over levels.
 _BOUND_TOL = 1e-10
-# Relative tolerances of the polishing step (rank of the active rows, consistency, dual sign).
-_POLISH_RANK_TOL = 1e-10
-_POLISH_TOL = 1e-9
-_POLISH_MIN_CURV = 1e-12
+# Bounds narrower than this fix their coordinate at clip(0, lower, upper).
+_FIXED_WIDTH = 1e-12
 # Upper bound on cached proxsuite objects (one per level and shape); oldest dropped first.
 _MAX_CACHED_QPS = 64
-# Gram-matrix shortcut for tall levels only when sigma_min^2 >= this * sigma_max^2.
-_EIG_MIN_RATIO = 1e-6
-# proxsuite's infeasibility-detection thresholds (see HierarchySolver._qp).
-_INFEASIBILITY_EPS = 1e-14
 _SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED
 _WARM_START = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
 
@@ -97,7 +94,7 @@ class HierarchySolution:
         Per level: ``"closed_form"`` (no bound active, no QP), ``"solved"`` (QP solved),
         ``"no_freedom"`` (higher levels fixed x entirely) or ``"empty"`` (level without rows).
     iterations : tuple of int
-        proxsuite iterations per level (0 when no QP was solved).
+        proxsuite iterations per level, all attempts included (0 when no QP was solved).
     solve_time_s : tuple of float
         Wall time per level in seconds (``time.perf_counter``).
     ranks : tuple of int
@@ -125,8 +122,7 @@ class _Stack:
     n: int
     a: FloatArray  # (sum m_k, n) unweighted rows, for the residuals
     b: FloatArray
-    aw: FloatArray  # sqrt(W) A, sqrt(W) b: what the levels actually minimise
-    bw: FloatArray
+    sqrt_w: list[FloatArray | float]  # per level: sqrt of the weights (float when scalar)
     starts: list[int]  # level k owns rows starts[k]:starts[k + 1]
     nonempty: list[int]  # indices of the levels with rows
     nonempty_starts: list[int]
@@ -141,6 +137,10 @@ class HierarchySolver:
         Absolute tolerance given to proxsuite (``eps_rel`` is 0).
     max_iter : int
         proxsuite iteration limit per QP.
+    fallback : bool
+        When proxsuite fails on a level, solve it with quadprog's exact dual active-set method
+        (the level's status is then ``"solved_fallback"``); with False the failure raises
+        :class:`~smoothik.errors.SolverError`.
     rank_tol : float
         A singular value :math:`\\sigma` of :math:`\\sqrt{W_k} A_k Z` counts towards the rank of
         level :math:`k` when :math:`\\sigma > \\text{rank\\_tol} \\cdot \\max(1, \\sigma_{max})`.
@@ -148,23 +148,27 @@ class HierarchySolver:
     Notes
     -----
     QP objects are keyed by ``(level, r, n_in)`` so that, over successive calls (successive IK
-    updates), each level warm-starts from its own previous result.
+    updates), each level warm-starts from its own previous result; the returned solution does
+    not depend on the warm start (see :func:`_active_set_finish`).  A solver is not thread-safe:
+    use one per thread.
     """
 
     def __init__(
-        self, *, eps_abs: float = 1e-9, max_iter: int = 10_000, rank_tol: float = 1e-9
+        self, *, eps_abs: float = 1e-9, max_iter: int = 10_000, rank_tol: float = 1e-9,
+        fallback: bool = True,
     ) -> None:
         for name, value in (("eps_abs", eps_abs), ("rank_tol", rank_tol)):
-            if not (isinstance(value, int | float) and np.isfinite(value) and value > 0):
+            ok = isinstance(value, int | float) and not isinstance(value, bool)
+            if not (ok and math.isfinite(value) and value > 0):
                 raise InvalidInput(name, value, "a finite number > 0")
         if isinstance(max_iter, bool) or not isinstance(max_iter, int | np.integer) or max_iter < 1:
             raise InvalidInput("max_iter", max_iter, "an integer >= 1")
         self.eps_abs = float(eps_abs)
         self.max_iter = int(max_iter)
         self.rank_tol = float(rank_tol)
+        self.fallback = bool(fallback)
         self._qps: OrderedDict[tuple[int, int, int], Any] = OrderedDict()
         self._n_qp_built = 0
-        self._eye: dict[int, FloatArray] = {}
 
     @property
     def n_qp_built(self) -> int:
@@ -208,103 +212,81 @@ class HierarchySolver:
             proxsuite did not reach ``PROXQP_SOLVED`` on some level.
         """
         stack = _validate_levels(levels)
-        lo, hi = _validate_bounds(lower, upper, stack.n)
+        lo, hi, width = _validate_bounds(lower, upper, stack.n)
         lam = _validate_damping(damping)
-        return self._solve(stack, lo, hi, lam)
+        return self._solve(stack, lo, hi, width, lam)
 
     # ------------------------------------------------------------------ internals
 
     def _solve(
-        self, st: _Stack, lo: FloatArray | None, hi: FloatArray | None, lam: float
+        self,
+        st: _Stack,
+        lo: FloatArray | None,
+        hi: FloatArray | None,
+        width: FloatArray | None,
+        lam: float,
     ) -> HierarchySolution:
         n = st.n
         n_levels = len(st.starts) - 1
         bounded = lo is not None and hi is not None
-        if lo is not None and hi is not None:
-            x = np.minimum(np.maximum(lo, 0.0), hi)
-            x_zero = not x.any()
-            lo_tol = lo - _BOUND_TOL
-            hi_tol = hi + _BOUND_TOL
-        else:
-            x = np.zeros(n)
-            x_zero = True
-            lo_tol = hi_tol = x  # unused
-        # "clean": x has no component in span(Z).  Then the damping term needs no projection of
-        # x (it stays clean after every closed-form level when lam > 0, and lam = 0 never needs it).
-        clean = x_zero
+        x = np.zeros(n) if not bounded else np.minimum(np.maximum(lo, 0.0), hi)  # type: ignore[arg-type]
+        rows_in = (
+            np.flatnonzero((np.isfinite(lo) | np.isfinite(hi)) & (width > _FIXED_WIDTH))  # type: ignore[arg-type,operator]
+            if bounded else np.zeros(0, dtype=int)
+        )
         z_basis: FloatArray | None = None  # None stands for the identity (nothing solved yet)
         r = n
+        if width is not None and width.min() <= _FIXED_WIDTH:
+            # Coordinates with lower == upper are fixed for every level: leave them out of Z.
+            free = np.flatnonzero(width > _FIXED_WIDTH)
+            z_basis = np.eye(n)[:, free]
+            r = free.size
         status: list[str] = []
         iters: list[int] = []
         times: list[float] = []
         ranks: list[int] = []
-        last = st.nonempty[-1]
-        rank_tol = self.rank_tol
-        perf = time.perf_counter
-
         for k in range(n_levels):
-            t0 = perf()
+            t0 = time.perf_counter()
             i0, i1 = st.starts[k], st.starts[k + 1]
             if i1 == i0 or r == 0:
                 status.append("empty" if i1 == i0 else "no_freedom")
                 iters.append(0)
                 ranks.append(0)
-                times.append(perf() - t0)
+                times.append(time.perf_counter() - t0)
                 continue
-            aw = st.aw[i0:i1]
+            sw = st.sqrt_w[k]
+            aw = st.a[i0:i1] * (sw if isinstance(sw, float) else sw[:, None])
             m_mat = aw if z_basis is None else aw @ z_basis
-            c = st.bw[i0:i1] if x_zero else st.bw[i0:i1] - aw @ x
-            fact = _eig_tall(m_mat, c, rank_tol) if i1 - i0 >= r else None
-            if fact is None:
-                # Vt must be r x r to span the null space; U is only needed up to the rank.
-                u_mat, s, vt = np.linalg.svd(m_mat, full_matrices=i1 - i0 < r)
-                thr = rank_tol * max(1.0, float(s[0]))
-                rank = s.size if s[-1] > thr else int(np.count_nonzero(s > thr))
-                sr = s[:rank]
-                p_r = sr * (u_mat[:, :rank].T @ c)  # = V_r' M' c, truncated at the rank
-                h_r = sr * sr + lam
-            else:
-                vt, p_r, h_r = fact
-                h_r += lam
-                rank = r
+            c = (st.b[i0:i1] - st.a[i0:i1] @ x) * sw
+            # Rotate z = V y with M = U S Vᵀ: the level's Hessian becomes diag(s² + λ).
+            u_mat, s, vt = np.linalg.svd(m_mat, full_matrices=True)
+            rank = int(np.count_nonzero(s > self.rank_tol * max(1.0, float(s[0]) if s.size else 0.0)))
             zv = vt.T if z_basis is None else z_basis @ vt.T
-            # Rotated problem (module docstring): h = s^2 + lam, g = -[p_r, 0] + lam (ZV)' x.
-            if clean or lam == 0.0:
-                q = None
-                x_new = x + zv[:, :rank] @ (p_r / h_r)
-            else:
-                q = zv.T @ x
-                x_new = x + zv[:, :rank] @ ((p_r - lam * q[:rank]) / h_r)
-                if rank < r:
-                    x_new -= zv[:, rank:] @ q[rank:]
+            h = np.full(r, lam)
+            h[:rank] += s[:rank] ** 2
+            g = lam * (zv.T @ x) if lam > 0.0 else np.zeros(r)
+            g[:rank] -= s[:rank] * (u_mat[:, :rank].T @ c)
+            # Unconstrained optimum (directions without curvature, λ = 0, are left at 0).
+            y = np.divide(-g, h, out=np.zeros(r), where=h > 0.0)
+            x_new = x + zv @ y
             n_it = 0
-            if bounded and ((x_new < lo_tol).any() or (x_new > hi_tol).any()):
-                assert lo is not None and hi is not None
-                if q is None:
-                    q = np.zeros(r)  # clean (Z'x = 0) or lam = 0: the term vanishes
-                g = lam * q
-                g[:rank] -= p_r
-                h = np.full(r, lam)
-                h[:rank] = h_r
-                y, n_it = self._solve_qp(k, x, zv, h, g, lo, hi, lo_tol, hi_tol)
+            if bounded and _outside(x_new, lo, hi, _BOUND_TOL):  # type: ignore[arg-type]
+                y, n_it, how = self._solve_qp(k, x, zv, h, g, lo, hi, rows_in)  # type: ignore[arg-type]
                 x_new = x + zv @ y
-                status.append("solved")
-                clean = False
+                status.append(how)
             else:
                 status.append("closed_form")
-                clean = clean or lam > 0.0
             x = x_new
-            x_zero = False
-            if k != last:
-                z_basis = zv[:, rank:]
+            z_basis = zv[:, rank:]
             r -= rank
             iters.append(n_it)
             ranks.append(rank)
-            times.append(perf() - t0)
+            times.append(time.perf_counter() - t0)
 
         res = st.a @ x - st.b
         residuals = np.zeros(n_levels)
-        residuals[st.nonempty] = np.sqrt(np.add.reduceat(res * res, st.nonempty_starts))
+        if st.nonempty:
+            residuals[st.nonempty] = np.sqrt(np.add.reduceat(res * res, st.nonempty_starts))
         x.setflags(write=False)
         residuals.setflags(write=False)
         return HierarchySolution(
@@ -316,30 +298,20 @@ class HierarchySolver:
             ranks=tuple(ranks),
         )
 
-    def _qp(self, key: tuple[int, int, int]) -> tuple[Any, bool]:
-        """The cached proxsuite QP for ``key = (level, r, n_in)``; True when freshly built."""
-        qp = self._qps.get(key)
-        if qp is not None:
-            self._qps.move_to_end(key)
-            return qp, False
-        _, r, n_in = key
+    def _new_qp(self, r: int, n_in: int) -> Any:
         qp = proxqp.dense.QP(r, 0, n_in)
         settings = qp.settings
         settings.eps_abs = self.eps_abs
         settings.eps_rel = 0.0
         settings.max_iter = self.max_iter
-        settings.initial_guess = _WARM_START
+        # Every level QP is feasible (y = 0) and strictly convex by construction: infeasibility
+        # certificates can only be spurious, and proxsuite does issue them on degenerate
+        # problems (bounds active at x_prev, dependent bound rows). Keep the test, make it strict.
+        settings.eps_primal_inf = 1e-14
+        settings.eps_dual_inf = 1e-14
         settings.verbose = False
-        # x = x_prev (z = 0) is feasible by construction and the objective is bounded below, so
-        # an infeasibility "certificate" can only be spurious; proxsuite's default 1e-4 test
-        # fires on degenerate cones (several bounds active at x_prev with few free directions).
-        settings.eps_primal_inf = _INFEASIBILITY_EPS
-        settings.eps_dual_inf = _INFEASIBILITY_EPS
-        self._qps[key] = qp
         self._n_qp_built += 1
-        if len(self._qps) > _MAX_CACHED_QPS:
-            self._qps.popitem(last=False)
-        return qp, True
+        return qp
 
     def _solve_qp(
         self,
@@ -350,136 +322,151 @@ class HierarchySolver:
         g: FloatArray,
         lo: FloatArray,
         hi: FloatArray,
-        lo_tol: FloatArray,
-        hi_tol: FloatArray,
-    ) -> tuple[FloatArray, int]:
-        """Bounded level in y: proxsuite, then exact polishing of its active set."""
+        rows_in: np.ndarray,
+    ) -> tuple[FloatArray, int, str]:
+        """Bounded level in ``y``: proxsuite (warm, then cold), exact fallback (quadprog).
+
+        Returns ``(y, iterations, status)`` with status ``"solved"`` (proxsuite) or
+        ``"solved_fallback"`` (quadprog's dual active-set method, through qpsolvers, after
+        proxsuite failed).  Raises :class:`SolverError` when neither reaches a point within
+        the bounds that satisfies the optimality conditions.
+        """
         r = zv.shape[1]
-        rows_in = np.flatnonzero(np.isfinite(lo) | np.isfinite(hi))  # infinite rows never bind
         c_mat = np.ascontiguousarray(zv[rows_in])
         x_in = x[rows_in]
-        # z = 0 (x = x_prev) is kept feasible even when x_prev sits a rounding error outside a
-        # bound, so the QP is always feasible.
-        l_vec = np.minimum(lo[rows_in] - x_in, 0.0)
-        u_vec = np.maximum(hi[rows_in] - x_in, 0.0)
+        # y = 0 must stay feasible even when x_prev sits a rounding error outside a bound; the
+        # bounds given to proxsuite are pulled in by its tolerance where there is room, so that
+        # its answer (accurate to eps_abs) lands inside the true bounds.
+        margin = 2.0 * self.eps_abs
+        l_vec = np.minimum(lo[rows_in] - x_in + margin, 0.0)
+        u_vec = np.maximum(hi[rows_in] - x_in - margin, 0.0)
         h_mat = np.diag(h)
         key = (k, r, c_mat.shape[0])
-        qp, fresh = self._qp(key)
-        if fresh:
-            qp.init(h_mat, g, None, None, c_mat, l_vec, u_vec)
-        else:
-            # The equilibration of the first init is kept (recomputing it costs ~3x the update).
-            qp.update(H=h_mat, g=g, C=c_mat, l=l_vec, u=u_vec, update_preconditioner=False)
-        qp.solve()
-        info = qp.results.info
-        if info.status != _SOLVED:
-            del self._qps[key]  # do not warm start from a failed run
-            raise SolverError(
-                k,
-                info.status.name,
-                float(info.pri_res),
-                f"r={r}, n_in={c_mat.shape[0]}, iterations={info.iter}, "
-                f"max_iter={self.max_iter}, eps_abs={self.eps_abs:g}",
-            )
-        y_qp = np.array(qp.results.x)
-        mult = np.array(qp.results.z)
-        y = _polish(y_qp, mult, h, g, c_mat, l_vec, u_vec)
-        if y is not None:
-            dx = zv @ y
-            if not ((x + dx < lo_tol).any() or (x + dx > hi_tol).any()):
-                return y, int(info.iter)
-        return _shorten(y_qp, x, zv, lo_tol, hi_tol), int(info.iter)
+        total_it = 0
+        qp = self._qps.get(key)
+        attempts = ("warm", "cold") if qp is not None else ("cold",)
+        last_status, last_res = "PROXQP_NOT_RUN", math.inf
+        raw: FloatArray | None = None  # proxsuite's unpolished answer, the last resort
+        # Curvature-free directions (damping 0) get a negligible one for the exact methods.
+        h_reg = np.maximum(h, 1e-12 * max(1.0, float(h.max(initial=0.0))))
+        for attempt in attempts:
+            if attempt == "cold":
+                qp = self._new_qp(r, c_mat.shape[0])
+                qp.init(h_mat, g, None, None, c_mat, l_vec, u_vec)
+                self._qps[key] = qp
+                self._qps.move_to_end(key)
+                if len(self._qps) > _MAX_CACHED_QPS:
+                    self._qps.popitem(last=False)
+            else:
+                assert qp is not None
+                qp.settings.initial_guess = _WARM_START
+                qp.update(H=h_mat, g=g, C=c_mat, l=l_vec, u=u_vec)
+            qp.solve()
+            info = qp.results.info
+            total_it += int(info.iter)
+            if info.status == _SOLVED:
+                # proxsuite is accurate to eps_abs in the gradient, i.e. only to eps_abs / λ
+                # along damping-only directions: finish exactly on its active set.
+                y_qp = np.array(qp.results.x)
+                y = _polish(y_qp, np.array(qp.results.z), h_reg, g, c_mat, l_vec, u_vec)
+                if y is not None and not _outside(x + zv @ y, lo, hi, _BOUND_TOL):
+                    return y, total_it, "solved"
+                if not _outside(x + zv @ y_qp, lo, hi, _BOUND_TOL):
+                    raw = y_qp
+                last_status, last_res = info.status.name, float(info.pri_res)
+                break  # solved but not polishable: let the exact method decide
+            last_status, last_res = info.status.name, float(info.pri_res)
+            self._qps.pop(key, None)  # never warm start from a failed run
+        y_fb = _exact_box_qp(h_reg, g, c_mat, l_vec, u_vec) if self.fallback else None
+        if y_fb is not None and not _outside(x + zv @ y_fb, lo, hi, _BOUND_TOL):
+            return y_fb, total_it, "solved_fallback"
+        if raw is not None:
+            return raw, total_it, "solved"
+        raise SolverError(
+            k,
+            last_status,
+            last_res,
+            f"r={r}, n_in={c_mat.shape[0]}, iterations={total_it}, max_iter={self.max_iter}, "
+            f"eps_abs={self.eps_abs:g}; the exact fallback failed too",
+        )
 
 
-def _eig_tall(
-    m_mat: FloatArray, c: FloatArray, rank_tol: float
-) -> tuple[FloatArray, FloatArray, FloatArray] | None:
-    """Factor a tall, well-conditioned M through its Gram matrix: (V', V'M'c, s^2) or None.
+def _polish(y_qp: FloatArray, mult: FloatArray, h: FloatArray, g: FloatArray,
+            c_mat: FloatArray, l_vec: FloatArray, u_vec: FloatArray) -> FloatArray | None:
+    """Exact minimiser from proxsuite's active set, or None if the KKT conditions fail.
 
-    For m >= r this is about twice as fast as the SVD with LAPACK's small-matrix overheads.  It is
-    only accepted when sigma_min >= 1e-3 sigma_max (and far above the rank threshold): then the
-    rank is certainly r, the null space is empty, and squaring the condition number costs at most
-    ~1e6 * eps in the solution.  Otherwise the caller falls back to the SVD.
-    """
-    w, v = np.linalg.eigh(m_mat.T @ m_mat)  # ascending
-    w_max = float(w[-1])
-    thr = rank_tol * max(1.0, np.sqrt(w_max))
-    if not (w[0] > _EIG_MIN_RATIO * w_max and w[0] > 4.0 * thr * thr):
-        return None
-    vt = v.T
-    return vt, vt @ (m_mat.T @ c), w
-
-
-def _polish(
-    y_qp: FloatArray,
-    mult: FloatArray,
-    h: FloatArray,
-    g: FloatArray,
-    c_mat: FloatArray,
-    l_vec: FloatArray,
-    u_vec: FloatArray,
-) -> FloatArray | None:
-    """Exact minimiser of 1/2 y'diag(h)y + g'y on proxsuite's active set, or None if unverified.
-
-    A row is taken as active when its slack is smaller than its multiplier (as OSQP does): this
-    keeps the strongly active rows and drops the clearly inactive ones.  With the active rows
-    C_a y = t_a and the scaling y^ = sqrt(h) y, g^ = g / sqrt(h), B = C_a / sqrt(h), the problem is
-    min 1/2 |y^|^2 + g^'y^ s.t. B y^ = t_a, i.e. y^ = -g^ + pinv(B) (t_a + B g^): one SVD of the
-    small (active rows x r) matrix B, and no squared condition number.  The result is returned
-    only if the active rows are consistent and their multipliers have the right sign (KKT).
+    Starts from the rows proxsuite leaves active (slack below 1e-7 and below their multiplier),
+    solves ``min ½yᵀdiag(h)y + gᵀy, C_A y = t_A`` in closed form, and corrects the set a few
+    times like an active-set method: rows the step violates join, rows whose multiplier has the
+    wrong sign (``> 0`` on a lower bound, ``< 0`` on an upper one) leave.
     """
     cy = c_mat @ y_qp
-    act_lo = (cy - l_vec) < -mult
-    act_hi = (u_vec - cy) < mult
-    active = act_lo | act_hi
-    if not active.any():
-        return None  # the unconstrained optimum was infeasible: some row must be active
-    # Zero curvature (damping 0) gets a tiny one: among equally good points, the closest to y = 0.
-    h_max = float(h.max())
-    sqh = np.sqrt(np.maximum(h, _POLISH_MIN_CURV * max(1.0, h_max)) if h.min() <= 0.0 else h)
-    g_s = g / sqh
-    b_mat = c_mat[active] / sqh
-    t_a = np.where(act_hi, u_vec, l_vec)[active]
-    ub, sb, vtb = np.linalg.svd(b_mat, full_matrices=False)
-    q = int(np.count_nonzero(sb > _POLISH_RANK_TOL * float(sb[0]))) if sb[0] > 0.0 else 0
-    if q == 0:
+    slack_lo = cy - l_vec
+    slack_hi = u_vec - cy
+    side = np.zeros(len(l_vec))  # -1: lower bound active, +1: upper bound active
+    side[(slack_hi < 1e-7) & (slack_hi < mult + 1e-12)] = 1.0
+    side[(slack_lo < 1e-7) & (slack_lo < -mult + 1e-12) & (slack_lo <= slack_hi)] = -1.0
+    sqrt_h = np.sqrt(h)
+    for _ in range(8):
+        active = side != 0.0
+        if active.any():
+            c_a = c_mat[active]
+            t_a = np.where(side > 0.0, u_vec, l_vec)[active]
+            # y = y_p + N w with C_A y_p = t_A and N a basis of null(C_A); w minimises the
+            # objective by least squares on √h-scaled rows (conditioning of √h, not of h).
+            ua, sa, vta = np.linalg.svd(c_a, full_matrices=True)
+            q = int(np.count_nonzero(sa > 1e-10 * max(1.0, float(sa[0]))))
+            y = vta[:q].T @ ((ua[:, :q].T @ t_a) / sa[:q])
+            if np.abs(c_a @ y - t_a).max() > 1e-9 * (1.0 + np.abs(t_a).max()):
+                return None  # dependent active rows with inconsistent targets
+            null = vta[q:].T
+            if null.shape[1]:
+                w = np.linalg.lstsq(sqrt_h[:, None] * null, -(sqrt_h * y + g / sqrt_h),
+                                    rcond=None)[0]
+                y = y + null @ w
+            grad = h * y + g
+            mu = ua[:, :q] @ ((vta[:q] @ -grad) / sa[:q])  # C_Aᵀ μ = −grad
+            wrong = mu * side[active] < -1e-9 * (1.0 + np.abs(mu).max())
+        else:
+            y = -g / h
+            wrong = np.zeros(0, dtype=bool)
+        cy = c_mat @ y
+        low = (cy < l_vec - 1e-10) & (side == 0.0)
+        high = (cy > u_vec + 1e-10) & (side == 0.0)
+        if not (low.any() or high.any() or wrong.any()):
+            return y
+        side[low] = -1.0
+        side[high] = 1.0
+        if wrong.any() and not (low.any() or high.any()):
+            idx = np.flatnonzero(active)[wrong]
+            side[idx[np.argmin(mu[wrong] * side[idx])]] = 0.0
+    return None
+
+
+def _outside(x: FloatArray, lo: FloatArray, hi: FloatArray, tol: float) -> bool:
+    return bool((x < lo - tol).any() or (x > hi + tol).any())
+
+
+def _exact_box_qp(h: FloatArray, g: FloatArray, c_mat: FloatArray, l_vec: FloatArray,
+                  u_vec: FloatArray) -> FloatArray | None:
+    """``min ½ yᵀdiag(h)y + gᵀy`` s.t. ``l ≤ C y ≤ u`` by quadprog (Goldfarb–Idnani dual
+    active set, exact for strictly convex problems), or None when it fails or when the problem
+    is not strictly convex (λ = 0 with a rank-deficient level)."""
+    if h.min(initial=np.inf) <= 0.0:
         return None
-    ub, sb, vtb = ub[:, :q], sb[:q], vtb[:q]
-    nu = ub @ ((ub.T @ (t_a + b_mat @ g_s)) / (sb * sb))  # B B' nu = t_a + B g^ (min-norm)
-    y_s = vtb.T @ (sb * (ub.T @ nu)) - g_s  # -g^ + B' nu
-    if np.abs(b_mat @ y_s - t_a).max() > _POLISH_TOL * (1.0 + np.abs(t_a).max()):
-        return None  # dependent active rows with inconsistent targets
-    mu = -nu  # H y + g + C_a' mu = 0, proxsuite's sign convention (> 0 on upper bounds)
-    tol = _POLISH_TOL * (1.0 + np.abs(mu).max())
-    a_lo, a_hi = act_lo[active], act_hi[active]
-    if (mu[a_lo & ~a_hi] > tol).any() or (mu[a_hi & ~a_lo] < -tol).any():
+    try:
+        import qpsolvers
+    except ImportError:  # pragma: no cover - a dependency of the package
         return None
-    return cast(FloatArray, y_s / sqh)
-
-
-def _shorten(
-    y: FloatArray, x: FloatArray, zv: FloatArray, lo_tol: FloatArray, hi_tol: FloatArray
-) -> FloatArray:
-    """Scale ``y`` by the largest t in [0, 1] keeping x + t Z V y within the bounds.
-
-    x itself is within the (tolerance-widened) bounds, so t = 0 always qualifies; shortening
-    along Z V keeps every higher level's A_j x unchanged.
-    """
-    dx = zv @ y
-    x_new = x + dx
-    over = x_new > hi_tol
-    under = x_new < lo_tol
-    if not (over.any() or under.any()):
-        return y
-    t = 1.0
-    if over.any():
-        t = min(t, float(((hi_tol[over] - x[over]) / dx[over]).min()))
-    if under.any():
-        t = min(t, float(((lo_tol[under] - x[under]) / dx[under]).min()))
-    return cast(FloatArray, max(t, 0.0) * y)
-
-
-# ---------------------------------------------------------------------- validation
+    G = np.vstack([c_mat, -c_mat])
+    b = np.concatenate([u_vec, -l_vec])
+    try:
+        y = qpsolvers.solve_qp(np.diag(h), g, G, b, solver="quadprog")
+    except Exception:  # quadprog raises ValueError on degenerate input  # noqa: BLE001
+        return None
+    if y is None or not np.all(np.isfinite(y)):
+        return None
+    return np.asarray(y, dtype=np.float64)
 
 
 def _first_bad(mask: np.ndarray) -> tuple[int, ...]:
@@ -514,24 +501,7 @@ def _validate_levels(levels: Any) -> _Stack:
             raise ShapeMismatch(f"levels[{k}].b", b.shape, f"shape ({m},) to match levels[{k}].A")
         w: FloatArray | float = 1.0
         if len(level) == 3 and level[2] is not None:
-            try:
-                wa = np.asarray(level[2], dtype=np.float64)
-            except (TypeError, ValueError) as exc:
-                raise InvalidInput(f"levels[{k}].weights", level[2], "numbers > 0") from exc
-            if wa.ndim == 0:
-                if not (np.isfinite(wa) and wa > 0.0):
-                    raise InvalidInput(f"levels[{k}].weights", float(wa), "a finite number > 0")
-                w = float(np.sqrt(wa))
-            else:
-                if wa.shape != (m,):
-                    raise ShapeMismatch(
-                        f"levels[{k}].weights", wa.shape, f"a scalar or shape ({m},)"
-                    )
-                bad = ~(np.isfinite(wa) & (wa > 0.0))
-                if bad.any():
-                    i = _first_bad(bad)[0]
-                    raise InvalidInput(f"levels[{k}].weights[{i}]", wa[i], "a finite number > 0")
-                w = np.sqrt(wa)
+            w = _sqrt_weights(level[2], k, m)
         a_list.append(a)
         b_list.append(b)
         w_list.append(w)
@@ -544,32 +514,38 @@ def _validate_levels(levels: Any) -> _Stack:
         _raise_non_finite(a_list, "A")
     if not np.isfinite(b_all).all():
         _raise_non_finite(b_list, "b")
-    if any(not isinstance(w, float) or w != 1.0 for w in w_list):
-        counts = np.diff(starts)
-        if all(isinstance(w, float) for w in w_list):
-            sw = np.repeat(np.array(w_list), counts)
-        else:
-            sw = np.concatenate(
-                [
-                    np.full(m, w) if isinstance(w, float) else w
-                    for w, m in zip(w_list, counts, strict=True)
-                ]
-            )
-        aw = a_all * sw[:, None]
-        bw = b_all * sw
-    else:
-        aw, bw = a_all, b_all
     nonempty = [k for k in range(len(starts) - 1) if starts[k + 1] > starts[k]]
     return _Stack(
         n=n,
         a=a_all,
         b=b_all,
-        aw=aw,
-        bw=bw,
+        sqrt_w=w_list,
         starts=starts,
         nonempty=nonempty,
         nonempty_starts=[starts[k] for k in nonempty],
     )
+
+
+def _sqrt_weights(value: Any, k: int, m: int) -> FloatArray | float:
+    """Square roots of the weights of level k (a float for a scalar weight)."""
+    if isinstance(value, int | float | np.number) and not isinstance(value, bool):
+        w = float(value)
+        if not (math.isfinite(w) and w > 0.0):
+            raise InvalidInput(f"levels[{k}].weights", value, "a finite number > 0")
+        return math.sqrt(w)
+    try:
+        wa = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInput(f"levels[{k}].weights", value, "numbers > 0") from exc
+    if wa.ndim == 0:
+        return _sqrt_weights(float(wa), k, m)
+    if wa.shape != (m,):
+        raise ShapeMismatch(f"levels[{k}].weights", wa.shape, f"a scalar or shape ({m},)")
+    bad = ~(np.isfinite(wa) & (wa > 0.0))
+    if bad.any():
+        i = _first_bad(bad)[0]
+        raise InvalidInput(f"levels[{k}].weights[{i}]", float(wa[i]), "a finite number > 0")
+    return np.sqrt(wa)
 
 
 def _raise_non_finite(blocks: list[FloatArray], what: str) -> None:
@@ -581,14 +557,19 @@ def _raise_non_finite(blocks: list[FloatArray], what: str) -> None:
             raise InvalidInput(f"levels[{k}].{what}[{where}]", float(blk[idx]), "a finite number")
 
 
-def _validate_bounds(lower: Any, upper: Any, n: int) -> tuple[FloatArray | None, FloatArray | None]:
-    """Bounds as float arrays of shape (n,), or (None, None) when there is none."""
+def _validate_bounds(
+    lower: Any, upper: Any, n: int
+) -> tuple[FloatArray | None, FloatArray | None, FloatArray | None]:
+    """Bounds as float arrays of shape (n,) and their widths, or Nones when there is none."""
     if lower is None and upper is None:
-        return None, None
+        return None, None, None
     lo = _bound_array("lower", lower, n, -np.inf)
     hi = _bound_array("upper", upper, n, np.inf)
-    # One vectorised test catches NaN (comparisons are False) and crossed bounds alike.
-    if not (lo <= hi).all() or lo.max() == np.inf or hi.min() == -np.inf:
+    with np.errstate(invalid="ignore"):  # inf - inf: reported below, not warned about
+        width = hi - lo
+    # One vectorised test catches NaN (comparisons are False), crossed bounds and +-inf on the
+    # wrong side (inf - inf is NaN) alike; the slow path only names the culprit.
+    if not (width >= 0.0).all():
         for name, arr, forbidden in (("lower", lo, np.inf), ("upper", hi, -np.inf)):
             bad = np.isnan(arr) | (arr == forbidden)
             if bad.any():
@@ -596,7 +577,7 @@ def _validate_bounds(lower: Any, upper: Any, n: int) -> tuple[FloatArray | None,
                 raise InvalidInput(f"{name}[{i}]", float(arr[i]), f"a number < {forbidden}")
         i = _first_bad(~(lo <= hi))[0]
         raise InvalidInput(f"lower[{i}]", float(lo[i]), f"<= upper[{i}] = {hi[i]!r}")
-    return lo, hi
+    return lo, hi, width
 
 
 def _bound_array(name: str, value: Any, n: int, fill: float) -> FloatArray:
@@ -616,7 +597,7 @@ def _validate_damping(damping: Any) -> float:
         lam = float(damping)
     except (TypeError, ValueError) as exc:
         raise InvalidInput("damping", damping, "a finite number >= 0") from exc
-    if not (np.isfinite(lam) and lam >= 0.0):
+    if not (math.isfinite(lam) and lam >= 0.0):
         raise InvalidInput("damping", damping, "a finite number >= 0")
     return lam
 

@@ -23,10 +23,9 @@ from smoothik.geometry import (
     Capsule,
     Cylinder,
     DistanceQuery,
-    Obstacle,
+    ObstacleBatch,
     ObserverShape,
     Sphere,
-    sphere_distances,
 )
 from smoothik.robot import Kinematics, Robot
 
@@ -124,7 +123,7 @@ def _placements(
 
 
 def _measure(
-    oset: ObserverSet, obstacles: Sequence[Obstacle], R: np.ndarray, p: np.ndarray
+    oset: ObserverSet, obstacles: ObstacleBatch, R: np.ndarray, p: np.ndarray
 ) -> ObserverState:
     """Distances of every pair for frame rotations ``R`` (N,3,3) and positions ``p`` (N,3)."""
     n, k = len(oset), len(obstacles)
@@ -135,14 +134,14 @@ def _measure(
     s = oset.sphere_index
     if s.size:
         centres = p[s] + np.einsum("nij,nj->ni", R[s], oset.sphere_centres_local)
-        d, nrm = sphere_distances(obstacles, centres, oset.radii[s])
+        d, nrm = obstacles.sphere_distances(centres, oset.radii[s])
         dist[s] = d
         normals[s] = nrm
         anchors[s] = centres[:, None, :]
         local[s] = oset.sphere_centres_local[:, None, :]
     for i in oset.other_index:
         shape = oset.observers[i].shape
-        for j, obstacle in enumerate(obstacles):
+        for j, obstacle in enumerate(obstacles.obstacles):
             prox = oset.query.shape_distance(obstacle, shape, R[i], p[i])
             dist[i, j] = prox.distance
             normals[i, j] = prox.normal
@@ -151,7 +150,7 @@ def _measure(
     return ObserverState(anchors, local, dist, normals)
 
 
-def observe(oset: ObserverSet, kin: Kinematics, obstacles: Sequence[Obstacle]) -> ObserverState:
+def observe(oset: ObserverSet, kin: Kinematics, obstacles: ObstacleBatch) -> ObserverState:
     """Every observer–obstacle pair at the configuration of ``kin``."""
     R, p = _placements(kin.robot, oset.frame_ids, kin.data.oMf)
     return _measure(oset, obstacles, R, p)
@@ -183,7 +182,7 @@ def observer_motion(
     oset: ObserverSet,
     kin: Kinematics,
     state: ObserverState,
-    obstacles: Sequence[Obstacle],
+    obstacles: ObstacleBatch,
     dq: np.ndarray,
     how: str,
 ) -> ObserverMotion:
@@ -210,13 +209,13 @@ def observer_motion(
 
 
 def _end_by_translation(
-    oset: ObserverSet, state: ObserverState, obstacles: Sequence[Obstacle], disp: np.ndarray
+    oset: ObserverSet, state: ObserverState, obstacles: ObstacleBatch, disp: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     end_d = np.empty_like(state.distances)
     end_n = np.empty_like(state.normals)
     s = oset.sphere_index
     if s.size:
-        d, nrm = sphere_distances(obstacles, state.anchors[s, 0] + disp[s, 0], oset.radii[s])
+        d, nrm = obstacles.sphere_distances(state.anchors[s, 0] + disp[s, 0], oset.radii[s])
         end_d[s] = d
         end_n[s] = nrm
     o = oset.other_index

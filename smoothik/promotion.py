@@ -16,7 +16,7 @@ import numpy as np
 
 from smoothik.correction import correct
 from smoothik.errors import UnknownName
-from smoothik.geometry import Obstacle
+from smoothik.geometry import Obstacle, ObstacleBatch
 from smoothik.observers import (
     Observer,
     ObserverMotion,
@@ -108,25 +108,28 @@ def find_promotions(
     kin: Kinematics,
     state: ObserverState,
     motion: ObserverMotion,
-    obstacles: Sequence[Obstacle],
+    obstacles: ObstacleBatch,
     law: ViscosityLaw,
     hard_only: bool,
 ) -> list[Promotion]:
     """Observers whose displacement would enter a zone (or an obstacle), with their correction.
 
     Each observer's anchor displacement toward its closest obstacle (smallest end distance) is
-    corrected against every obstacle (DESIGN §3); observers moving away, or ending outside every
-    zone (outside every obstacle in ``hard_only`` mode), are not promoted.
+    corrected against every obstacle (DESIGN §3).  Observers ending outside every zone (outside
+    every obstacle in ``hard_only`` mode), or inside a zone but moving away, are not promoted;
+    an observer that would end inside an obstacle always is.
     """
-    if not len(oset) or not obstacles:
+    if not len(oset) or not len(obstacles):
         return []
-    zones = np.array([o.zone for o in obstacles])
+    zones = obstacles.zones
     d_end = motion.end_distances
-    # Cheap vectorised screen: an observer can only be promoted if it ends inside some zone
-    # (or some obstacle) while moving toward it.
+    # Cheap vectorised screen: an observer can only be promoted if it ends inside some
+    # obstacle (whatever its motion: a moving obstacle may come onto a resting observer), or
+    # inside some zone while moving toward it.
     approach = np.einsum("nkj,nkj->nk", motion.end_normals, motion.displacement) < 0.0
-    limit = 0.0 if hard_only else zones
-    candidates = np.flatnonzero(np.any(approach & (d_end < limit), axis=1))
+    inside = d_end < 0.0
+    entering = inside if hard_only else inside | (approach & (d_end < zones))
+    candidates = np.flatnonzero(np.any(entering, axis=1))
     promotions = []
     for i in candidates:
         k = int(np.argmin(d_end[i]))
@@ -146,7 +149,7 @@ def find_promotions(
             Promotion(
                 observer=oset.observers[i],
                 obstacle_index=k,
-                obstacle=obstacles[k],
+                obstacle=obstacles.obstacles[k],
                 distance=float(state.distances[i, k]),
                 end_distance=float(d_end[i, k]),
                 state=result.state,

@@ -14,7 +14,15 @@ import numpy as np
 
 from smoothik.correction import correct
 from smoothik.errors import EmptyStack, InvalidInput
-from smoothik.geometry import Capsule, Cylinder, HalfSpace, MovingObstacle, Obstacle, Sphere, sphere_distances
+from smoothik.geometry import (
+    Capsule,
+    Cylinder,
+    HalfSpace,
+    MovingObstacle,
+    Obstacle,
+    ObstacleBatch,
+    Sphere,
+)
 from smoothik.robot import Kinematics
 from smoothik.tasks.base import Level, Task
 from smoothik.viscosity import ViscosityLaw
@@ -103,7 +111,7 @@ class EffectorCorrection:
 
 
 def correct_effectors(
-    stack: Stack, obstacles: Sequence[Obstacle], law: ViscosityLaw, hard_only: bool
+    stack: Stack, obstacles: ObstacleBatch, law: ViscosityLaw, hard_only: bool
 ) -> tuple[Stack, tuple[EffectorCorrection, ...]]:
     """Pass 1: correct every effector's asked displacement against the obstacles (DESIGN §3).
 
@@ -111,14 +119,13 @@ def correct_effectors(
     goal inside a smooth zone has its approach damped.  Returns the stack with corrected
     right-hand sides, and one record per effector that was changed.
     """
-    if not stack.effectors or not obstacles:
+    if not stack.effectors or not len(obstacles):
         return stack, ()
     points = np.array([e.point for e in stack.effectors])
     asked = np.array([stack.blocks[e.level][1][e.row : e.row + 3] for e in stack.effectors])
-    zeros = np.zeros(len(points))
-    d0, _ = sphere_distances(obstacles, points, zeros)
-    d1, n1 = sphere_distances(obstacles, points + asked, zeros)
-    zones = np.array([o.zone for o in obstacles])
+    d0, _ = obstacles.sphere_distances(points)
+    d1, n1 = obstacles.sphere_distances(points + asked)
+    zones = obstacles.zones
     b_new = [b.copy() for _, b, _ in stack.blocks]
     records = []
     for i, eff in enumerate(stack.effectors):

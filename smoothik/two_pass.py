@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from smoothik.errors import InvalidInput, SolverError, UnknownName
-from smoothik.geometry import Obstacle
+from smoothik.geometry import Obstacle, ObstacleBatch
 from smoothik.hierarchy import HierarchySolution, HierarchySolver
 from smoothik.limits import JointLimits
 from smoothik.observers import (
@@ -210,7 +210,7 @@ class IK:
         clock = _Clock()
         q = self.robot.validate_q(q)
         levels = validate_levels(levels)
-        obstacles = validate_obstacles(obstacles)
+        batch = ObstacleBatch(validate_obstacles(obstacles))
         oset = self._observers(tuple(observers))
         avoid = self.mode != "none"
         hard_only = self.mode == "hard"
@@ -222,25 +222,25 @@ class IK:
         stack = build_stack(levels, kin)
         corrected: tuple[EffectorCorrection, ...] = ()
         if avoid:
-            stack, corrected = correct_effectors(stack, obstacles, self.law, hard_only)
+            stack, corrected = correct_effectors(stack, batch, self.law, hard_only)
         clock.lap("tasks")
 
-        state = observe(oset, kin, obstacles)
+        state = observe(oset, kin, batch)
         try:
             first = self.solver.solve(stack.blocks, lower, upper, self.damping)
             clock.lap("pass1")
             solution, second, promoted = first, None, []
             for _ in range(self.max_passes - 1):
-                if not (avoid and len(oset) and obstacles):
+                if not (avoid and len(oset) and len(batch)):
                     break
                 motion = observer_motion(
-                    oset, kin, state, obstacles, solution.x, self.observer_motion
+                    oset, kin, state, batch, solution.x, self.observer_motion
                 )
                 seen = {id(p.observer) for p in promoted}
                 fresh = [
                     p
                     for p in find_promotions(
-                        oset, kin, state, motion, obstacles, self.law, hard_only
+                        oset, kin, state, motion, batch, self.law, hard_only
                     )
                     if id(p.observer) not in seen
                 ]

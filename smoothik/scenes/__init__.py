@@ -1,6 +1,6 @@
 """Case studies, registered by name for :func:`run_scene` and ``smoothik run``."""
 
-from smoothik.scenes import chain, talos  # noqa: F401  (registers the scenes)
+from smoothik.scenes import chain, humanoids, talos  # noqa: F401  (registers the scenes)
 from smoothik.scenes.base import (
     Scene,
     SceneRun,

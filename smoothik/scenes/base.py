@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from smoothik.errors import InvalidInput, UnknownName
-from smoothik.geometry import Obstacle
+from smoothik.geometry import Obstacle, ObstacleBatch
 from smoothik.observers import Observer, ObserverSet, observe
 from smoothik.robot import Robot
 from smoothik.tasks.base import Level
@@ -163,28 +163,28 @@ def run_scene(
     oset = ObserverSet.from_observers(robot, setup.observers)
     q = setup.q0.copy()
     trajectory = [q]
-    clearance = []
+    clearance = [observe(oset, robot.compute_kinematics(q),
+                         ObstacleBatch(setup.obstacles(0))).min_clearance()]
     errors = []
     update_s = []
     promoted = []
     residuals = []
     for i in range(steps):
         levels = setup.levels(i, q)
-        obstacles = setup.obstacles(i)
+        errors.append(task_errors(levels, robot.compute_kinematics(q)))
+        # Each update plans against the obstacles as they will be when it lands (i + 1): a
+        # moving obstacle is known to the controller, as a tracked obstacle would be.
+        obstacles = setup.obstacles(i + 1)
         t0 = time.perf_counter()
         result = ik.step(q, levels, obstacles, setup.observers)
         update_s.append(time.perf_counter() - t0)
-        clearance.append(result.min_clearance)
-        errors.append(task_errors(levels, robot.compute_kinematics(q)))
         promoted.append(len(result.promoted))
         residuals.append(result.user_residuals)
         q = result.q
         trajectory.append(q)
-    # The final configuration, measured against the obstacles of the last update.
-    kin = robot.compute_kinematics(q)
-    final_levels = setup.levels(steps, q)
-    errors.append(task_errors(final_levels, kin))
-    clearance.append(observe(oset, kin, setup.obstacles(max(steps - 1, 0))).min_clearance())
+        clearance.append(observe(oset, robot.compute_kinematics(q),
+                                 ObstacleBatch(obstacles)).min_clearance())
+    errors.append(task_errors(setup.levels(steps, q), robot.compute_kinematics(q)))
     run = SceneRun(
         scene.name,
         robot.name,

@@ -7,6 +7,8 @@ held at its start; the chain is pushed aside and comes back.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from smoothik.geometry import Sphere, moving
@@ -36,21 +38,30 @@ def _tip_metric(run: SceneRun) -> float:
     return run.final_errors["tip"]
 
 
+#: Initial bend of every joint [rad]: a gentle arc, away from the straight chain's singularity
+#: (a straight chain cannot shorten along its axis, so its first steps would be violent).
+INITIAL_BEND_RAD = 0.08
+#: Bound on every joint's motion per update [rad].
+CHAIN_MAX_JOINT_STEP_RAD = 0.05
+
+
 def chain_sphere_setup(goal: tuple[float, float, float] = (0.15, 0.30, 0.0),
                        centre: tuple[float, float, float] = (0.55, 0.35, 0.0),
-                       radius: float = 0.15, zone: float = ZONE_M) -> SceneSetup:
-    """The tip of the straight chain (along +x) reaches ``goal``, next to the base; a sphere
-    of ``radius`` at ``centre`` with a smooth zone ``zone`` is in the way of the folding chain.
-    Levels: tip position (1), posture (2)."""
+                       radius: float = 0.15, zone: float = ZONE_M,
+                       bend: float = INITIAL_BEND_RAD) -> SceneSetup:
+    """The tip of the chain (a gentle arc from the base along +x) reaches ``goal``, next to the
+    base; a sphere of ``radius`` at ``centre`` with a smooth zone ``zone`` is in the way of the
+    folding chain.  Levels: tip position (1), posture (2)."""
     robot = load_robot("chain15")
+    q0 = np.full(robot.nq, bend)
     obstacle = Sphere(centre, radius, zone=zone)
     levels = [
         Level([PositionTask("tip", goal, name="tip", gain=0.5, max_step=0.02)], name="reach"),
         Level([PostureTask(np.zeros(robot.nq), gain=0.05, name="posture")], name="posture"),
     ]
-    return SceneSetup(robot=robot, q0=robot.q0.copy(), levels=lambda i, q: levels,
+    return SceneSetup(robot=robot, q0=q0, levels=lambda i, q: levels,
                       obstacles=lambda i: (obstacle,), observers=chain_observers(),
-                      ik_options={"max_joint_step": 0.1}, goal_task="tip",
+                      ik_options={"max_joint_step": CHAIN_MAX_JOINT_STEP_RAD}, goal_task="tip",
                       metrics={"tip_error_m": _tip_metric})
 
 
@@ -58,30 +69,44 @@ register(Scene("chain-sphere", "A 15-joint chain reaches with its tip a goal nex
                "a sphere sits in the way (paper §4.1).", "chain15", 300, chain_sphere_setup))
 
 
-#: Updates of the moving-sphere scene, and when the sphere has passed.
-MOVING_STEPS = 400
-SWEEP_STEPS = 250
+#: Updates of the moving-sphere scene: the sphere sweeps along the chain (``SWEEP``), leaves
+#: (``LEAVE``), then the chain has the rest of the run to come back.
+MOVING_STEPS = 450
+SWEEP_STEPS = 200
+LEAVE_STEPS = 100
+
+
+def sweep_path(start: np.ndarray, turn: np.ndarray, end: np.ndarray) -> Callable[[float], np.ndarray]:
+    """Translation (from ``start``) of a sphere that goes ``start → turn`` in ``SWEEP_STEPS``
+    updates, then ``turn → end`` in ``LEAVE_STEPS``, then stays; ``t`` counts updates."""
+    def translation(t: float) -> np.ndarray:
+        if t <= SWEEP_STEPS:
+            return (turn - start) * (t / SWEEP_STEPS)
+        u = min((t - SWEEP_STEPS) / LEAVE_STEPS, 1.0)
+        return (turn - start) + (end - turn) * u
+    return translation
 
 
 def chain_moving_sphere_setup(radius: float = 0.12, zone: float = ZONE_M,
-                              y_from: float = -0.6, y_to: float = 0.6,
-                              x: float = 0.9, speed_steps: int = SWEEP_STEPS) -> SceneSetup:
-    """A sphere sweeps across the straight chain (from ``y_from`` to ``y_to`` at ``x``, in
-    ``speed_steps`` updates, then stays away); the tip is held at its start (level 1) with the
-    posture below (level 2)."""
+                              offset: float = 0.10) -> SceneSetup:
+    """A sphere moves along the straight chain, ``offset`` metres to its side (so it overlaps
+    the chain's observers), from beyond the tip toward the base, then leaves sideways; the tip
+    is held at its start (level 1) with the posture below (level 2)."""
     robot = load_robot("chain15")
     q0 = robot.q0.copy()
     kin = robot.compute_kinematics(q0)
     tip0 = kin.frame_placement(robot.frame_id("tip")).translation.copy()
-    path = moving(Sphere([x, y_from, 0.0], radius, zone=zone),
-                  lambda t: np.array([0.0, (y_to - y_from) * min(t, 1.0), 0.0]))
+    start = np.array([1.9, offset, 0.0])
+    turn = np.array([0.6, offset, 0.0])
+    end = np.array([0.6, 0.9, 0.0])
+    path = moving(Sphere(start, radius, zone=zone), sweep_path(start, turn, end))
     levels = [
         Level([PositionTask("tip", tip0, name="tip", gain=0.5, max_step=0.02)], name="hold tip"),
         Level([PostureTask(q0, gain=0.05, name="posture")], name="posture"),
     ]
     return SceneSetup(robot=robot, q0=q0, levels=lambda i, q: levels,
-                      obstacles=lambda i: (path.at(i / speed_steps),),
-                      observers=chain_observers(), ik_options={"max_joint_step": 0.1},
+                      obstacles=lambda i: (path.at(i),), observers=chain_observers(),
+                      ik_options={"max_joint_step": CHAIN_MAX_JOINT_STEP_RAD},
                       goal_task="tip", metrics={"tip_error_m": _tip_metric,
                                                 "max_tip_deviation_m": _max_tip_error})
 
