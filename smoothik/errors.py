@@ -54,7 +54,8 @@ class FrameNotFound(SmoothIKError, KeyError):
         self.existing = tuple(existing)
         self.close = tuple(difflib.get_close_matches(frame, self.existing, n=5, cutoff=0.4))
         hint = f"; did you mean {', '.join(map(repr, self.close))}?" if self.close else ""
-        super().__init__(f"frame {frame!r} not found in the model ({len(self.existing)} frames){hint}")
+        count = len(self.existing)
+        super().__init__(f"frame {frame!r} not found in the model ({count} frames){hint}")
 
     def __str__(self) -> str:  # KeyError would otherwise quote the message
         return str(self.args[0])
@@ -98,7 +99,8 @@ class SolverError(SmoothIKError):
         detail: free text (problem size, iterations).
     """
 
-    def __init__(self, level: int, status: str, residual: float = float("inf"), detail: str = "") -> None:
+    def __init__(self, level: int, status: str, residual: float = float("inf"),
+                 detail: str = "") -> None:
         self.level = level
         self.status = status
         self.residual = residual

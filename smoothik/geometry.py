@@ -58,6 +58,7 @@ if TYPE_CHECKING:  # typing.Self is Python >= 3.11; the project supports 3.10
 
 FloatArray: TypeAlias = NDArray[np.float64]
 
+_MIN_SEGMENT_LENGTH = 1e-12  # [m] shorter segments are points (1/length² would overflow)
 _MIN_DIRECTION_NORM = 1e-12  # [m] a normal/axis shorter than this is rejected as zero
 _ROTATION_TOL = 1e-6
 
@@ -273,9 +274,11 @@ class Capsule(_ValueEquality):
         )
         ab = self.b - self.a
         length = float(np.linalg.norm(ab))
+        if length < _MIN_SEGMENT_LENGTH:
+            length = 0.0  # a (numerically) zero-length segment is a point: the capsule a sphere
         unit = ab / length if length > 0.0 else np.array([0.0, 0.0, 1.0])
         object.__setattr__(self, "_axis", _readonly(ab))
-        object.__setattr__(self, "_length2", float(ab @ ab))
+        object.__setattr__(self, "_length2", length * length)
         object.__setattr__(self, "_perp", _perpendicular(unit) if length > 0.0 else _X_AXIS)
         geom = coal.Capsule(self.radius, length)
         tf = coal.Transform3s(_rotation_z_to(unit), 0.5 * (self.a + self.b))

@@ -40,8 +40,8 @@ count as 0).  Without an active bound the solution is :math:`y = -g / h` (closed
 Otherwise proxsuite solves the QP — warm-started from the same level's previous solve, then
 cold if that fails — and, should proxsuite still fail (it reports spurious infeasibility or
 stalls on a few percent of degenerate level problems, where bounds are active at
-:math:`x_{prev}` and the bound rows are dependent), quadprog's exact dual active-set method
-(through qpsolvers) solves it; the level's status says which one did (``"solved"`` or
+:math:`x_{prev}` and the bound rows are dependent), an exact dual active-set method (daqp,
+then quadprog, through qpsolvers) solves it; the level's status says which one did (``"solved"`` or
 ``"solved_fallback"``), and a :class:`~smoothik.errors.SolverError` is raised when neither
 reaches a point within the bounds.  Finally :math:`Z \\leftarrow Z V_{:, \\rho:}`; once
 :math:`r = 0` the remaining levels cannot move :math:`x`.
@@ -56,7 +56,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -72,12 +72,17 @@ LevelBlocks = tuple[np.ndarray, np.ndarray] | tuple[np.ndarray, np.ndarray, floa
 # Every intermediate x stays within [lower - _BOUND_TOL, upper + _BOUND_TOL]; well inside the
 # 1e-9 promised to callers, so tolerances cannot accumulate over levels.
 _BOUND_TOL = 1e-10
+# A fallback answer off the bounds by rounding only (daqp at degenerate vertices: ~1e-9) is
+# accepted; the final x is clipped into the bounds, which moves it by no more than this.
+_FALLBACK_TOL = 5e-9
 # Bounds narrower than this fix their coordinate at clip(0, lower, upper).
 _FIXED_WIDTH = 1e-12
 # Upper bound on cached proxsuite objects (one per level and shape); oldest dropped first.
 _MAX_CACHED_QPS = 64
 _SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED
-_WARM_START = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+# Reused QP objects start from the equality-constrained guess, not from the previous result:
+# warm starts from the previous result occasionally crawl for seconds on these problems.
+_WARM_START = proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
 
 
 @dataclass(frozen=True)
@@ -136,9 +141,11 @@ class HierarchySolver:
     eps_abs : float
         Absolute tolerance given to proxsuite (``eps_rel`` is 0).
     max_iter : int
-        proxsuite iteration limit per QP.
+        proxsuite iteration limit per QP (it converges in tens of iterations when it does at
+        all; a stalled level then goes to the exact fallback quickly).
     fallback : bool
-        When proxsuite fails on a level, solve it with quadprog's exact dual active-set method
+        When proxsuite fails on a level, solve it with an exact dual active-set method (daqp,
+        then quadprog)
         (the level's status is then ``"solved_fallback"``); with False the failure raises
         :class:`~smoothik.errors.SolverError`.
     rank_tol : float
@@ -154,7 +161,7 @@ class HierarchySolver:
     """
 
     def __init__(
-        self, *, eps_abs: float = 1e-9, max_iter: int = 10_000, rank_tol: float = 1e-9,
+        self, *, eps_abs: float = 1e-9, max_iter: int = 300, rank_tol: float = 1e-9,
         fallback: bool = True,
     ) -> None:
         for name, value in (("eps_abs", eps_abs), ("rank_tol", rank_tol)):
@@ -260,7 +267,8 @@ class HierarchySolver:
             c = (st.b[i0:i1] - st.a[i0:i1] @ x) * sw
             # Rotate z = V y with M = U S Vᵀ: the level's Hessian becomes diag(s² + λ).
             u_mat, s, vt = np.linalg.svd(m_mat, full_matrices=True)
-            rank = int(np.count_nonzero(s > self.rank_tol * max(1.0, float(s[0]) if s.size else 0.0)))
+            s_max = float(s[0]) if s.size else 0.0
+            rank = int(np.count_nonzero(s > self.rank_tol * max(1.0, s_max)))
             zv = vt.T if z_basis is None else z_basis @ vt.T
             h = np.full(r, lam)
             h[:rank] += s[:rank] ** 2
@@ -283,6 +291,8 @@ class HierarchySolver:
             ranks.append(rank)
             times.append(time.perf_counter() - t0)
 
+        if bounded:
+            np.clip(x, lo, hi, out=x)  # rounding only: every level kept x within _FALLBACK_TOL
         res = st.a @ x - st.b
         residuals = np.zeros(n_levels)
         if st.nonempty:
@@ -327,13 +337,18 @@ class HierarchySolver:
         """Bounded level in ``y``: proxsuite (warm, then cold), exact fallback (quadprog).
 
         Returns ``(y, iterations, status)`` with status ``"solved"`` (proxsuite) or
-        ``"solved_fallback"`` (quadprog's dual active-set method, through qpsolvers, after
-        proxsuite failed).  Raises :class:`SolverError` when neither reaches a point within
-        the bounds that satisfies the optimality conditions.
+        ``"solved_fallback"`` (an exact dual active-set method, daqp or quadprog through
+        qpsolvers, after proxsuite failed).  Raises :class:`SolverError` when neither reaches a
+        point within the bounds that satisfies the optimality conditions.
         """
         r = zv.shape[1]
         c_mat = np.ascontiguousarray(zv[rows_in])
         x_in = x[rows_in]
+        # A candidate may not leave the bounds by more than x_prev already does (a previous
+        # fallback may have left it a rounding error outside; y = 0 must stay acceptable).
+        base = _violation(x, lo, hi)
+        tol_in = max(_BOUND_TOL, base)
+        tol_fb = max(_FALLBACK_TOL, base)
         # y = 0 must stay feasible even when x_prev sits a rounding error outside a bound; the
         # bounds given to proxsuite are pulled in by its tolerance where there is room, so that
         # its answer (accurate to eps_abs) lands inside the true bounds.
@@ -344,14 +359,19 @@ class HierarchySolver:
         key = (k, r, c_mat.shape[0])
         total_it = 0
         qp = self._qps.get(key)
-        attempts = ("warm", "cold") if qp is not None else ("cold",)
+        # Warm start on the cached object, then cold; then a cold solve at a looser tolerance
+        # (proxsuite stalls at MAX_ITER on some degenerate vertices at 1e-9 but not at 1e-7),
+        # whose answer is only accepted once polished exactly.
+        attempts = (("warm", "cold", "loose") if qp is not None else ("cold", "loose"))
         last_status, last_res = "PROXQP_NOT_RUN", math.inf
         raw: FloatArray | None = None  # proxsuite's unpolished answer, the last resort
         # Curvature-free directions (damping 0) get a negligible one for the exact methods.
         h_reg = np.maximum(h, 1e-12 * max(1.0, float(h.max(initial=0.0))))
         for attempt in attempts:
-            if attempt == "cold":
+            if attempt in ("cold", "loose"):
                 qp = self._new_qp(r, c_mat.shape[0])
+                if attempt == "loose":
+                    qp.settings.eps_abs = 100.0 * self.eps_abs
                 qp.init(h_mat, g, None, None, c_mat, l_vec, u_vec)
                 self._qps[key] = qp
                 self._qps.move_to_end(key)
@@ -359,8 +379,10 @@ class HierarchySolver:
                     self._qps.popitem(last=False)
             else:
                 assert qp is not None
+                # Re-initialise the cached object (no new allocation): proxsuite's ``update``
+                # path was measured to stall for seconds on some of these degenerate problems.
                 qp.settings.initial_guess = _WARM_START
-                qp.update(H=h_mat, g=g, C=c_mat, l=l_vec, u=u_vec)
+                qp.init(h_mat, g, None, None, c_mat, l_vec, u_vec)
             qp.solve()
             info = qp.results.info
             total_it += int(info.iter)
@@ -369,17 +391,24 @@ class HierarchySolver:
                 # along damping-only directions: finish exactly on its active set.
                 y_qp = np.array(qp.results.x)
                 y = _polish(y_qp, np.array(qp.results.z), h_reg, g, c_mat, l_vec, u_vec)
-                if y is not None and not _outside(x + zv @ y, lo, hi, _BOUND_TOL):
+                if y is not None and not _outside(x + zv @ y, lo, hi, tol_in):
                     return y, total_it, "solved"
-                if not _outside(x + zv @ y_qp, lo, hi, _BOUND_TOL):
+                if attempt != "loose" and not _outside(x + zv @ y_qp, lo, hi, tol_in):
                     raw = y_qp
                 last_status, last_res = info.status.name, float(info.pri_res)
-                break  # solved but not polishable: let the exact method decide
+                if attempt != "loose":
+                    break  # solved but not polishable: let the exact method decide
+                continue
             last_status, last_res = info.status.name, float(info.pri_res)
-            self._qps.pop(key, None)  # never warm start from a failed run
+            self._qps.pop(key, None)  # never warm start from a failed (or loose) run
         y_fb = _exact_box_qp(h_reg, g, c_mat, l_vec, u_vec) if self.fallback else None
-        if y_fb is not None and not _outside(x + zv @ y_fb, lo, hi, _BOUND_TOL):
-            return y_fb, total_it, "solved_fallback"
+        if y_fb is not None:
+            # The fallback is exact up to rounding (≈1e-9 on rows at a bound): finish on its
+            # active set as for proxsuite's answer.
+            y_pol = _polish(y_fb, np.zeros(len(l_vec)), h_reg, g, c_mat, l_vec, u_vec)
+            for y_try, tol in ((y_pol, tol_in), (y_fb, tol_fb)):
+                if y_try is not None and not _outside(x + zv @ y_try, lo, hi, tol):
+                    return y_try, total_it, "solved_fallback"
         if raw is not None:
             return raw, total_it, "solved"
         raise SolverError(
@@ -443,15 +472,23 @@ def _polish(y_qp: FloatArray, mult: FloatArray, h: FloatArray, g: FloatArray,
     return None
 
 
+def _violation(x: FloatArray, lo: FloatArray, hi: FloatArray) -> float:
+    """Largest excursion of ``x`` beyond the bounds (0 inside)."""
+    return float(max(0.0, np.max(lo - x, initial=0.0), np.max(x - hi, initial=0.0)))
+
+
 def _outside(x: FloatArray, lo: FloatArray, hi: FloatArray, tol: float) -> bool:
     return bool((x < lo - tol).any() or (x > hi + tol).any())
 
 
 def _exact_box_qp(h: FloatArray, g: FloatArray, c_mat: FloatArray, l_vec: FloatArray,
                   u_vec: FloatArray) -> FloatArray | None:
-    """``min ½ yᵀdiag(h)y + gᵀy`` s.t. ``l ≤ C y ≤ u`` by quadprog (Goldfarb–Idnani dual
-    active set, exact for strictly convex problems), or None when it fails or when the problem
-    is not strictly convex (λ = 0 with a rank-deficient level)."""
+    """``min ½ yᵀdiag(h)y + gᵀy`` s.t. ``l ≤ C y ≤ u`` by an exact dual active-set method
+    (daqp, then quadprog's Goldfarb–Idnani, through qpsolvers), or None when both fail.
+
+    Both are exact for strictly convex problems; daqp copes with the degenerate vertices
+    (many bounds active at y = 0, dependent rows) on which quadprog reports inconsistency.
+    """
     if h.min(initial=np.inf) <= 0.0:
         return None
     try:
@@ -460,13 +497,19 @@ def _exact_box_qp(h: FloatArray, g: FloatArray, c_mat: FloatArray, l_vec: FloatA
         return None
     G = np.vstack([c_mat, -c_mat])
     b = np.concatenate([u_vec, -l_vec])
-    try:
-        y = qpsolvers.solve_qp(np.diag(h), g, G, b, solver="quadprog")
-    except Exception:  # quadprog raises ValueError on degenerate input  # noqa: BLE001
-        return None
-    if y is None or not np.all(np.isfinite(y)):
-        return None
-    return np.asarray(y, dtype=np.float64)
+    # daqp's default primal tolerance (1e-6) is far looser than the bounds we promise.
+    options: dict[str, dict[str, float]] = {"daqp": {"primal_tol": 1e-11, "dual_tol": 1e-11},
+                                            "quadprog": {}}
+    for name, opts in options.items():
+        if name not in qpsolvers.available_solvers:
+            continue
+        try:
+            y = qpsolvers.solve_qp(np.diag(h), g, G, b, solver=name, **opts)  # type: ignore[arg-type]
+        except Exception:  # noqa: BLE001 - a backend failing is what the next one is for
+            continue
+        if y is not None and np.all(np.isfinite(y)):
+            return np.asarray(y, dtype=np.float64)
+    return None
 
 
 def _first_bad(mask: np.ndarray) -> tuple[int, ...]:

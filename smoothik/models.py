@@ -43,7 +43,8 @@ def chain_urdf(
             f'  <link name="link_{k}">',
             "    <inertial>",
             f'      <origin xyz="{L / 2:g} 0 0"/><mass value="{mass:g}"/>',
-            f'      <inertia ixx="{ixx:.6g}" ixy="0" ixz="0" iyy="{iyy:.6g}" iyz="0" izz="{iyy:.6g}"/>',
+            f'      <inertia ixx="{ixx:.6g}" ixy="0" ixz="0" iyy="{iyy:.6g}" iyz="0"'
+            f' izz="{iyy:.6g}"/>',
             "    </inertial>",
             "    <visual>",
             f'      <origin xyz="{L / 2:g} 0 0" rpy="0 1.5707963267948966 0"/>',

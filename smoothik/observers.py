@@ -23,8 +23,8 @@ from smoothik.geometry import (
     Capsule,
     Cylinder,
     DistanceQuery,
-    ObstacleBatch,
     ObserverShape,
+    ObstacleBatch,
     Sphere,
 )
 from smoothik.robot import Kinematics, Robot

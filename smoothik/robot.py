@@ -9,6 +9,7 @@ configuration, and returns a :class:`Kinematics` view that tasks and observers r
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -226,7 +227,7 @@ class Robot:
         Used for the exact observer motion at ``q ⊕ Δθ`` (DESIGN §4.3).
         """
         pin.framesForwardKinematics(self.model, self.lookahead_data, q)
-        return self.lookahead_data.oMf  # type: ignore[no-any-return]
+        return self.lookahead_data.oMf
 
 
 # -- loading ------------------------------------------------------------------------------------
@@ -364,10 +365,9 @@ def _load_example_robot_data(name: str, floating_base: bool | None) -> Robot:
     model = _build_from_urdf(urdf, fb)
     if loader.srdf_filename:
         srdf = Path(root) / loader.path / loader.srdf_subpath / loader.srdf_filename
-        try:
+        # Without a reference posture, q0 falls back to neutral.
+        with contextlib.suppress(RuntimeError, ValueError):
             pin.loadReferenceConfigurations(model, str(srdf), False)
-        except (RuntimeError, ValueError):
-            pass  # no reference posture: q0 falls back to neutral
     return Robot(model, _reference_q(model), name=name, source=str(urdf))
 
 

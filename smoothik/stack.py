@@ -135,5 +135,5 @@ def correct_effectors(
             records.append(EffectorCorrection(eff.task.name, result.state, asked[i], result.delta))
     if not records:
         return stack, ()
-    blocks = tuple((A, b, w) for (A, _, w), b in zip(stack.blocks, b_new))
+    blocks = tuple((A, b, w) for (A, _, w), b in zip(stack.blocks, b_new, strict=False))
     return Stack(blocks, stack.effectors, stack.names), tuple(records)

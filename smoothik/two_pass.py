@@ -50,6 +50,7 @@ from smoothik.stack import (
     validate_obstacles,
 )
 from smoothik.tasks.base import Level
+from smoothik.tasks.com import CoMTask
 from smoothik.viscosity import ViscosityLaw, get_law
 
 MODES = ("none", "hard", "progressive")
@@ -143,6 +144,9 @@ class IK:
         max_joint_step: bound on every component of ``Δq`` per update [rad or m], or None.
         dt: update period [s]; with the URDF velocity limits it bounds ``Δq`` by ``v_max·dt``.
         max_passes: 2 as in the paper; more re-check the observers after each pass.
+        refine_top_level: after integrating, correct the second-order error of the highest user
+            level (e.g. feet fixed) with one Newton step at the new configuration, within the
+            joint bounds: without it a "fixed" foot drifts by O(|Δq|²) per update.
         on_failure: ``"raise"`` a :class:`SolverError`, or ``"keep"`` the input configuration
             and flag the :class:`StepResult`.
         eps_abs: absolute tolerance of every QP.
@@ -162,6 +166,7 @@ class IK:
         max_passes: int = 2,
         on_failure: str = "raise",
         eps_abs: float = 1e-9,
+        refine_top_level: bool = True,
     ) -> None:
         if not isinstance(robot, Robot):
             raise InvalidInput("robot", robot, "a smoothik.Robot (see smoothik.load_robot)")
@@ -183,6 +188,7 @@ class IK:
         self.damping = float(damping)
         self.max_passes = max_passes
         self.on_failure = on_failure
+        self.refine_top_level = bool(refine_top_level)
         self.limits = JointLimits.from_robot(robot, max_joint_step, dt)
         self.solver = HierarchySolver(eps_abs=eps_abs)
         self._observer_set: ObserverSet | None = None
@@ -193,7 +199,7 @@ class IK:
         if (
             cached is None
             or len(cached.observers) != len(observers)
-            or any(a is not b for a, b in zip(cached.observers, observers))
+            or any(a is not b for a, b in zip(cached.observers, observers, strict=False))
         ):
             cached = ObserverSet.from_observers(self.robot, observers)
             self._observer_set = cached
@@ -229,7 +235,8 @@ class IK:
         try:
             first = self.solver.solve(stack.blocks, lower, upper, self.damping)
             clock.lap("pass1")
-            solution, second, promoted = first, None, []
+            solution, second = first, None
+            promoted: list[Promotion] = []
             for _ in range(self.max_passes - 1):
                 if not (avoid and len(oset) and len(batch)):
                     break
@@ -270,6 +277,8 @@ class IK:
             )
 
         q_next = self.robot.integrate(q, solution.x)
+        if self.refine_top_level:
+            q_next = self._refine(kin, q, q_next, levels[0], solution.x)
         clock.lap("integrate")
         n_promoted = len(solution.residuals) - len(levels)
         return StepResult(
@@ -284,6 +293,27 @@ class IK:
             solution.residuals[n_promoted:],
             clock.done(),
         )
+
+    def _refine(self, kin: Kinematics, q: np.ndarray, q_next: np.ndarray, top: Level,
+                dq: np.ndarray) -> np.ndarray:
+        """One Newton step on the highest user level at ``q_next`` (see ``refine_top_level``).
+
+        The level's error was meant to become ``e(q) + J(q) Δq`` (its linearised outcome);
+        integration misses that by O(|Δq|²). The correction ``δ`` solves ``J(q') δ = e_meant −
+        e(q')`` (damped least squares, joint bounds at ``q'``) and ``q' ← q' ⊕ δ``.
+        """
+        tasks = top.tasks
+        meant = np.concatenate([t.compute_error(kin) + t.compute_jacobian(kin) @ dq
+                                for t in tasks])
+        kin_next = self.robot.compute_kinematics(q_next, with_com=any(
+            isinstance(t, CoMTask) for t in tasks))
+        miss = meant - np.concatenate([t.compute_error(kin_next) for t in tasks])
+        if float(np.max(np.abs(miss), initial=0.0)) < 1e-12:
+            return q_next
+        A = np.vstack([t.compute_jacobian(kin_next) for t in tasks])
+        lower, upper = self.limits.bounds(q_next)
+        delta = self.solver.solve([(A, miss)], lower, upper, self.damping).x
+        return self.robot.integrate(q_next, delta)
 
     def solve(
         self,

@@ -11,7 +11,7 @@ from smoothik.scenes.base import (
     scene_names,
 )
 
-DEFAULT_SCENE = "talos-reach"
+DEFAULT_SCENE = "pick-a-book"
 
 __all__ = [
     "DEFAULT_SCENE",

@@ -23,6 +23,10 @@ N_JOINTS = 15
 OBSERVER_RADIUS_M = 0.04
 #: Thickness D of the obstacles' smooth collision zone [m].
 ZONE_M = 0.10
+#: Zone thickness of the chain-sphere scene [m].  With the linear law, an observer whose
+#: requested approach inside the zone is x keeps about D·exp(−x/D): the thicker the zone
+#: relative to the approach, the larger the clearance progressive avoidance keeps.
+CHAIN_SPHERE_ZONE_M = 0.20
 
 
 def chain_observers(n: int = N_JOINTS, radius: float = OBSERVER_RADIUS_M) -> list[Observer]:
@@ -46,8 +50,8 @@ CHAIN_MAX_JOINT_STEP_RAD = 0.05
 
 
 def chain_sphere_setup(goal: tuple[float, float, float] = (0.15, 0.30, 0.0),
-                       centre: tuple[float, float, float] = (0.55, 0.35, 0.0),
-                       radius: float = 0.15, zone: float = ZONE_M,
+                       centre: tuple[float, float, float] = (0.44, 0.636, 0.0),
+                       radius: float = 0.15, zone: float = CHAIN_SPHERE_ZONE_M,
                        bend: float = INITIAL_BEND_RAD) -> SceneSetup:
     """The tip of the chain (a gentle arc from the base along +x) reaches ``goal``, next to the
     base; a sphere of ``radius`` at ``centre`` with a smooth zone ``zone`` is in the way of the
@@ -76,7 +80,8 @@ SWEEP_STEPS = 200
 LEAVE_STEPS = 100
 
 
-def sweep_path(start: np.ndarray, turn: np.ndarray, end: np.ndarray) -> Callable[[float], np.ndarray]:
+def sweep_path(start: np.ndarray, turn: np.ndarray,
+               end: np.ndarray) -> Callable[[float], np.ndarray]:
     """Translation (from ``start``) of a sphere that goes ``start → turn`` in ``SWEEP_STEPS``
     updates, then ``turn → end`` in ``LEAVE_STEPS``, then stays; ``t`` counts updates."""
     def translation(t: float) -> np.ndarray:
