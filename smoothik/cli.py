@@ -63,9 +63,12 @@ def _print_summary(summary: dict, description: str) -> None:
     print("  final task errors:")
     for name, err in summary["final_errors"].items():
         print(f"    {name:<28s} {err:.4g}")
-    for key in ("verdict",):
-        if key in summary:
-            print(f"  {summary[key]}")
+    goal = summary.get("goal_task")
+    if goal and goal in summary["final_errors"]:
+        err = summary["final_errors"][goal]
+        verdict = (f"reached (within {err * 1e3:.1f} mm)" if err < 5e-3
+                   else f"not reached: stopped {err:.3f} m short")
+        print(f"  goal '{goal}': {verdict}")
 
 
 def _cmd_run(args: argparse.Namespace) -> int:

@@ -154,10 +154,10 @@ class HierarchySolver:
 
     Notes
     -----
-    QP objects are keyed by ``(level, r, n_in)`` so that, over successive calls (successive IK
-    updates), each level warm-starts from its own previous result; the returned solution does
-    not depend on the warm start (see :func:`_active_set_finish`).  A solver is not thread-safe:
-    use one per thread.
+    QP objects are keyed by ``(level, r, n_in)`` and re-initialised in place over successive
+    calls (successive IK updates), so no QP is allocated once the shapes repeat; the returned
+    solution does not depend on that reuse (it is finished exactly, see :func:`_polish`).  A
+    solver is not thread-safe: use one per thread.
     """
 
     def __init__(

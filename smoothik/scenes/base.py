@@ -109,6 +109,7 @@ class SceneRun:
             "update_ms": {"median": float(np.median(ms)), "p95": float(np.percentile(ms, 95))},
             "min_clearance_m": _finite_or_none(self.min_clearance),
             "promoted_max": int(self.promoted.max(initial=0)),
+            "goal_task": self.setup.goal_task,
         }
         out.update({k: float(v) for k, v in self.extra.items()})
         return out

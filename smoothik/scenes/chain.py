@@ -50,7 +50,7 @@ CHAIN_MAX_JOINT_STEP_RAD = 0.05
 
 
 def chain_sphere_setup(goal: tuple[float, float, float] = (0.15, 0.30, 0.0),
-                       centre: tuple[float, float, float] = (0.44, 0.636, 0.0),
+                       centre: tuple[float, float, float] = (0.42, 0.636, 0.0),
                        radius: float = 0.15, zone: float = CHAIN_SPHERE_ZONE_M,
                        bend: float = INITIAL_BEND_RAD) -> SceneSetup:
     """The tip of the chain (a gentle arc from the base along +x) reaches ``goal``, next to the

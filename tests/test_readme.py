@@ -1,0 +1,26 @@
+"""The README's Python example runs as written and reaches its goal."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import re
+from pathlib import Path
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def test_readme_example_runs_and_reaches_the_goal():
+    text = README.read_text()
+    code = text.split("```python", 1)[1].split("```", 1)[0]
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        exec(compile(code, str(README), "exec"), {})  # noqa: S102 - our own README
+    match = re.search(r"tip error ([0-9.]+) mm", out.getvalue())
+    assert match is not None and float(match.group(1)) < 5.0
+
+
+def test_readme_has_exactly_the_two_setup_commands():
+    text = README.read_text()
+    assert 'pip install -e . && smoothik run' in text
+    assert 'pip install -e ".[test]" && pytest' in text
