@@ -43,6 +43,7 @@ class Promotion:
         corrected: the corrected displacement [m] it asks for in the second pass.
         level: index of its level in the second-pass stack (0 = highest); set by the policy.
         jacobian: (3, nv) Jacobian of its anchor point.
+        normal: unit normal from the obstacle toward the observer at the end point.
     """
 
     observer: Observer
@@ -55,6 +56,7 @@ class Promotion:
     corrected: np.ndarray
     level: int = -1
     jacobian: np.ndarray = field(default_factory=lambda: np.zeros((3, 0)), repr=False)
+    normal: np.ndarray = field(default_factory=lambda: np.zeros(3), repr=False)
 
 
 PromotionPolicy = Callable[[Sequence[Promotion]], list[list[Promotion]]]
@@ -89,15 +91,31 @@ def get_policy(policy: str | PromotionPolicy) -> PromotionPolicy:
         raise UnknownName("promotion", policy, tuple(POLICIES)) from None
 
 
+PROMOTED_ROWS = ("position", "normal")
+
+
 def promoted_levels(
-    groups: list[list[Promotion]],
+    groups: list[list[Promotion]], rows: str = "position"
 ) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[Promotion]]:
-    """Level blocks ``(A, b)`` for the promoted groups, and the promotions with their level set."""
+    """Level blocks ``(A, b)`` for the promoted groups, and the promotions with their level set.
+
+    ``rows="position"`` (the paper): each promoted observer is a 3-D position effector asking
+    its corrected displacement, tangential part included.  ``rows="normal"``: only its normal
+    component ``nᵀ J Δq = nᵀ Δc`` is asked, leaving the tangential motion to the levels below
+    (measured: keeps the feet fixed in pick-a-book, where pinning pass 1's tangential motion
+    above the feet made them slide; but lets the chain creep closer in chain-sphere).
+    """
+    if rows not in PROMOTED_ROWS:
+        raise UnknownName("promoted_rows", rows, PROMOTED_ROWS)
     blocks = []
     placed = []
     for level, group in enumerate(groups):
-        A = np.vstack([p.jacobian for p in group])
-        b = np.concatenate([p.corrected for p in group])
+        if rows == "position":
+            A = np.vstack([p.jacobian for p in group])
+            b = np.concatenate([p.corrected for p in group])
+        else:
+            A = np.vstack([p.normal @ p.jacobian for p in group])
+            b = np.array([p.normal @ p.corrected for p in group])
         blocks.append((A, b))
         placed += [replace(p, level=level) for p in group]
     return blocks, placed
@@ -156,6 +174,7 @@ def find_promotions(
                 delta=delta,
                 corrected=result.delta,
                 jacobian=anchor_jacobian(kin, oset, int(i), state.local_anchors[i, k]),
+            normal=motion.end_normals[i, k].copy(),
             )
         )
     return promotions

@@ -35,6 +35,7 @@ from smoothik.observers import (
     observer_motion,
 )
 from smoothik.promotion import (
+    PROMOTED_ROWS,
     Promotion,
     PromotionPolicy,
     find_promotions,
@@ -144,6 +145,9 @@ class IK:
         max_joint_step: bound on every component of ``Δq`` per update [rad or m], or None.
         dt: update period [s]; with the URDF velocity limits it bounds ``Δq`` by ``v_max·dt``.
         max_passes: 2 as in the paper; more re-check the observers after each pass.
+        promoted_rows: ``"position"`` (the paper: a promoted observer asks its whole corrected
+            displacement) or ``"normal"`` (only its normal component), see
+            :func:`smoothik.promotion.promoted_levels`.
         refine_top_level: after integrating, correct the second-order error of the highest user
             level (e.g. feet fixed) with one Newton step at the new configuration, within the
             joint bounds: without it a "fixed" foot drifts by O(|Δq|²) per update.
@@ -167,6 +171,7 @@ class IK:
         on_failure: str = "raise",
         eps_abs: float = 1e-9,
         refine_top_level: bool = True,
+        promoted_rows: str = "position",
     ) -> None:
         if not isinstance(robot, Robot):
             raise InvalidInput("robot", robot, "a smoothik.Robot (see smoothik.load_robot)")
@@ -189,6 +194,9 @@ class IK:
         self.max_passes = max_passes
         self.on_failure = on_failure
         self.refine_top_level = bool(refine_top_level)
+        if promoted_rows not in PROMOTED_ROWS:
+            raise UnknownName("promoted_rows", promoted_rows, PROMOTED_ROWS)
+        self.promoted_rows = promoted_rows
         self.limits = JointLimits.from_robot(robot, max_joint_step, dt)
         self.solver = HierarchySolver(eps_abs=eps_abs)
         self._observer_set: ObserverSet | None = None
@@ -254,7 +262,9 @@ class IK:
                 clock.lap("observers")
                 if not fresh:
                     break
-                blocks, promoted = promoted_levels(self.policy(promoted + fresh))
+                blocks, promoted = promoted_levels(
+                    self.policy(promoted + fresh), self.promoted_rows
+                )
                 second = self.solver.solve(tuple(blocks) + stack.blocks, lower, upper, self.damping)
                 solution = second
                 clock.lap("pass2")

@@ -116,8 +116,6 @@ def test_pick_a_book_with_avoidance_stays_out_and_does_not_reach(book_runs):
     assert run.extra["hand_to_book_m"] > 0.05  # the book is not reached, as for a real person
 
 
-@pytest.mark.xfail(strict=True, reason="issue 4 open: promoted observers outrank the feet and "
-                   "let them slide ~4 mm (bar: 1 mm)")
 def test_pick_a_book_with_avoidance_keeps_the_feet_fixed(book_runs):
     assert book_runs["progressive"].extra["feet_drift_m"] < 1e-3
 

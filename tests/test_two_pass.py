@@ -180,6 +180,7 @@ def test_mode_none_ignores_obstacles():
     ({"damping": -1.0}, InvalidInput),
     ({"max_passes": 0}, InvalidInput),
     ({"on_failure": "ignore"}, UnknownName),
+    ({"promoted_rows": "tangent"}, UnknownName),
     ({"max_joint_step": -0.1}, InvalidInput),
     ({"dt": 0.0}, InvalidInput),
 ])

@@ -70,7 +70,10 @@ def pick_a_book_setup(book: tuple[float, float, float] = BOOK_POSITION,
     ]
     return SceneSetup(robot=robot, q0=q0, levels=lambda i, q: levels,
                       obstacles=lambda i: (wall,), observers=back_observers(),
-                      ik_options={"max_joint_step": 0.05}, goal_task="reach book",
+                      # Promoted observers ask only their normal motion: asking pass 1's
+                      # tangential motion too, above the feet, made the feet slide 3-4 mm.
+                      ik_options={"max_joint_step": 0.05, "promoted_rows": "normal"},
+                      goal_task="reach book",
                       metrics={"hand_to_book_m": _hand_to_book, "feet_drift_m": _feet_drift})
 
 
