@@ -4,8 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from smoothik import Robot, load_robot
+
+# The same examples on every run: CI results are reproducible (a failure found by exploring
+# with another seed, e.g. `pytest --hypothesis-seed=N`, becomes a regression test here).
+settings.register_profile("deterministic", derandomize=True)
+settings.load_profile("deterministic")
+
 
 
 @pytest.fixture(scope="session")

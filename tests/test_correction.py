@@ -463,6 +463,11 @@ def test_weighted_average_formula_matches_a_per_obstacle_loop(obstacle, p, delta
     d1 = np.array([s[1] for s in states])
     n = np.array([s[2] for s in states])
     D = np.array([o.zone for o in obs])
+    # Exact ties with a branch threshold (end on the surface or on the zone border, no normal
+    # motion) are decided by rounding differently here and in the kernel: keep away from them.
+    dn_all = n @ delta
+    assume(np.all(np.abs(d1) > 1e-9) and np.all(np.abs(d1 - D) > 1e-9))
+    assume(np.all(np.abs(dn_all) > 1e-6) and np.all(np.abs(d0 - D) > 1e-9))
     result = correct(delta, d0, d1, n, D)
     num, den, any_hard = np.zeros(3), 0.0, False
     for k in range(len(obs)):
