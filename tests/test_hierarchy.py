@@ -700,3 +700,20 @@ def test_property_bounds_priority_and_determinism(
     solver.solve(levels, lower, upper, damping)
     again = solver.solve(levels, lower, upper, damping)
     np.testing.assert_allclose(again.x, sol.x, atol=1e-9)
+
+
+@pytest.mark.xfail(strict=True, raises=SolverError,
+                   reason="found by the hierarchy helper's Hypothesis run: a feasible, bounded, "
+                   "nearly dependent stack on which proxsuite, the polish and both exact "
+                   "fallbacks all fail")
+@pytest.mark.parametrize("damping", [0.0, 1e-8])
+def test_regression_nearly_dependent_bounded_stack(damping: float) -> None:
+    levels = [
+        (np.array([[0, 0, 1, 0, 0, 1], [0, 1, 5.96e-8, 0, 1, 0], [0, 0, 0, 0, 0, 0.0]]),
+         np.array([0, -2, 0.0])),
+        (np.array([[0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 1.0]]), np.array([0, 0.0])),
+    ]
+    lower = np.array([-0.0, -0.0, -1, -0.0, -1, -0.0])
+    upper = np.array([0, 1, 0, 0, 0, 1.0])
+    sol = HierarchySolver().solve(levels, lower, upper, damping=damping)
+    assert np.all(sol.x >= lower - 1e-9) and np.all(sol.x <= upper + 1e-9)
