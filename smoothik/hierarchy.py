@@ -409,6 +409,12 @@ class HierarchySolver:
             for y_try, tol in ((y_pol, tol_in), (y_fb, tol_fb)):
                 if y_try is not None and not _outside(x + zv @ y_try, lo, hi, tol):
                     return y_try, total_it, "solved_fallback"
+        if self.fallback:
+            # Last resort, and the one that cannot be fooled by degeneracy: a primal active-set
+            # method from y = 0, which is feasible by construction (x_prev).
+            y_pas = _primal_active_set(h_reg, g, c_mat, l_vec, u_vec)
+            if y_pas is not None and not _outside(x + zv @ y_pas, lo, hi, tol_fb):
+                return y_pas, total_it, "solved_fallback"
         if raw is not None:
             return raw, total_it, "solved"
         raise SolverError(
@@ -509,6 +515,61 @@ def _exact_box_qp(h: FloatArray, g: FloatArray, c_mat: FloatArray, l_vec: FloatA
             continue
         if y is not None and np.all(np.isfinite(y)):
             return np.asarray(y, dtype=np.float64)
+    return None
+
+
+def _primal_active_set(h: FloatArray, g: FloatArray, c_mat: FloatArray, l_vec: FloatArray,
+                       u_vec: FloatArray, max_iter: int = 500) -> FloatArray | None:
+    """``min ½ yᵀdiag(h)y + gᵀy`` s.t. ``l ≤ C y ≤ u`` by a primal active-set method from
+    ``y = 0`` (which the caller guarantees feasible), or None if it does not finish.
+
+    Every iterate stays feasible (ratio test), the working set stays linearly independent (a
+    row that blocks a step in the null space of the working set cannot depend on it), and
+    Bland's rule (lowest index first) on both adding and dropping rows rules out cycling on
+    degenerate vertices — where dual methods (daqp, quadprog) and proxsuite give up: a vertex
+    with more active rows than free directions, some of them nearly dependent.
+    """
+    m, r = c_mat.shape
+    y = np.zeros(r)
+    side = np.zeros(m)  # working set: -1 lower bound, +1 upper bound, 0 not in it
+    row_norm = np.linalg.norm(c_mat, axis=1)
+    for _ in range(max_iter):
+        work = np.flatnonzero(side)
+        grad = h * y + g
+        if work.size:
+            null = np.linalg.svd(c_mat[work], full_matrices=True)[2][work.size:].T
+        else:
+            null = np.eye(r)
+        if null.shape[1]:
+            # Newton step on the null space of the working set (reduced Hessian NᵀHN).
+            w = np.linalg.solve(null.T @ (h[:, None] * null), -(null.T @ grad))
+            p = null @ w
+        else:
+            p = np.zeros(r)
+        if np.abs(p).max(initial=0.0) <= 1e-13 * (1.0 + np.abs(y).max(initial=0.0)):
+            if not work.size:
+                return y
+            mu = np.linalg.lstsq(c_mat[work].T, -grad, rcond=None)[0]  # C_Wᵀ μ = −∇f
+            wrong = np.flatnonzero(mu * side[work] < -1e-12 * (1.0 + np.abs(mu).max()))
+            if not wrong.size:
+                return y
+            side[work[wrong[0]]] = 0.0  # Bland: the lowest-index row with a wrong sign
+            continue
+        cp = c_mat @ p
+        cy = c_mat @ y
+        tol = 1e-14 * row_norm * np.abs(p).max()
+        alpha = np.full(m, np.inf)
+        up = (side == 0.0) & (cp > tol) & np.isfinite(u_vec)
+        down = (side == 0.0) & (cp < -tol) & np.isfinite(l_vec)
+        alpha[up] = np.maximum(u_vec[up] - cy[up], 0.0) / cp[up]
+        alpha[down] = np.maximum(l_vec[down] - cy[down], 0.0) / cp[down]
+        step = float(alpha.min(initial=np.inf))
+        if step >= 1.0:
+            y = y + p
+            continue
+        y = y + step * p
+        block = int(np.flatnonzero(alpha <= step)[0])  # Bland: lowest index among ties
+        side[block] = 1.0 if up[block] else -1.0
     return None
 
 

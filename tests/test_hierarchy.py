@@ -702,12 +702,12 @@ def test_property_bounds_priority_and_determinism(
     np.testing.assert_allclose(again.x, sol.x, atol=1e-9)
 
 
-@pytest.mark.xfail(strict=True, raises=SolverError,
-                   reason="found by the hierarchy helper's Hypothesis run: a feasible, bounded, "
-                   "nearly dependent stack on which proxsuite, the polish and both exact "
-                   "fallbacks all fail")
 @pytest.mark.parametrize("damping", [0.0, 1e-8])
 def test_regression_nearly_dependent_bounded_stack(damping: float) -> None:
+    """Found by a Hypothesis run: level 1's feasible set is the single point y = 0, a vertex
+    with three active rows in two free directions, two of them nearly dependent (5.96e-8).
+    proxsuite stalls, the polish and both dual active-set fallbacks fail; the primal
+    active-set last resort from y = 0 must solve it."""
     levels = [
         (np.array([[0, 0, 1, 0, 0, 1], [0, 1, 5.96e-8, 0, 1, 0], [0, 0, 0, 0, 0, 0.0]]),
          np.array([0, -2, 0.0])),
@@ -716,4 +716,10 @@ def test_regression_nearly_dependent_bounded_stack(damping: float) -> None:
     lower = np.array([-0.0, -0.0, -1, -0.0, -1, -0.0])
     upper = np.array([0, 1, 0, 0, 0, 1.0])
     sol = HierarchySolver().solve(levels, lower, upper, damping=damping)
-    assert np.all(sol.x >= lower - 1e-9) and np.all(sol.x <= upper + 1e-9)
+    assert_in_bounds(sol.x, lower, upper)
+    alone = HierarchySolver().solve(levels[:1], lower, upper, damping=damping)
+    assert sol.residuals[0] <= alone.residuals[0] + RES_TOL
+    # Level 1 may not do worse than leaving level 0's answer as it is.
+    a1, b1 = levels[1]
+    assert sol.residuals[1] <= np.linalg.norm(a1 @ alone.x - b1) + RES_TOL
+    assert sol.status[1] == "solved_fallback"
