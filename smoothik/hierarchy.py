@@ -64,7 +64,13 @@ from proxsuite import proxqp
 
 from smoothik.errors import EmptyStack, InvalidInput, ShapeMismatch, SolverError
 
-__all__ = ["HierarchySolution", "HierarchySolver", "LevelBlocks", "solve_hierarchy"]
+__all__ = [
+    "HierarchySolution",
+    "HierarchySolver",
+    "LevelBlocks",
+    "LinearInequalities",
+    "solve_hierarchy",
+]
 
 FloatArray = NDArray[np.float64]
 LevelBlocks = tuple[np.ndarray, np.ndarray] | tuple[np.ndarray, np.ndarray, float | np.ndarray]
@@ -83,6 +89,57 @@ _SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED
 # Reused QP objects start from the equality-constrained guess, not from the previous result:
 # warm starts from the previous result occasionally crawl for seconds on these problems.
 _WARM_START = proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+
+
+@dataclass(frozen=True)
+class LinearInequalities:
+    """Rows ``lower ≤ G x ≤ upper`` that every level must respect, like the box bounds.
+
+    They are constraints, not a level: they are never traded off.  ``x = 0`` (clipped into the
+    box bounds) must satisfy them — as ``Δq = 0`` satisfies "do not approach an obstacle by more
+    than its distance" — so that every level starts feasible.
+
+    Attributes:
+        matrix: (p, n) rows ``G``.
+        lower: (p,) lower bounds (``-inf`` allowed).
+        upper: (p,) upper bounds (``+inf`` allowed).
+    """
+
+    matrix: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+    def __post_init__(self) -> None:
+        G = np.asarray(self.matrix, dtype=np.float64)
+        if G.ndim != 2:
+            raise ShapeMismatch("inequalities.matrix", G.shape, "a 2-D array (p, n)")
+        p = G.shape[0]
+        lo = np.asarray(self.lower, dtype=np.float64)
+        hi = np.asarray(self.upper, dtype=np.float64)
+        for name, arr in (("lower", lo), ("upper", hi)):
+            if arr.shape != (p,):
+                raise ShapeMismatch(f"inequalities.{name}", arr.shape, f"shape ({p},)")
+        if not np.isfinite(G).all():
+            raise InvalidInput("inequalities.matrix", G, "finite numbers")
+        if np.isnan(lo).any() or np.isnan(hi).any() or not (lo <= hi).all():
+            i = int(np.flatnonzero(~(lo <= hi))[0])
+            raise InvalidInput(f"inequalities.lower[{i}]", float(lo[i]),
+                               f"<= inequalities.upper[{i}] = {hi[i]!r}, neither NaN")
+        object.__setattr__(self, "matrix", G)
+        object.__setattr__(self, "lower", lo)
+        object.__setattr__(self, "upper", hi)
+
+    @classmethod
+    def at_least(cls, matrix: np.ndarray, lower: np.ndarray) -> LinearInequalities:
+        """Rows ``G x ≥ lower`` only."""
+        lo = np.asarray(lower, dtype=np.float64)
+        return cls(matrix, lo, np.full(lo.shape, np.inf))
+
+    def violation(self, x: np.ndarray) -> float:
+        """Largest excursion of ``G x`` beyond its bounds (0 when all hold)."""
+        gx = self.matrix @ x
+        return float(max(0.0, np.max(self.lower - gx, initial=0.0),
+                         np.max(gx - self.upper, initial=0.0)))
 
 
 @dataclass(frozen=True)
@@ -190,6 +247,7 @@ class HierarchySolver:
         lower: np.ndarray | None = None,
         upper: np.ndarray | None = None,
         damping: float = 1e-8,
+        inequalities: LinearInequalities | None = None,
     ) -> HierarchySolution:
         """Solve the strict-priority hierarchy ``levels`` within ``lower <= x <= upper``.
 
@@ -204,6 +262,9 @@ class HierarchySolver:
         damping : float
             :math:`\\lambda \\ge 0` of the :math:`\\tfrac12 \\lambda \\|x\\|^2` term added to every
             level (regularises towards 0, not towards the previous level's solution).
+        inequalities : LinearInequalities, optional
+            General rows ``lower ≤ G x ≤ upper`` every level keeps, like the box; ``x = 0``
+            clipped into the box must satisfy them.
 
         Returns
         -------
@@ -221,7 +282,18 @@ class HierarchySolver:
         stack = _validate_levels(levels)
         lo, hi, width = _validate_bounds(lower, upper, stack.n)
         lam = _validate_damping(damping)
-        return self._solve(stack, lo, hi, width, lam)
+        if inequalities is not None:
+            if not isinstance(inequalities, LinearInequalities):
+                raise InvalidInput("inequalities", inequalities, "a LinearInequalities")
+            if inequalities.matrix.shape[1] != stack.n:
+                raise ShapeMismatch("inequalities.matrix", inequalities.matrix.shape,
+                                    f"{stack.n} columns like the levels' A")
+            if not len(inequalities.lower):
+                inequalities = None
+            elif lo is None or hi is None:
+                lo, hi = np.full(stack.n, -np.inf), np.full(stack.n, np.inf)
+                width = hi - lo
+        return self._solve(stack, lo, hi, width, lam, inequalities)
 
     # ------------------------------------------------------------------ internals
 
@@ -232,6 +304,7 @@ class HierarchySolver:
         hi: FloatArray | None,
         width: FloatArray | None,
         lam: float,
+        ineq: LinearInequalities | None = None,
     ) -> HierarchySolution:
         n = st.n
         n_levels = len(st.starts) - 1
@@ -241,6 +314,9 @@ class HierarchySolver:
             np.flatnonzero((np.isfinite(lo) | np.isfinite(hi)) & (width > _FIXED_WIDTH))  # type: ignore[arg-type,operator]
             if bounded else np.zeros(0, dtype=int)
         )
+        if ineq is not None and ineq.violation(x) > _BOUND_TOL:
+            raise InvalidInput("inequalities", f"violated by {ineq.violation(x):.3g} at the "
+                               "start point", "rows that x = 0 (clipped into the bounds) satisfies")
         z_basis: FloatArray | None = None  # None stands for the identity (nothing solved yet)
         r = n
         if width is not None and width.min() <= _FIXED_WIDTH:
@@ -278,8 +354,8 @@ class HierarchySolver:
             y = np.divide(-g, h, out=np.zeros(r), where=h > 0.0)
             x_new = x + zv @ y
             n_it = 0
-            if bounded and _outside(x_new, lo, hi, _BOUND_TOL):  # type: ignore[arg-type]
-                y, n_it, how = self._solve_qp(k, x, zv, h, g, lo, hi, rows_in)  # type: ignore[arg-type]
+            if bounded and _excess(x_new, lo, hi, ineq) > _BOUND_TOL:  # type: ignore[arg-type]
+                y, n_it, how = self._solve_qp(k, x, zv, h, g, lo, hi, rows_in, ineq)  # type: ignore[arg-type]
                 x_new = x + zv @ y
                 status.append(how)
             else:
@@ -333,6 +409,7 @@ class HierarchySolver:
         lo: FloatArray,
         hi: FloatArray,
         rows_in: np.ndarray,
+        ineq: LinearInequalities | None = None,
     ) -> tuple[FloatArray, int, str]:
         """Bounded level in ``y``: proxsuite (warm, then cold), exact fallback (quadprog).
 
@@ -346,7 +423,7 @@ class HierarchySolver:
         x_in = x[rows_in]
         # A candidate may not leave the bounds by more than x_prev already does (a previous
         # fallback may have left it a rounding error outside; y = 0 must stay acceptable).
-        base = _violation(x, lo, hi)
+        base = _excess(x, lo, hi, ineq)
         tol_in = max(_BOUND_TOL, base)
         tol_fb = max(_FALLBACK_TOL, base)
         # y = 0 must stay feasible even when x_prev sits a rounding error outside a bound; the
@@ -355,6 +432,14 @@ class HierarchySolver:
         margin = 2.0 * self.eps_abs
         l_vec = np.minimum(lo[rows_in] - x_in + margin, 0.0)
         u_vec = np.maximum(hi[rows_in] - x_in - margin, 0.0)
+        if ineq is not None:
+            gx = ineq.matrix @ x
+            c_mat = np.vstack([c_mat, ineq.matrix @ zv])
+            l_vec = np.concatenate([l_vec, np.minimum(ineq.lower - gx + margin, 0.0)])
+            u_vec = np.concatenate([u_vec, np.maximum(ineq.upper - gx - margin, 0.0)])
+
+        def outside(y_try: FloatArray, tol: float) -> bool:
+            return _excess(x + zv @ y_try, lo, hi, ineq) > tol
         h_mat = np.diag(h)
         key = (k, r, c_mat.shape[0])
         total_it = 0
@@ -391,9 +476,9 @@ class HierarchySolver:
                 # along damping-only directions: finish exactly on its active set.
                 y_qp = np.array(qp.results.x)
                 y = _polish(y_qp, np.array(qp.results.z), h_reg, g, c_mat, l_vec, u_vec)
-                if y is not None and not _outside(x + zv @ y, lo, hi, tol_in):
+                if y is not None and not outside(y, tol_in):
                     return y, total_it, "solved"
-                if attempt != "loose" and not _outside(x + zv @ y_qp, lo, hi, tol_in):
+                if attempt != "loose" and not outside(y_qp, tol_in):
                     raw = y_qp
                 last_status, last_res = info.status.name, float(info.pri_res)
                 if attempt != "loose":
@@ -407,13 +492,13 @@ class HierarchySolver:
             # active set as for proxsuite's answer.
             y_pol = _polish(y_fb, np.zeros(len(l_vec)), h_reg, g, c_mat, l_vec, u_vec)
             for y_try, tol in ((y_pol, tol_in), (y_fb, tol_fb)):
-                if y_try is not None and not _outside(x + zv @ y_try, lo, hi, tol):
+                if y_try is not None and not outside(y_try, tol):
                     return y_try, total_it, "solved_fallback"
         if self.fallback:
             # Last resort, and the one that cannot be fooled by degeneracy: a primal active-set
             # method from y = 0, which is feasible by construction (x_prev).
             y_pas = _primal_active_set(h_reg, g, c_mat, l_vec, u_vec)
-            if y_pas is not None and not _outside(x + zv @ y_pas, lo, hi, tol_fb):
+            if y_pas is not None and not outside(y_pas, tol_fb):
                 return y_pas, total_it, "solved_fallback"
         if raw is not None:
             return raw, total_it, "solved"
@@ -483,8 +568,11 @@ def _violation(x: FloatArray, lo: FloatArray, hi: FloatArray) -> float:
     return float(max(0.0, np.max(lo - x, initial=0.0), np.max(x - hi, initial=0.0)))
 
 
-def _outside(x: FloatArray, lo: FloatArray, hi: FloatArray, tol: float) -> bool:
-    return bool((x < lo - tol).any() or (x > hi + tol).any())
+def _excess(x: FloatArray, lo: FloatArray, hi: FloatArray,
+            ineq: LinearInequalities | None) -> float:
+    """Largest excursion of ``x`` beyond the box and the general rows (0 inside)."""
+    out = _violation(x, lo, hi)
+    return out if ineq is None else max(out, ineq.violation(x))
 
 
 def _exact_box_qp(h: FloatArray, g: FloatArray, c_mat: FloatArray, l_vec: FloatArray,
@@ -713,11 +801,12 @@ def solve_hierarchy(
     damping: float = 1e-8,
     *,
     solver: HierarchySolver | None = None,
+    inequalities: LinearInequalities | None = None,
 ) -> HierarchySolution:
     """Convenience: uses `solver` if given, else a fresh HierarchySolver (no hidden global cache).
 
     See :meth:`HierarchySolver.solve` for the parameters and the maths.
     """
     return (solver if solver is not None else HierarchySolver()).solve(
-        levels, lower, upper, damping
+        levels, lower, upper, damping, inequalities
     )

@@ -27,6 +27,7 @@ from smoothik.geometry import (
     ObstacleBatch,
     Sphere,
 )
+from smoothik.hierarchy import LinearInequalities
 from smoothik.robot import Kinematics, Robot
 
 OBSERVER_MOTIONS = ("jacobian", "exact")
@@ -154,6 +155,51 @@ def observe(oset: ObserverSet, kin: Kinematics, obstacles: ObstacleBatch) -> Obs
     """Every observer–obstacle pair at the configuration of ``kin``."""
     R, p = _placements(kin.robot, oset.frame_ids, kin.data.oMf)
     return _measure(oset, obstacles, R, p)
+
+
+def observe_at(oset: ObserverSet, robot: Robot, q: np.ndarray,
+               obstacles: ObstacleBatch) -> ObserverState:
+    """Every observer–obstacle pair at ``q``, from forward kinematics on the robot's look-ahead
+    data (no Jacobians; the update's own kinematics are untouched)."""
+    R, p = _placements(robot, oset.frame_ids, robot.frame_placements_at(q))
+    return _measure(oset, obstacles, R, p)
+
+
+def approach_limits(
+    oset: ObserverSet,
+    kin: Kinematics,
+    state: ObserverState,
+    obstacles: ObstacleBatch,
+    reach: float = 2.0,
+) -> LinearInequalities | None:
+    """Linearised non-penetration rows ``nᵀ J Δq ≥ −max(d, 0)`` for every close pair.
+
+    ``n`` is the pair's unit normal (obstacle → observer), ``J`` its anchor's Jacobian and ``d``
+    its signed distance [m]: at first order the anchor may come up to the surface but not cross
+    it, and an observer already inside may not go deeper.  ``Δq = 0`` always satisfies them.
+    Pairs farther than ``reach`` times the obstacle's zone get no row (they cannot be reached
+    in one update).  None when no pair is close.
+    """
+    if not len(oset) or not len(obstacles):
+        return None
+    dist = state.distances
+    close = np.argwhere(dist < reach * obstacles.zones[None, :])
+    if not close.size:
+        return None
+    rows = np.empty((len(close), kin.robot.nv))
+    sphere = np.zeros(len(oset), dtype=bool)
+    sphere[oset.sphere_index] = True
+    jac: dict[int, np.ndarray] = {}
+    for r, (i, k) in enumerate(close):
+        if sphere[i]:  # a sphere's anchor is its centre, whatever the obstacle
+            if i not in jac:
+                jac[i] = anchor_jacobian(kin, oset, int(i), state.local_anchors[i, 0])
+            J = jac[i]
+        else:
+            J = anchor_jacobian(kin, oset, int(i), state.local_anchors[i, k])
+        rows[r] = state.normals[i, k] @ J
+    lower = -np.maximum(dist[close[:, 0], close[:, 1]], 0.0)
+    return LinearInequalities.at_least(rows, lower)
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,16 @@ This file is the method; each step is one call into the module named for it::
 
 ``max_passes=2`` is the paper.  A larger value re-checks the observers after each pass and
 promotes those the new solution would now push into a zone (a step beyond the paper).
+
+Two safeguards beyond the paper, both on by default (``guard=True``) because without them about
+40 % of random chain runs penetrated an obstacle by more than 1 mm (worst 10 cm; the promoted
+equality rows conflict with the joint step bounds, and the least-squares trade-off then gives up
+part of the normal correction):
+
+* every pass keeps the linearised non-penetration rows ``nᵀ J Δq ≥ −max(d, 0)`` of the close
+  observer–obstacle pairs as constraints (:func:`observers.approach_limits`), never traded off;
+* after integrating, the real clearances are measured; if the step's second-order motion would
+  still take an observer deeper than allowed, the step is halved until it does not.
 """
 
 from __future__ import annotations
@@ -31,7 +41,9 @@ from smoothik.observers import (
     OBSERVER_MOTIONS,
     Observer,
     ObserverSet,
+    approach_limits,
     observe,
+    observe_at,
     observer_motion,
 )
 from smoothik.promotion import (
@@ -56,6 +68,14 @@ from smoothik.viscosity import ViscosityLaw, get_law
 
 MODES = ("none", "hard", "progressive")
 ON_FAILURE = ("raise", "keep")
+#: Depth below an obstacle's surface an update may take an observer to before the step is
+#: shortened [m] (an observer already deeper, e.g. pushed by a moving obstacle, may not go
+#: deeper still).
+PENETRATION_TOL_M = 1e-4
+# Rounding of a distance through a step that leaves it unchanged at first order [m].
+_ROUNDING_M = 1e-8
+#: Halvings of a step tried before giving it up (the configuration is then kept).
+MAX_STEP_HALVINGS = 10
 
 
 @dataclass(frozen=True)
@@ -76,6 +96,8 @@ class StepResult:
             ``pass2``, ``integrate``, ``total``).
         ok: False when a solver failure was caught (``on_failure="keep"``): ``q`` is then the
             input configuration and ``failure`` holds the error.
+        step_scale: fraction of the solved step applied (1 unless the clearance check after
+            integration shortened it; 0 when no shortened step was safe).
     """
 
     q: np.ndarray
@@ -90,6 +112,7 @@ class StepResult:
     timings: dict[str, float] = field(default_factory=dict)
     ok: bool = True
     failure: SolverError | None = None
+    step_scale: float = 1.0
 
     @property
     def min_clearance(self) -> float:
@@ -154,6 +177,9 @@ class IK:
         on_failure: ``"raise"`` a :class:`SolverError`, or ``"keep"`` the input configuration
             and flag the :class:`StepResult`.
         eps_abs: absolute tolerance of every QP.
+        guard: in ``hard`` and ``progressive`` modes, keep the linearised non-penetration rows
+            as constraints of every pass and shorten a step whose real motion would still
+            penetrate (see the module docstring).  ``False`` is the paper's method alone.
     """
 
     def __init__(
@@ -172,6 +198,7 @@ class IK:
         eps_abs: float = 1e-9,
         refine_top_level: bool = True,
         promoted_rows: str = "position",
+        guard: bool = True,
     ) -> None:
         if not isinstance(robot, Robot):
             raise InvalidInput("robot", robot, "a smoothik.Robot (see smoothik.load_robot)")
@@ -194,6 +221,7 @@ class IK:
         self.max_passes = max_passes
         self.on_failure = on_failure
         self.refine_top_level = bool(refine_top_level)
+        self.guard = bool(guard)
         if promoted_rows not in PROMOTED_ROWS:
             raise UnknownName("promoted_rows", promoted_rows, PROMOTED_ROWS)
         self.promoted_rows = promoted_rows
@@ -240,8 +268,10 @@ class IK:
         clock.lap("tasks")
 
         state = observe(oset, kin, batch)
+        guarded = avoid and self.guard
+        limits = approach_limits(oset, kin, state, batch) if guarded else None
         try:
-            first = self.solver.solve(stack.blocks, lower, upper, self.damping)
+            first = self.solver.solve(stack.blocks, lower, upper, self.damping, limits)
             clock.lap("pass1")
             solution, second = first, None
             promoted: list[Promotion] = []
@@ -265,7 +295,8 @@ class IK:
                 blocks, promoted = promoted_levels(
                     self.policy(promoted + fresh), self.promoted_rows
                 )
-                second = self.solver.solve(tuple(blocks) + stack.blocks, lower, upper, self.damping)
+                second = self.solver.solve(tuple(blocks) + stack.blocks, lower, upper,
+                                           self.damping, limits)
                 solution = second
                 clock.lap("pass2")
         except SolverError as failure:
@@ -286,14 +317,28 @@ class IK:
                 failure=failure,
             )
 
-        q_next = self.robot.integrate(q, solution.x)
-        if self.refine_top_level:
-            q_next = self._refine(kin, q, q_next, levels[0], solution.x)
+        dq = solution.x
+        guard = (oset, batch) if guarded and len(oset) and len(batch) else None
+        q_next = self._land(kin, q, dq, levels[0], guard)
+        scale = 1.0
+        if guard is not None:
+            # The rows above are first order; the real motion may still cut into an obstacle.
+            # Allowed: down to PENETRATION_TOL_M below the surface, and never deeper than now
+            # (no creeping in by a tolerance per update).
+            allowed = np.minimum(state.distances, -PENETRATION_TOL_M) - _ROUNDING_M
+            for _ in range(MAX_STEP_HALVINGS + 1):
+                if (observe_at(oset, self.robot, q_next, batch).distances >= allowed).all():
+                    break
+                scale *= 0.5
+                q_next = self._land(kin, q, scale * dq, levels[0], guard)
+            else:
+                scale, q_next = 0.0, q.copy()
+            dq = scale * dq
         clock.lap("integrate")
         n_promoted = len(solution.residuals) - len(levels)
         return StepResult(
             q_next,
-            solution.x,
+            dq,
             solution,
             first,
             second,
@@ -302,10 +347,20 @@ class IK:
             state.distances,
             solution.residuals[n_promoted:],
             clock.done(),
+            step_scale=scale,
         )
 
+    def _land(self, kin: Kinematics, q: np.ndarray, dq: np.ndarray, top: Level,
+              guard: tuple[ObserverSet, ObstacleBatch] | None) -> np.ndarray:
+        """``q ⊕ Δq``, with the top level's second-order drift corrected if asked."""
+        q_next = self.robot.integrate(q, dq)
+        if self.refine_top_level:
+            q_next = self._refine(kin, q, q_next, top, dq, guard)
+        return q_next
+
     def _refine(self, kin: Kinematics, q: np.ndarray, q_next: np.ndarray, top: Level,
-                dq: np.ndarray) -> np.ndarray:
+                dq: np.ndarray, guard: tuple[ObserverSet, ObstacleBatch] | None = None,
+                ) -> np.ndarray:
         """One Newton step on the highest user level at ``q_next`` (see ``refine_top_level``).
 
         The level's error was meant to become ``e(q) + J(q) Δq`` (its linearised outcome);
@@ -322,7 +377,11 @@ class IK:
             return q_next
         A = np.vstack([t.compute_jacobian(kin_next) for t in tasks])
         lower, upper = self.limits.bounds(q_next)
-        delta = self.solver.solve([(A, miss)], lower, upper, self.damping).x
+        limits = None
+        if guard is not None:  # the correction may not push an observer in either
+            oset, batch = guard
+            limits = approach_limits(oset, kin_next, observe(oset, kin_next, batch), batch)
+        delta = self.solver.solve([(A, miss)], lower, upper, self.damping, limits).x
         return self.robot.integrate(q_next, delta)
 
     def solve(

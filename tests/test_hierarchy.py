@@ -20,7 +20,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from smoothik.errors import EmptyStack, InvalidInput, ShapeMismatch, SolverError
-from smoothik.hierarchy import HierarchySolution, HierarchySolver, solve_hierarchy
+from smoothik.hierarchy import (
+    HierarchySolution,
+    HierarchySolver,
+    LinearInequalities,
+    solve_hierarchy,
+)
 
 BOUND_TOL = 1e-9
 RES_TOL = 1e-7
@@ -723,3 +728,94 @@ def test_regression_nearly_dependent_bounded_stack(damping: float) -> None:
     a1, b1 = levels[1]
     assert sol.residuals[1] <= np.linalg.norm(a1 @ alone.x - b1) + RES_TOL
     assert sol.status[1] == "solved_fallback"
+
+
+# ---------------------------------------------------------------------------- general inequalities
+
+
+@st.composite
+def problems_with_inequalities(
+    draw: st.DrawFn,
+) -> tuple[Levels, np.ndarray, np.ndarray, float, LinearInequalities]:
+    levels, lower, upper, damping = draw(small_problems())
+    n = lower.size
+    p = draw(st.integers(1, 5))
+    elems = st.floats(-2.0, 2.0, allow_nan=False, width=32)
+    G = np.array(draw(st.lists(elems, min_size=p * n, max_size=p * n)), float).reshape(p, n)
+    # x = 0 feasible, as Δq = 0 is for obstacle rows; some rows one-sided, some tight at 0.
+    g_lo = -np.array(draw(st.lists(st.sampled_from([0.0, 0.05, 0.5, np.inf]), min_size=p,
+                                   max_size=p)))
+    g_hi = np.array(draw(st.lists(st.sampled_from([0.0, 0.3, np.inf]), min_size=p, max_size=p)))
+    return levels, lower, upper, damping, LinearInequalities(G, g_lo, g_hi)
+
+
+@settings(max_examples=80, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(problems_with_inequalities())
+def test_property_general_inequalities_hold_and_priority_is_kept(
+    problem: tuple[Levels, np.ndarray, np.ndarray, float, LinearInequalities],
+) -> None:
+    levels, lower, upper, damping, ineq = problem
+    sol = solve_hierarchy(levels, lower, upper, damping, inequalities=ineq)
+    assert np.isfinite(sol.x).all()
+    assert_in_bounds(sol.x, lower, upper)
+    assert ineq.violation(sol.x) <= BOUND_TOL
+    for k in range(len(levels)):
+        if any(len(lv[1]) for lv in levels[: k + 1]):
+            alone = solve_hierarchy(levels[: k + 1], lower, upper, damping, inequalities=ineq)
+            assert sol.residuals[k] <= alone.residuals[k] + RES_TOL
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_one_level_with_inequalities_matches_a_direct_qp(seed: int) -> None:
+    """With damping > 0 a single level has a unique minimiser: compare with quadprog solving
+    the QP in x directly (box and general rows stacked as G x ≤ h), no null space involved."""
+    import qpsolvers
+
+    rng = np.random.default_rng(seed)
+    n, m, p = int(rng.integers(2, 9)), int(rng.integers(1, 7)), int(rng.integers(1, 6))
+    A, b = rng.normal(size=(m, n)), 3.0 * rng.normal(size=m)
+    lower, upper = -rng.uniform(0.1, 1.0, n), rng.uniform(0.1, 1.0, n)
+    G = rng.normal(size=(p, n))
+    g_lo = -rng.uniform(0.0, 0.3, p)
+    damping = 1e-3
+    sol = solve_hierarchy([(A, b)], lower, upper, damping,
+                          inequalities=LinearInequalities.at_least(G, g_lo))
+    ref = qpsolvers.solve_qp(A.T @ A + damping * np.eye(n), -A.T @ b, -G, -g_lo,
+                             lb=lower, ub=upper, solver="quadprog")
+    assert ref is not None
+    np.testing.assert_allclose(sol.x, ref, atol=1e-6)
+    assert np.all(G @ sol.x >= g_lo - BOUND_TOL)
+
+
+def test_inequalities_alone_without_box_bounds() -> None:
+    # Reach x = (2, 2) but x0 + x1 <= 1: the answer is the projection (0.5, 0.5).
+    ineq = LinearInequalities(np.array([[1.0, 1.0]]), np.array([-np.inf]), np.array([1.0]))
+    sol = solve_hierarchy([(np.eye(2), np.array([2.0, 2.0]))], damping=0.0, inequalities=ineq)
+    np.testing.assert_allclose(sol.x, [0.5, 0.5], atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("make", "error"),
+    [
+        (lambda: LinearInequalities(np.ones(3), np.zeros(3), np.zeros(3)), ShapeMismatch),
+        (lambda: LinearInequalities(np.ones((2, 3)), np.zeros(3), np.zeros(2)), ShapeMismatch),
+        (lambda: LinearInequalities(np.ones((1, 3)), np.ones(1), np.zeros(1)), InvalidInput),
+        (lambda: LinearInequalities(np.full((1, 3), np.nan), np.zeros(1), np.ones(1)),
+         InvalidInput),
+        (lambda: LinearInequalities(np.ones((1, 3)), np.array([np.nan]), np.ones(1)),
+         InvalidInput),
+    ],
+)
+def test_malformed_inequalities_are_rejected(make: Callable[[], Any], error: type) -> None:
+    with pytest.raises(error):
+        make()
+
+
+def test_inequalities_that_exclude_the_start_point_are_rejected() -> None:
+    ineq = LinearInequalities.at_least(np.array([[1.0, 0.0]]), np.array([0.5]))
+    with pytest.raises(InvalidInput, match="start point"):
+        solve_hierarchy([(np.eye(2), np.ones(2))], inequalities=ineq)
+    with pytest.raises(ShapeMismatch):
+        solve_hierarchy([(np.eye(3), np.ones(3))],
+                        inequalities=LinearInequalities.at_least(np.eye(2), -np.ones(2)))

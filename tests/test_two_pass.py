@@ -224,3 +224,75 @@ def test_solver_failure_is_raised_or_flagged(chain15):
     rescued.solver.max_iter = 1
     solution = rescued.step(q0, levels).solution
     assert solution is not None and solution.status == ("solved_fallback",)
+
+
+# ---------------------------------------------------------------------------- the guard
+
+
+def _random_chain_case(robot, rng, observers):
+    """A chain configuration and a sphere 1–6 cm from its closest observer, near a segment."""
+    from smoothik.observers import ObserverSet, observe
+
+    oset = ObserverSet.from_observers(robot, observers)
+    while True:
+        q = robot.random_configuration(rng, margin=0.3)
+        kin = robot.compute_kinematics(q)
+        seg = kin.frame_placement(robot.frame_id(f"link_{rng.integers(1, 16)}")).translation
+        direction = np.append(rng.normal(size=2), 0.0)
+        direction /= np.linalg.norm(direction)
+        radius = rng.uniform(0.05, 0.2)
+        sphere = sik.Sphere(seg + direction * (radius + 0.06), radius, zone=0.08)
+        if observe(oset, kin, ObstacleBatch([sphere])).min_clearance() > 0.01:
+            return q, sphere
+
+
+def test_approach_limits_are_the_linearised_distances(chain15, rng):
+    """Each row predicts the change of its pair's distance to first order (central check on
+    a small step), and Δq = 0 satisfies every row."""
+    from smoothik.observers import ObserverSet, approach_limits, observe, observe_at
+
+    observers = chain_observers()
+    oset = ObserverSet.from_observers(chain15, observers)
+    checked = 0
+    for _ in range(10):
+        q, sphere = _random_chain_case(chain15, rng, observers)
+        batch = ObstacleBatch([sphere])
+        kin = chain15.compute_kinematics(q)
+        state = observe(oset, kin, batch)
+        limits = approach_limits(oset, kin, state, batch)
+        if limits is None:
+            continue
+        assert limits.violation(np.zeros(chain15.nv)) == 0.0
+        close = np.argwhere(state.distances < 2.0 * batch.zones[None, :])
+        dq = 1e-6 * rng.normal(size=chain15.nv)
+        plus = observe_at(oset, chain15, chain15.integrate(q, dq), batch).distances
+        minus = observe_at(oset, chain15, chain15.integrate(q, -dq), batch).distances
+        for row, (i, k) in zip(limits.matrix, close, strict=True):
+            fd = (plus[i, k] - minus[i, k]) / 2.0
+            assert abs(row @ dq - fd) < 1e-9 * (1.0 + abs(fd)) + 1e-12
+            checked += 1
+    assert checked > 10
+
+
+@pytest.mark.parametrize("mode", ["hard", "progressive"])
+def test_guard_keeps_random_chains_out_where_the_paper_alone_does_not(chain15, mode):
+    """Same random placements and goals with and without the guard: without it some observer
+    ends more than 1 mm inside the sphere; with it none ever goes below −0.1 mm."""
+    observers = chain_observers()
+    worst = {}
+    for guard in (False, True):
+        rng = np.random.default_rng(3)
+        ik = sik.IK(chain15, mode=mode, max_joint_step=0.1, guard=guard)
+        worst[guard] = np.inf
+        for _ in range(12):
+            q, sphere = _random_chain_case(chain15, rng, observers)
+            goal = np.append(rng.uniform(-1.2, 1.2, 2), 0.0)
+            levels = [sik.Level([sik.PositionTask("tip", goal, gain=0.5, max_step=0.05)]),
+                      sik.Level([sik.PostureTask(np.zeros(15), gain=0.05)])]
+            for _ in range(20):
+                result = ik.step(q, levels, [sphere], observers)
+                assert 0.0 <= result.step_scale <= 1.0
+                q = result.q
+                worst[guard] = min(worst[guard], result.min_clearance)
+    assert worst[False] < -1e-3
+    assert worst[True] > -1.01e-4

@@ -92,13 +92,19 @@ def sweep_path(start: np.ndarray, turn: np.ndarray,
     return translation
 
 
+#: Zig-zag of the moving-sphere chain's joints [rad]: the chain stays along +x (tip within
+#: 1 cm of the straight one) but, unlike a straight chain, can move its points along its axis.
+ZIGZAG_RAD = 0.03
+
+
 def chain_moving_sphere_setup(radius: float = 0.12, zone: float = ZONE_M,
-                              offset: float = 0.10) -> SceneSetup:
-    """A sphere moves along the straight chain, ``offset`` metres to its side (so it overlaps
-    the chain's observers), from beyond the tip toward the base, then leaves sideways; the tip
-    is held at its start (level 1) with the posture below (level 2)."""
+                              offset: float = 0.10, zigzag: float = ZIGZAG_RAD) -> SceneSetup:
+    """A sphere moves along the (nearly straight) chain, ``offset`` metres to its side (so it
+    overlaps the chain's observers), from beyond the tip toward the base, then leaves
+    sideways; the tip is held at its start (level 1) with the posture below (level 2)."""
     robot = load_robot("chain15")
-    q0 = robot.q0.copy()
+    q0 = zigzag * np.where(np.arange(robot.nq) % 2 == 0, 1.0, -1.0)
+    q0[0] = 0.5 * zigzag  # keeps the zig-zag centred on the x axis
     kin = robot.compute_kinematics(q0)
     tip0 = kin.frame_placement(robot.frame_id("tip")).translation.copy()
     start = np.array([1.9, offset, 0.0])
