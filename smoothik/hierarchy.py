@@ -621,6 +621,10 @@ def _primal_active_set(h: FloatArray, g: FloatArray, c_mat: FloatArray, l_vec: F
     y = np.zeros(r)
     side = np.zeros(m)  # working set: -1 lower bound, +1 upper bound, 0 not in it
     row_norm = np.linalg.norm(c_mat, axis=1)
+    # Rows that vanish in these coordinates (a bound or guard row the higher levels already
+    # fix) hold at y = 0 and can never block: letting rounding make them block would put a
+    # dependent row in the working set.
+    live = row_norm > 1e-12 * max(1.0, float(row_norm.max(initial=0.0)))
     for _ in range(max_iter):
         work = np.flatnonzero(side)
         grad = h * y + g
@@ -645,10 +649,11 @@ def _primal_active_set(h: FloatArray, g: FloatArray, c_mat: FloatArray, l_vec: F
             continue
         cp = c_mat @ p
         cy = c_mat @ y
-        tol = 1e-14 * row_norm * np.abs(p).max()
+        tol = 1e-13 * row_norm * np.abs(p).max()
         alpha = np.full(m, np.inf)
-        up = (side == 0.0) & (cp > tol) & np.isfinite(u_vec)
-        down = (side == 0.0) & (cp < -tol) & np.isfinite(l_vec)
+        free = live & (side == 0.0)
+        up = free & (cp > tol) & np.isfinite(u_vec)
+        down = free & (cp < -tol) & np.isfinite(l_vec)
         alpha[up] = np.maximum(u_vec[up] - cy[up], 0.0) / cp[up]
         alpha[down] = np.maximum(l_vec[down] - cy[down], 0.0) / cp[down]
         step = float(alpha.min(initial=np.inf))

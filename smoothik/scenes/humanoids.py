@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from smoothik.geometry import Capsule, HalfSpace, Sphere
+from smoothik.geometry import Capsule, Cylinder, HalfSpace, Sphere
 from smoothik.observers import Observer
 from smoothik.robot import load_robot
 from smoothik.scenes.base import Scene, SceneRun, SceneSetup, register
@@ -107,7 +107,11 @@ def _whole_body_reach(robot_name: str, q0: np.ndarray | None, feet: tuple[str, s
     ]
     return SceneSetup(robot=robot, q0=q0, levels=lambda i, q: levels,
                       obstacles=lambda i: obstacles, observers=observers,
-                      ik_options={"max_joint_step": max_joint_step}, goal_task="reach",
+                      # Normal rows for promoted observers, as in pick-a-book: position rows
+                      # pin pass 1's tangential motion above the feet (measured on G1: feet
+                      # 2-17 cm off during the run with them, 1.7 µm without).
+                      ik_options={"max_joint_step": max_joint_step, "promoted_rows": "normal"},
+                      goal_task="reach",
                       metrics={"feet_drift_m": _feet_drift})
 
 
@@ -118,7 +122,9 @@ def talos_wall_reach_setup() -> SceneSetup:
         HalfSpace([-1.0, 0.0, 0.0], -0.60, zone=0.05),  # wall: x ≥ 0.60
         Sphere([0.35, -0.30, 0.95], 0.07, zone=0.05),  # a ball on the way
         Capsule([0.30, 0.05, 0.6], [0.30, 0.05, 1.6], 0.04, zone=0.05),  # a pole
-        HalfSpace([0.0, 0.0, 1.0], 0.62, zone=0.05),  # a table top under the hand (z ≤ 0.62)
+        # A round table top under the hand, top face at z = 0.62 (a half-space z ≤ 0.62 would
+        # hold the whole robot below it, feet included).
+        Cylinder([0.50, -0.30, 0.595], [0.0, 0.0, 1.0], 0.20, 0.05, zone=0.05),
     )
     arm = [("arm_right_4_link", 0.07), ("arm_right_5_link", 0.06), ("arm_right_7_link", 0.06),
            ("arm_left_4_link", 0.07), ("arm_left_7_link", 0.06)]
@@ -152,7 +158,7 @@ def g1_obstacles_setup() -> SceneSetup:
     """Unitree G1 reaches over a table for a point between a ball and a pole."""
     q0 = g1_stance()
     obstacles = (
-        HalfSpace([0.0, 0.0, 1.0], 0.55, zone=0.04),  # table top: z ≤ 0.55
+        Cylinder([0.40, -0.15, 0.525], [0.0, 0.0, 1.0], 0.15, 0.05, zone=0.04),  # table, top z 0.55
         Sphere([0.30, -0.12, 0.72], 0.06, zone=0.04),
         Capsule([0.38, -0.32, 0.55], [0.38, -0.32, 1.2], 0.03, zone=0.04),  # a pole
     )
