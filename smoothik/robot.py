@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import sys
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,8 +21,19 @@ import pinocchio as pin
 
 from smoothik.errors import FrameNotFound, InvalidInput, JointNotFound, RobotLoadError
 
+def _models_dir() -> Path:
+    """``$SMOOTHIK_MODELS``, else ``models/`` of the clone (editable install), else the copy a
+    wheel installs under ``<prefix>/share/smoothik/models``."""
+    if "SMOOTHIK_MODELS" in os.environ:
+        return Path(os.environ["SMOOTHIK_MODELS"])
+    clone = Path(__file__).resolve().parents[1] / "models"
+    if clone.is_dir():
+        return clone
+    return Path(sys.prefix) / "share" / "smoothik" / "models"
+
+
 #: Folder of the models shipped with smoothik (``models/`` at the repository root).
-MODELS_DIR = Path(os.environ.get("SMOOTHIK_MODELS", Path(__file__).resolve().parents[1] / "models"))
+MODELS_DIR = _models_dir()
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
