@@ -142,3 +142,22 @@ def test_cli_errors_exit_2_with_one_line(argv, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("smoothik: error:") and "\n" not in err
+
+
+@pytest.mark.parametrize(("scene", "mode"), [
+    ("talos-wall-reach", "progressive"),
+    ("g1-obstacles", "progressive"),
+    ("g1-obstacles", "hard"),
+    pytest.param("talos-wall-reach", "hard", marks=pytest.mark.xfail(
+        strict=True, reason="issue 4 open: Talos' feet move 1.4 mm in hard mode")),
+])
+def test_robot_humanoids_stay_out_with_the_feet_fixed(scene, mode):
+    run = run_scene(scene, mode=mode)
+    assert run.min_clearance > -1e-3
+    assert run.extra["feet_drift_m"] < 1e-3
+    assert run.final_errors["centre of mass"] < 1e-2
+
+
+@pytest.mark.parametrize("scene", ["talos-wall-reach", "g1-obstacles"])
+def test_robot_humanoids_without_avoidance_pass_through(scene):
+    assert run_scene(scene, mode="none").min_clearance < -0.05
