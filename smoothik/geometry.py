@@ -452,6 +452,24 @@ def moving(shape: Obstacle, trajectory: Callable[[float], ArrayLike]) -> MovingO
     return MovingObstacle(shape, trajectory)
 
 
+def obstacle_displacement(before: Obstacle, after: Obstacle) -> FloatArray:
+    """Translation [m] from ``before`` to ``after``, the same obstacle moved.
+
+    Read off a reference point (centre, capsule end ``a``); for a half-space only the part
+    along its normal is defined, and returned.  Raises :class:`InvalidInput` when the two are
+    not the same kind of obstacle.
+    """
+    if type(before) is not type(after):
+        raise InvalidInput("after", after, f"the same kind of obstacle as {before!r}")
+    if isinstance(before, HalfSpace):
+        assert isinstance(after, HalfSpace)
+        return (after.offset - before.offset) * before.normal
+    if isinstance(before, Capsule):
+        assert isinstance(after, Capsule)
+        return np.asarray(after.a - before.a, dtype=np.float64)
+    return np.asarray(after.center - before.center, dtype=np.float64)  # type: ignore[union-attr]
+
+
 # --------------------------------------------------------------------------------------------
 # closed-form point distances
 # --------------------------------------------------------------------------------------------
@@ -876,6 +894,7 @@ __all__ = [
     "Proximity",
     "Sphere",
     "moving",
+    "obstacle_displacement",
     "point_distances",
     "shape_distance",
     "sphere_distances",

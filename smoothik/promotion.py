@@ -129,6 +129,8 @@ def find_promotions(
     obstacles: ObstacleBatch,
     law: ViscosityLaw,
     hard_only: bool,
+    obstacle_motion: np.ndarray | None = None,
+    start_distances: np.ndarray | None = None,
 ) -> list[Promotion]:
     """Observers whose displacement would enter a zone (or an obstacle), with their correction.
 
@@ -136,15 +138,27 @@ def find_promotions(
     corrected against every obstacle (DESIGN §3).  Observers ending outside every zone (outside
     every obstacle in ``hard_only`` mode), or inside a zone but moving away, are not promoted;
     an observer that would end inside an obstacle always is.
+
+    ``obstacles`` are where they will be at the end of the update.  With ``obstacle_motion``
+    ((K, 3) displacement of each obstacle over the update [m]) and ``start_distances`` ((N, K)
+    distances at the start of the update, to the obstacles where they were), the correction
+    works on the anchor's motion *relative to* its closest obstacle, ``Δ − Δo``, and the
+    promoted observer asks ``Δ'rel + Δo``: an obstacle coming onto a resting observer pushes it
+    — inside the zone by the fraction η of the obstacle's normal motion, the whole of it at the
+    surface.  (Relative to the closest obstacle only: with several obstacles moving
+    differently, the others are corrected in that obstacle's frame.)
     """
     if not len(oset) or not len(obstacles):
         return []
     zones = obstacles.zones
     d_end = motion.end_distances
+    moved = obstacle_motion is not None and bool(np.any(obstacle_motion))
+    rel = motion.displacement - obstacle_motion[None, :, :] if moved else motion.displacement  # type: ignore[index]
+    d_start = start_distances if (moved and start_distances is not None) else state.distances
     # Cheap vectorised screen: an observer can only be promoted if it ends inside some
     # obstacle (whatever its motion: a moving obstacle may come onto a resting observer), or
     # inside some zone while moving toward it.
-    approach = np.einsum("nkj,nkj->nk", motion.end_normals, motion.displacement) < 0.0
+    approach = np.einsum("nkj,nkj->nk", motion.end_normals, rel) < 0.0
     inside = d_end < 0.0
     entering = inside if hard_only else inside | (approach & (d_end < zones))
     candidates = np.flatnonzero(np.any(entering, axis=1))
@@ -153,8 +167,8 @@ def find_promotions(
         k = int(np.argmin(d_end[i]))
         delta = motion.displacement[i, k]
         result = correct(
-            delta,
-            state.distances[i],
+            rel[i, k],
+            d_start[i],
             d_end[i],
             motion.end_normals[i],
             zones,
@@ -172,7 +186,7 @@ def find_promotions(
                 end_distance=float(d_end[i, k]),
                 state=result.state,
                 delta=delta,
-                corrected=result.delta,
+                corrected=result.delta + obstacle_motion[k] if moved else result.delta,  # type: ignore[index]
                 jacobian=anchor_jacobian(kin, oset, int(i), state.local_anchors[i, k]),
             normal=motion.end_normals[i, k].copy(),
             )

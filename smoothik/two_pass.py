@@ -247,12 +247,22 @@ class IK:
         levels: Sequence[Level],
         obstacles: Sequence[Obstacle] = (),
         observers: Sequence[Observer] = (),
+        *,
+        obstacle_motion: np.ndarray | None = None,
     ) -> StepResult:
-        """One update from ``q`` (DESIGN §4); ``levels`` are in priority order, highest first."""
+        """One update from ``q`` (DESIGN §4); ``levels`` are in priority order, highest first.
+
+        ``obstacles`` are where they will be when the update lands.  ``obstacle_motion``
+        ((K, 3) [m], optional) is how far each moved over the update (see
+        :func:`smoothik.geometry.obstacle_displacement`): observers then react to the motion
+        relative to the obstacles, so a moving obstacle pushes them through its zone instead of
+        only once it is inside them.
+        """
         clock = _Clock()
         q = self.robot.validate_q(q)
         levels = validate_levels(levels)
         batch = ObstacleBatch(validate_obstacles(obstacles))
+        motion_o = _validate_obstacle_motion(obstacle_motion, len(batch))
         oset = self._observers(tuple(observers))
         avoid = self.mode != "none"
         hard_only = self.mode == "hard"
@@ -268,6 +278,11 @@ class IK:
         clock.lap("tasks")
 
         state = observe(oset, kin, batch)
+        start_distances = None
+        if avoid and motion_o is not None and len(oset):
+            before = ObstacleBatch([o.translated(-dx) for o, dx in zip(batch.obstacles, motion_o,
+                                                                        strict=True)])
+            start_distances = observe(oset, kin, before).distances
         guarded = avoid and self.guard
         limits = approach_limits(oset, kin, state, batch) if guarded else None
         try:
@@ -285,7 +300,8 @@ class IK:
                 fresh = [
                     p
                     for p in find_promotions(
-                        oset, kin, state, motion, batch, self.law, hard_only
+                        oset, kin, state, motion, batch, self.law, hard_only,
+                        motion_o, start_distances,
                     )
                     if id(p.observer) not in seen
                 ]
@@ -418,6 +434,20 @@ class IK:
         if errors and max(errors.values()) < tol:
             converged = True
         return SolveResult(q, tuple(trajectory), errors, len(trajectory) - 1, converged, last)
+
+
+def _validate_obstacle_motion(value: np.ndarray | None, k: int) -> np.ndarray | None:
+    if value is None:
+        return None
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInput("obstacle_motion", value, f"a ({k}, 3) float array [m]") from exc
+    if arr.shape != (k, 3):
+        raise InvalidInput("obstacle_motion", arr.shape, f"shape ({k}, 3), one row per obstacle")
+    if not np.isfinite(arr).all():
+        raise InvalidInput("obstacle_motion", arr, "finite numbers [m]")
+    return arr if arr.any() else None
 
 
 class _Clock:

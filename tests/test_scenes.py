@@ -42,11 +42,6 @@ def test_chain_sphere_progressive_reaches_with_clearance(chain_sphere_runs):
     assert prog.min_clearance >= 3 * max(hard.min_clearance, 1e-4)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 3 open: the sphere sweeping onto the held tip "
-                   "still penetrates by 1.7-1.8 mm in hard/progressive: a resting observer is "
-                   "only pushed once the obstacle is inside it (the correction sees the "
-                   "observer's own motion, not the obstacle's), and the push-out then needs "
-                   "more than the 0.05 rad joint step bound")
 @pytest.mark.parametrize("motion", MOTIONS)
 @pytest.mark.parametrize("mode", ["hard", "progressive"])
 def test_chain_moving_sphere_pushes_the_chain_aside_and_it_comes_back(mode, motion):

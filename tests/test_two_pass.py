@@ -296,3 +296,66 @@ def test_guard_keeps_random_chains_out_where_the_paper_alone_does_not(chain15, m
                 worst[guard] = min(worst[guard], result.min_clearance)
     assert worst[False] < -1e-3
     assert worst[True] > -1.01e-4
+
+
+# ---------------------------------------------------------------------------- moving obstacles
+
+
+def test_obstacle_displacement_of_every_kind():
+    from smoothik.geometry import obstacle_displacement
+
+    v = np.array([0.1, -0.2, 0.3])
+    shapes = [sik.Sphere([0, 0, 1.0], 0.1), sik.Capsule([0, 0, 0], [0, 0, 1.0], 0.1),
+              sik.Cylinder([1.0, 0, 0], [0, 0, 1.0], 0.2, 0.5)]
+    for shape in shapes:
+        np.testing.assert_allclose(obstacle_displacement(shape, shape.translated(v)), v)
+    wall = sik.HalfSpace([1.0, 0, 0], 0.5)
+    np.testing.assert_allclose(obstacle_displacement(wall, wall.translated(v)), [0.1, 0, 0])
+    with pytest.raises(InvalidInput):
+        obstacle_displacement(shapes[0], shapes[1])
+
+
+def _tip_near_sphere(chain15, distance_m: float, zone_m: float = 0.08):
+    """chain15 at a bend, a sphere at ``distance_m`` from the tip observer, and its normal."""
+    q = np.full(15, 0.05)
+    kin = chain15.compute_kinematics(q)
+    tip = kin.frame_placement(chain15.frame_id("tip")).translation
+    heading = 15 * 0.05  # the chain bends to its left: the sphere sits on the outer side
+    normal = np.array([-np.sin(heading), np.cos(heading), 0.0])  # sphere → tip
+    radius = 0.05
+    centre = tip - normal * (radius + 0.04 + distance_m)  # 0.04: the tip observer's radius
+    return q, sik.Sphere(centre, radius, zone=zone_m), normal
+
+
+@pytest.mark.parametrize("mode", ["hard", "progressive"])
+def test_obstacle_coming_onto_a_resting_observer_pushes_it(chain15, mode):
+    """The posture level asks nothing (q is its target): only the obstacle's motion can move
+    the chain.  The sphere ends 2 cm from the tip (inside its 8 cm zone) after moving 1 cm
+    toward it; for `hard` it ends 2 mm inside instead."""
+    end_distance = 0.02 if mode == "progressive" else -0.002
+    q, sphere, normal = _tip_near_sphere(chain15, end_distance)
+    motion = (0.01 * normal)[None, :]
+    levels = [sik.Level([sik.PostureTask(q)])]
+    ik = sik.IK(chain15, mode=mode, max_joint_step=0.1)
+    still = ik.step(q, levels, [sphere], chain_observers())
+    pushed = ik.step(q, levels, [sphere], chain_observers(), obstacle_motion=motion)
+    tip = [p for p in pushed.promoted if p.observer.name == "tip"]
+    assert tip, "the tip observer must be promoted"
+    along = float(normal @ tip[0].corrected)
+    assert 0.0 < along <= 0.01 + 1e-12  # pushed away, at most by the obstacle's own motion
+    if mode == "progressive":
+        assert not still.promoted  # without the motion a resting observer is left alone
+        assert along < 0.01  # in the zone only the fraction η of the motion
+    tip_id = chain15.frame_id("tip")
+    before = chain15.compute_kinematics(q).frame_placement(tip_id).translation.copy()
+    after = chain15.compute_kinematics(pushed.q).frame_placement(tip_id).translation.copy()
+    assert normal @ (after - before) > 0.5 * along
+
+
+def test_obstacle_motion_is_validated(chain15):
+    q, sphere, _ = _tip_near_sphere(chain15, 0.02)
+    ik = sik.IK(chain15)
+    levels = [sik.Level([sik.PostureTask(q)])]
+    for bad in (np.zeros((2, 3)), np.zeros(3), np.full((1, 3), np.nan)):
+        with pytest.raises(InvalidInput):
+            ik.step(q, levels, [sphere], chain_observers(), obstacle_motion=bad)

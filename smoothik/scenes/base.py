@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from smoothik.errors import InvalidInput, UnknownName
-from smoothik.geometry import Obstacle, ObstacleBatch
+from smoothik.geometry import Obstacle, ObstacleBatch, obstacle_displacement
 from smoothik.observers import Observer, ObserverSet, observe
 from smoothik.robot import Robot
 from smoothik.tasks.base import Level
@@ -115,6 +115,17 @@ class SceneRun:
         return out
 
 
+def _motion(before: Sequence[Obstacle], after: Sequence[Obstacle]) -> np.ndarray | None:
+    """(K, 3) displacement of each obstacle over one update [m], None when none moved."""
+    if len(before) != len(after):
+        raise InvalidInput("obstacles", f"{len(before)} then {len(after)} obstacles",
+                           "the same obstacles at every update (they may move)")
+    if all(a is b for a, b in zip(before, after, strict=True)):
+        return None
+    motion = np.array([obstacle_displacement(a, b) for a, b in zip(before, after, strict=True)])
+    return motion if motion.any() else None
+
+
 def _finite_or_none(x: float) -> float | None:
     return float(x) if np.isfinite(x) else None
 
@@ -176,8 +187,9 @@ def run_scene(
         # Each update plans against the obstacles as they will be when it lands (i + 1): a
         # moving obstacle is known to the controller, as a tracked obstacle would be.
         obstacles = setup.obstacles(i + 1)
+        motion = _motion(setup.obstacles(i), obstacles)
         t0 = time.perf_counter()
-        result = ik.step(q, levels, obstacles, setup.observers)
+        result = ik.step(q, levels, obstacles, setup.observers, obstacle_motion=motion)
         update_s.append(time.perf_counter() - t0)
         promoted.append(len(result.promoted))
         residuals.append(result.user_residuals)

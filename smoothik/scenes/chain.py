@@ -74,10 +74,12 @@ register(Scene("chain-sphere", "A 15-joint chain reaches with its tip a goal nex
 
 
 #: Updates of the moving-sphere scene: the sphere sweeps along the chain (``SWEEP``), leaves
-#: (``LEAVE``), then the chain has the rest of the run to come back.
-MOVING_STEPS = 450
-SWEEP_STEPS = 200
-LEAVE_STEPS = 100
+#: (``LEAVE``), then the chain has the rest of the run to come back.  The sphere moves 3.3 mm
+#: per update: twice as fast (200 updates) and the chain, bounded to 0.05 rad per joint and
+#: update, can no longer get out of its way in time (measured: 1.7 mm deep in ``hard``).
+MOVING_STEPS = 750
+SWEEP_STEPS = 400
+LEAVE_STEPS = 200
 
 
 def sweep_path(start: np.ndarray, turn: np.ndarray,
