@@ -335,7 +335,10 @@ class IK:
 
         dq = solution.x
         guard = (oset, batch) if guarded and len(oset) and len(batch) else None
-        q_next = self._land(kin, q, dq, levels[0], guard)
+        # The top level's error and Jacobian at q, taken now: landing recomputes the kinematics
+        # (on the same data) at each trial configuration.
+        top = _TopLevel.at(levels[0], kin) if self.refine_top_level else None
+        q_next = self._land(q, dq, top, guard)
         scale = 1.0
         if guard is not None:
             # The rows above are first order; the real motion may still cut into an obstacle.
@@ -346,7 +349,7 @@ class IK:
                 if (observe_at(oset, self.robot, q_next, batch).distances >= allowed).all():
                     break
                 scale *= 0.5
-                q_next = self._land(kin, q, scale * dq, levels[0], guard)
+                q_next = self._land(q, scale * dq, top, guard)
             else:
                 scale, q_next = 0.0, q.copy()
             dq = scale * dq
@@ -366,26 +369,24 @@ class IK:
             step_scale=scale,
         )
 
-    def _land(self, kin: Kinematics, q: np.ndarray, dq: np.ndarray, top: Level,
+    def _land(self, q: np.ndarray, dq: np.ndarray, top: _TopLevel | None,
               guard: tuple[ObserverSet, ObstacleBatch] | None) -> np.ndarray:
         """``q ⊕ Δq``, with the top level's second-order drift corrected if asked."""
         q_next = self.robot.integrate(q, dq)
-        if self.refine_top_level:
-            q_next = self._refine(kin, q, q_next, top, dq, guard)
+        if top is not None:
+            q_next = self._refine(top, q_next, dq, guard)
         return q_next
 
-    def _refine(self, kin: Kinematics, q: np.ndarray, q_next: np.ndarray, top: Level,
-                dq: np.ndarray, guard: tuple[ObserverSet, ObstacleBatch] | None = None,
-                ) -> np.ndarray:
+    def _refine(self, top: _TopLevel, q_next: np.ndarray, dq: np.ndarray,
+                guard: tuple[ObserverSet, ObstacleBatch] | None = None) -> np.ndarray:
         """One Newton step on the highest user level at ``q_next`` (see ``refine_top_level``).
 
         The level's error was meant to become ``e(q) + J(q) Δq`` (its linearised outcome);
         integration misses that by O(|Δq|²). The correction ``δ`` solves ``J(q') δ = e_meant −
         e(q')`` (damped least squares, joint bounds at ``q'``) and ``q' ← q' ⊕ δ``.
         """
-        tasks = top.tasks
-        meant = np.concatenate([t.compute_error(kin) + t.compute_jacobian(kin) @ dq
-                                for t in tasks])
+        tasks = top.level.tasks
+        meant = top.error + top.jacobian @ dq
         kin_next = self.robot.compute_kinematics(q_next, with_com=any(
             isinstance(t, CoMTask) for t in tasks))
         miss = meant - np.concatenate([t.compute_error(kin_next) for t in tasks])
@@ -448,6 +449,20 @@ def _validate_obstacle_motion(value: np.ndarray | None, k: int) -> np.ndarray | 
     if not np.isfinite(arr).all():
         raise InvalidInput("obstacle_motion", arr, "finite numbers [m]")
     return arr if arr.any() else None
+
+
+@dataclass(frozen=True)
+class _TopLevel:
+    """The highest user level with its stacked error and Jacobian at the update's ``q``."""
+
+    level: Level
+    error: np.ndarray
+    jacobian: np.ndarray
+
+    @classmethod
+    def at(cls, level: Level, kin: Kinematics) -> _TopLevel:
+        return cls(level, np.concatenate([t.compute_error(kin) for t in level.tasks]),
+                   np.vstack([t.compute_jacobian(kin) for t in level.tasks]))
 
 
 class _Clock:

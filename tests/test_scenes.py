@@ -143,8 +143,7 @@ def test_cli_errors_exit_2_with_one_line(argv, capsys):
     ("talos-wall-reach", "progressive"),
     ("g1-obstacles", "progressive"),
     ("g1-obstacles", "hard"),
-    pytest.param("talos-wall-reach", "hard", marks=pytest.mark.xfail(
-        strict=True, reason="issue 4 open: Talos' feet move 1.4 mm in hard mode")),
+    ("talos-wall-reach", "hard"),
 ])
 def test_robot_humanoids_stay_out_with_the_feet_fixed(scene, mode):
     run = run_scene(scene, mode=mode)
