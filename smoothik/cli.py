@@ -1,4 +1,4 @@
-"""Command line: ``smoothik run``, ``smoothik scenes``.
+"""Command line: ``smoothik run``, ``smoothik scenes``, ``smoothik bench``.
 
 Errors in what the user typed (unknown scene or mode, bad numbers) end with exit code 2 and a
 one-line message, never a traceback.
@@ -40,8 +40,19 @@ def _parser() -> argparse.ArgumentParser:
         help=f"how observer displacements are found: {', '.join(OBSERVER_MOTIONS)}",
     )
     run.add_argument("--json", action="store_true", help="print one JSON object")
+    run.add_argument("--plot", metavar="FILE.png", default=None,
+                     help="write plots: observer clearances and level errors over the updates "
+                     "(chain scenes: the three modes side by side; extra viz)")
+    run.add_argument("--record", metavar="FILE.html", default=None,
+                     help="write a self-contained 3-D animation of the run (extra viz)")
+    run.add_argument("--view", action="store_true",
+                     help="play the run in a meshcat viewer, print its URL (extra viz)")
 
     sub.add_parser("scenes", help="list the scenes")
+    _add_bench_parser(sub)
+    from smoothik.check import add_check_parser
+
+    add_check_parser(sub)
     return parser
 
 
@@ -75,13 +86,40 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from smoothik.scenes import get_scene, run_scene
 
     scene = get_scene(args.scene)
+    if args.plot or args.record or args.view:
+        from smoothik.viz.outputs import require_extras
+
+        require_extras(plot=args.plot, record=args.record, view=args.view)
     run = run_scene(scene, mode=args.mode, steps=args.steps, observer_motion=args.observer_motion)
     summary = run.summary()
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
         _print_summary(summary, scene.description)
+    if args.plot or args.record or args.view:
+        from smoothik.viz.outputs import show_run
+
+        show_run(run, plot=args.plot, record=args.record, view=args.view,
+                 out=sys.stderr if args.json else sys.stdout)
     return 0
+
+
+def _add_bench_parser(sub: argparse._SubParsersAction) -> None:
+    bench = sub.add_parser("bench", help="time the benchmark cases (see benchmarks/README.md)")
+    bench.add_argument("cases", nargs="*", metavar="CASE",
+                       help="pick-a-book, talos-4-levels, talos-vs-pink, scaling (default: all)")
+    bench.add_argument("--repeat", type=int, default=5, help="timed runs per case (default 5)")
+    bench.add_argument("--steps", type=int, default=None,
+                       help="updates per run (default: each case's own)")
+    bench.add_argument("--json", action="store_true", help="print one JSON object per case")
+    bench.add_argument("--out", default=None, metavar="FILE", help="also write the JSON here")
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from smoothik.bench import main_bench
+
+    return main_bench(args.cases, repeat=args.repeat, steps=args.steps, as_json=args.json,
+                      out=args.out)
 
 
 def _cmd_scenes(args: argparse.Namespace) -> int:
@@ -97,7 +135,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``smoothik`` console script; returns the exit code."""
     parser = _parser()
     args = parser.parse_args(argv)
-    commands = {"run": _cmd_run, "scenes": _cmd_scenes}
+    from smoothik.check import main_check
+
+    commands = {"run": _cmd_run, "scenes": _cmd_scenes, "bench": _cmd_bench, "check": main_check}
     try:
         return commands[args.command](args)
     except SmoothIKError as exc:

@@ -109,3 +109,22 @@ class SolverError(SmoothIKError):
         super().__init__(
             f"QP of level {level} failed: status {status}, primal residual {residual:.3g}{extra}"
         )
+
+
+class MissingExtra(SmoothIKError, ImportError):
+    """An optional feature needs packages of an extra that is not installed.
+
+    Attributes:
+        feature: what was asked (``"--plot"``, ``"smoothik.viz"``, ...).
+        module: the module that could not be imported.
+        extra: the extra that provides it (``pip install "smoothik[extra]"``).
+    """
+
+    def __init__(self, feature: str, module: str, extra: str = "viz") -> None:
+        self.feature = feature
+        self.module = module
+        self.extra = extra
+        super().__init__(
+            f"{feature} needs {module}, which is not installed; install the '{extra}' extra: "
+            f"pip install -e \".[{extra}]\" (from the clone)"
+        )

@@ -37,13 +37,18 @@ the level reads, in the rotated coordinates :math:`y = V^T z`,
 which is the problem in :math:`z` (:math:`H = M^T M + \\lambda I`, :math:`g_z = -M^T c + \\lambda
 Z^T x_{prev}`) after an orthogonal change of variables (singular values below the rank threshold
 count as 0).  Without an active bound the solution is :math:`y = -g / h` (closed form, no QP).
-Otherwise proxsuite solves the QP — warm-started from the same level's previous solve, then
-cold if that fails — and, should proxsuite still fail (it reports spurious infeasibility or
-stalls on a few percent of degenerate level problems, where bounds are active at
-:math:`x_{prev}` and the bound rows are dependent), an exact dual active-set method (daqp,
-then quadprog, through qpsolvers) solves it; the level's status says which one did (``"solved"`` or
-``"solved_fallback"``), and a :class:`~smoothik.errors.SolverError` is raised when neither
-reaches a point within the bounds.  Finally :math:`Z \\leftarrow Z V_{:, \\rho:}`; once
+Otherwise the level QP goes to the solvers of ``qp_solver``, in order, each answer accepted only
+once checked (within the bounds, optimality conditions): by default proxsuite first, as the
+product's design card asks (re-initialised on the same level's cached object, then cold, then at
+a looser tolerance; its answer finished exactly on its active set), then daqp — an exact dual
+active-set method; ``qp_solver=("daqp", "proxsuite")`` puts daqp first, measured about twice as
+fast per update on pick-a-book with the same answers. Should both fail (proxsuite reports
+spurious infeasibility or stalls on a few percent of degenerate level problems, where bounds are
+active at :math:`x_{prev}` and the bound rows are dependent), exact fallbacks take over: daqp
+and quadprog through qpsolvers, then a primal active-set method from the feasible :math:`y = 0`;
+the level's status says which one did (``"solved"`` or ``"solved_fallback"``), and a
+:class:`~smoothik.errors.SolverError` is raised when none reaches a point within the
+bounds.  Finally :math:`Z \\leftarrow Z V_{:, \\rho:}`; once
 :math:`r = 0` the remaining levels cannot move :math:`x`.
 
 All quantities are in "whatever :math:`x` is" units.
@@ -54,17 +59,24 @@ from __future__ import annotations
 import math
 import time
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import daqp
 import numpy as np
 from numpy.typing import NDArray
 from proxsuite import proxqp
 
 from smoothik.errors import EmptyStack, InvalidInput, ShapeMismatch, SolverError
 
+try:  # scipy comes with qpsolvers; numpy's SVD (the same LAPACK routine) otherwise
+    from scipy.linalg.lapack import dgesdd as _dgesdd
+except ImportError:  # pragma: no cover
+    _dgesdd = None
+
 __all__ = [
+    "QP_SOLVERS",
     "HierarchySolution",
     "HierarchySolver",
     "LevelBlocks",
@@ -86,9 +98,18 @@ _FIXED_WIDTH = 1e-12
 # Upper bound on cached proxsuite objects (one per level and shape); oldest dropped first.
 _MAX_CACHED_QPS = 64
 _SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED
+_PROXSUITE_MAX_ITER_IN = 50
 # Reused QP objects start from the equality-constrained guess, not from the previous result:
 # warm starts from the previous result occasionally crawl for seconds on these problems.
 _WARM_START = proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+#: QP solvers a bounded level can be given to (``HierarchySolver(qp_solver=...)``).
+QP_SOLVERS = ("daqp", "proxsuite")
+# daqp's default primal tolerance (1e-6) is far looser than the bounds we promise.
+_DAQP_OPTIONS = {"primal_tol": 1e-11, "dual_tol": 1e-11}
+_DAQP_OPTIMAL = 1  # daqp's exit flag for an optimal solution
+# Optimality check of an exact solver's answer: relative stationarity residual and the slack a
+# row with a non-zero multiplier may keep (the bounds are already pulled in by 2 eps_abs).
+_KKT_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -138,8 +159,9 @@ class LinearInequalities:
     def violation(self, x: np.ndarray) -> float:
         """Largest excursion of ``G x`` beyond its bounds (0 when all hold)."""
         gx = self.matrix @ x
-        return float(max(0.0, np.max(self.lower - gx, initial=0.0),
-                         np.max(gx - self.upper, initial=0.0)))
+        if not gx.size:
+            return 0.0
+        return max(0.0, float((self.lower - gx).max()), float((gx - self.upper).max()))
 
 
 @dataclass(frozen=True)
@@ -156,7 +178,8 @@ class HierarchySolution:
         Per level: ``"closed_form"`` (no bound active, no QP), ``"solved"`` (QP solved),
         ``"no_freedom"`` (higher levels fixed x entirely) or ``"empty"`` (level without rows).
     iterations : tuple of int
-        proxsuite iterations per level, all attempts included (0 when no QP was solved).
+        QP iterations per level (proxsuite iterations, daqp active-set changes), all attempts
+        included (0 when no QP was solved).
     solve_time_s : tuple of float
         Wall time per level in seconds (``time.perf_counter``).
     ranks : tuple of int
@@ -196,30 +219,42 @@ class HierarchySolver:
     Parameters
     ----------
     eps_abs : float
-        Absolute tolerance given to proxsuite (``eps_rel`` is 0).
+        Absolute tolerance given to proxsuite (``eps_rel`` is 0); the bounds given to either
+        QP solver are pulled in by ``2 eps_abs`` where there is room.
     max_iter : int
-        proxsuite iteration limit per QP (it converges in tens of iterations when it does at
-        all; a stalled level then goes to the exact fallback quickly).
+        Iteration limit per QP attempt: proxsuite iterations, daqp active-set changes (both
+        converge in tens of iterations when they do at all; a stalled level then goes to the
+        next solver quickly).
     fallback : bool
-        When proxsuite fails on a level, solve it with an exact dual active-set method (daqp,
-        then quadprog)
-        (the level's status is then ``"solved_fallback"``); with False the failure raises
+        When every solver of ``qp_solver`` fails on a level, solve it with the exact fallbacks
+        (daqp and quadprog through qpsolvers, then a primal active-set method; the level's
+        status is then ``"solved_fallback"``); with False the failure raises
         :class:`~smoothik.errors.SolverError`.
     rank_tol : float
         A singular value :math:`\\sigma` of :math:`\\sqrt{W_k} A_k Z` counts towards the rank of
         level :math:`k` when :math:`\\sigma > \\text{rank\\_tol} \\cdot \\max(1, \\sigma_{max})`.
+    qp_solver : sequence of str
+        The QP solvers tried, in order, on a bounded level, among :data:`QP_SOLVERS`; the
+        first answer within the bounds that satisfies the optimality conditions is kept.
+        Default ``("proxsuite", "daqp")``, the design card's proxsuite-first order.
+        ``("daqp", "proxsuite")`` tries daqp first (exact dual active set, ~10–20 µs on these
+        problems against ~400 µs for proxsuite's init + solve; measured 0.41–0.52 of the
+        update time on pick-a-book) and proxsuite when daqp fails (it reports infeasibility on
+        degenerate vertices).  Both solve the same strictly convex QP, so the order changes
+        the time, not the answer (beyond solver tolerance).
 
     Notes
     -----
-    QP objects are keyed by ``(level, r, n_in)`` and re-initialised in place over successive
-    calls (successive IK updates), so no QP is allocated once the shapes repeat; the returned
-    solution does not depend on that reuse (it is finished exactly, see :func:`_polish`).  A
-    solver is not thread-safe: use one per thread.
+    proxsuite QP objects are keyed by ``(level, r, n_in)`` and re-initialised in place over
+    successive calls (successive IK updates), so no QP is allocated once the shapes repeat; the
+    returned solution does not depend on that reuse (it is finished exactly, see
+    :func:`_polish`).  daqp keeps no state between calls.  A solver is not thread-safe: use
+    one per thread.
     """
 
     def __init__(
         self, *, eps_abs: float = 1e-9, max_iter: int = 300, rank_tol: float = 1e-9,
-        fallback: bool = True,
+        fallback: bool = True, qp_solver: Sequence[str] = ("proxsuite", "daqp"),
     ) -> None:
         for name, value in (("eps_abs", eps_abs), ("rank_tol", rank_tol)):
             ok = isinstance(value, int | float) and not isinstance(value, bool)
@@ -231,6 +266,12 @@ class HierarchySolver:
         self.max_iter = int(max_iter)
         self.rank_tol = float(rank_tol)
         self.fallback = bool(fallback)
+        order = (qp_solver,) if isinstance(qp_solver, str) else tuple(qp_solver)
+        if (not order or len(set(order)) != len(order)
+                or any(name not in QP_SOLVERS for name in order)):
+            raise InvalidInput("qp_solver", qp_solver,
+                               f"distinct names among {', '.join(map(repr, QP_SOLVERS))}")
+        self.qp_solver: tuple[str, ...] = order
         self._qps: OrderedDict[tuple[int, int, int], Any] = OrderedDict()
         self._n_qp_built = 0
 
@@ -277,7 +318,8 @@ class HierarchySolver:
         ShapeMismatch, InvalidInput
             Malformed level, bounds or damping (the message names the offending value).
         SolverError
-            proxsuite did not reach ``PROXQP_SOLVED`` on some level.
+            No solver of ``qp_solver`` (nor, with ``fallback``, the exact fallbacks) reached a
+            checked answer on some level.
         """
         stack = _validate_levels(levels)
         lo, hi, width = _validate_bounds(lower, upper, stack.n)
@@ -314,8 +356,12 @@ class HierarchySolver:
             np.flatnonzero((np.isfinite(lo) | np.isfinite(hi)) & (width > _FIXED_WIDTH))  # type: ignore[arg-type,operator]
             if bounded else np.zeros(0, dtype=int)
         )
-        if ineq is not None and ineq.violation(x) > _BOUND_TOL:
-            raise InvalidInput("inequalities", f"violated by {ineq.violation(x):.3g} at the "
+        limits = _Limits(lo, hi, rows_in, ineq) if bounded else None  # type: ignore[arg-type]
+        # Excursion of the current x beyond the box and the general rows, kept up to date so
+        # that no level recomputes its start point's (the clipped start is inside the box).
+        excess = 0.0 if ineq is None else ineq.violation(x)
+        if excess > _BOUND_TOL:
+            raise InvalidInput("inequalities", f"violated by {excess:.3g} at the "
                                "start point", "rows that x = 0 (clipped into the bounds) satisfies")
         z_basis: FloatArray | None = None  # None stands for the identity (nothing solved yet)
         r = n
@@ -338,26 +384,34 @@ class HierarchySolver:
                 times.append(time.perf_counter() - t0)
                 continue
             sw = st.sqrt_w[k]
-            aw = st.a[i0:i1] * (sw if isinstance(sw, float) else sw[:, None])
+            a_k = st.a[i0:i1]
+            aw = a_k * (sw if isinstance(sw, float) else sw[:, None])
             m_mat = aw if z_basis is None else aw @ z_basis
-            c = (st.b[i0:i1] - st.a[i0:i1] @ x) * sw
-            # Rotate z = V y with M = U S Vᵀ: the level's Hessian becomes diag(s² + λ).
-            u_mat, s, vt = np.linalg.svd(m_mat, full_matrices=True)
+            c = (st.b[i0:i1] - a_k @ x) * sw
+            # Rotate z = V y with M = U S Vᵀ: the level's Hessian becomes diag(s² + λ).  The
+            # whole of V is needed (its last columns span the next null space), U only up to the
+            # rank: the thin SVD has both when there are at least as many rows as columns.
+            u_mat, s, vt = _svd(m_mat, i1 - i0 < r)
             s_max = float(s[0]) if s.size else 0.0
             rank = int(np.count_nonzero(s > self.rank_tol * max(1.0, s_max)))
             zv = vt.T if z_basis is None else z_basis @ vt.T
             h = np.full(r, lam)
-            h[:rank] += s[:rank] ** 2
-            g = lam * (zv.T @ x) if lam > 0.0 else np.zeros(r)
-            g[:rank] -= s[:rank] * (u_mat[:, :rank].T @ c)
+            s_r = s[:rank]
+            h[:rank] += s_r * s_r
+            g = lam * (x @ zv) if lam > 0.0 else np.zeros(r)
+            g[:rank] -= s_r * (c @ u_mat[:, :rank])
             # Unconstrained optimum (directions without curvature, λ = 0, are left at 0).
-            y = np.divide(-g, h, out=np.zeros(r), where=h > 0.0)
+            y = np.divide(-g, h, out=np.zeros(r), where=h > 0.0) if lam <= 0.0 else -g / h
             x_new = x + zv @ y
             n_it = 0
-            if bounded and _excess(x_new, lo, hi, ineq) > _BOUND_TOL:  # type: ignore[arg-type]
-                y, n_it, how = self._solve_qp(k, x, zv, h, g, lo, hi, rows_in, ineq)  # type: ignore[arg-type]
-                x_new = x + zv @ y
-                status.append(how)
+            if limits is not None:
+                new_excess = limits.excess(x_new)
+                if new_excess > _BOUND_TOL:
+                    x_new, n_it, how, new_excess = self._solve_qp(k, x, excess, zv, h, g, limits)
+                    status.append(how)
+                else:
+                    status.append("closed_form")
+                excess = new_excess
             else:
                 status.append("closed_form")
             x = x_new
@@ -368,7 +422,8 @@ class HierarchySolver:
             times.append(time.perf_counter() - t0)
 
         if bounded:
-            np.clip(x, lo, hi, out=x)  # rounding only: every level kept x within _FALLBACK_TOL
+            # Rounding only: every level kept x within _FALLBACK_TOL (np.clip's wrapper is slow).
+            np.minimum(np.maximum(x, lo, out=x), hi, out=x)  # type: ignore[arg-type]
         res = st.a @ x - st.b
         residuals = np.zeros(n_levels)
         if st.nonempty:
@@ -390,6 +445,10 @@ class HierarchySolver:
         settings.eps_abs = self.eps_abs
         settings.eps_rel = 0.0
         settings.max_iter = self.max_iter
+        # proxsuite's inner loop (default cap 1500 per outer iteration) was measured to crawl
+        # through 267 588 inner iterations (4.4 s) on one degenerate level QP of a random chain
+        # scene; capped at 50 the same QP solves in 4 106 (0.09 s).
+        settings.max_iter_in = _PROXSUITE_MAX_ITER_IN
         # Every level QP is feasible (y = 0) and strictly convex by construction: infeasibility
         # certificates can only be spurious, and proxsuite does issue them on degenerate
         # problems (bounds active at x_prev, dependent bound rows). Keep the test, make it strict.
@@ -403,43 +462,112 @@ class HierarchySolver:
         self,
         k: int,
         x: FloatArray,
+        base: float,
         zv: FloatArray,
         h: FloatArray,
         g: FloatArray,
-        lo: FloatArray,
-        hi: FloatArray,
-        rows_in: np.ndarray,
-        ineq: LinearInequalities | None = None,
-    ) -> tuple[FloatArray, int, str]:
-        """Bounded level in ``y``: proxsuite (warm, then cold), exact fallback (quadprog).
+        limits: _Limits,
+    ) -> tuple[FloatArray, int, str, float]:
+        """Bounded level in ``y``: the solvers of ``qp_solver`` in order, then the fallbacks.
 
-        Returns ``(y, iterations, status)`` with status ``"solved"`` (proxsuite) or
-        ``"solved_fallback"`` (an exact dual active-set method, daqp or quadprog through
-        qpsolvers, after proxsuite failed).  Raises :class:`SolverError` when neither reaches a
+        ``base`` is the excursion of ``x`` beyond the bounds (:meth:`_Limits.excess`).  Returns
+        ``(x + Z V y, iterations, status, excess)`` with status ``"solved"`` (a solver of
+        ``qp_solver``) or ``"solved_fallback"`` (an exact dual active-set method, daqp or
+        quadprog through qpsolvers, or the primal active-set method, after they failed) and
+        ``excess`` that of the new ``x``.  Raises :class:`SolverError` when none reaches a
         point within the bounds that satisfies the optimality conditions.
         """
         r = zv.shape[1]
-        c_mat = np.ascontiguousarray(zv[rows_in])
-        x_in = x[rows_in]
         # A candidate may not leave the bounds by more than x_prev already does (a previous
         # fallback may have left it a rounding error outside; y = 0 must stay acceptable).
-        base = _excess(x, lo, hi, ineq)
         tol_in = max(_BOUND_TOL, base)
         tol_fb = max(_FALLBACK_TOL, base)
         # y = 0 must stay feasible even when x_prev sits a rounding error outside a bound; the
-        # bounds given to proxsuite are pulled in by its tolerance where there is room, so that
-        # its answer (accurate to eps_abs) lands inside the true bounds.
-        margin = 2.0 * self.eps_abs
-        l_vec = np.minimum(lo[rows_in] - x_in + margin, 0.0)
-        u_vec = np.maximum(hi[rows_in] - x_in - margin, 0.0)
-        if ineq is not None:
-            gx = ineq.matrix @ x
-            c_mat = np.vstack([c_mat, ineq.matrix @ zv])
-            l_vec = np.concatenate([l_vec, np.minimum(ineq.lower - gx + margin, 0.0)])
-            u_vec = np.concatenate([u_vec, np.maximum(ineq.upper - gx - margin, 0.0)])
+        # bounds given to the solvers are pulled in by proxsuite's tolerance where there is
+        # room, so that its answer (accurate to eps_abs) lands inside the true bounds.
+        c_mat, l_vec, u_vec = limits.level_rows(x, zv, 2.0 * self.eps_abs)
+        def candidate(y_try: FloatArray) -> tuple[FloatArray, float]:
+            x_try = x + zv @ y_try
+            return x_try, limits.excess(x_try)
 
-        def outside(y_try: FloatArray, tol: float) -> bool:
-            return _excess(x + zv @ y_try, lo, hi, ineq) > tol
+        def excess_of(y_try: FloatArray) -> float:
+            return candidate(y_try)[1]
+
+        total_it = 0
+        last_status, last_res = "NOT_RUN", math.inf
+        raw: FloatArray | None = None  # proxsuite's unpolished answer, the last resort
+        # Curvature-free directions (damping 0) get a negligible one for the exact methods.
+        # h = [s² + λ, λ, ...] with s sorted down: its largest entry is the first.
+        h_reg = np.maximum(h, 1e-12 * max(1.0, float(h[0])))
+        for name in self.qp_solver:
+            if name == "daqp":
+                y_d, n_it, last_status, last_res = _daqp_level(
+                    h_reg, g, c_mat, l_vec, u_vec, self.max_iter)
+                total_it += n_it
+                if y_d is not None:
+                    x_d, ex = candidate(y_d)
+                    if ex <= tol_in:
+                        return x_d, total_it, "solved", ex
+                continue
+            y_p, n_it, last_status, last_res, raw_p = self._proxsuite_level(
+                k, h, h_reg, g, c_mat, l_vec, u_vec, excess_of, tol_in)
+            total_it += n_it
+            if y_p is not None:
+                x_p, ex = candidate(y_p)
+                return x_p, total_it, "solved", ex
+            raw = raw if raw_p is None else raw_p
+        answers: list[tuple[FloatArray | None, float]] = []
+        if self.fallback:
+            y_fb = _exact_box_qp(h_reg, g, c_mat, l_vec, u_vec)
+            if y_fb is not None:
+                # The fallback is exact up to rounding (≈1e-9 on rows at a bound): finish on
+                # its active set as for proxsuite's answer.
+                y_pol = _polish(y_fb, np.zeros(len(l_vec)), h_reg, g, c_mat, l_vec, u_vec)
+                answers += [(y_pol, tol_in), (y_fb, tol_fb)]
+        for y_try, tol in answers:
+            if y_try is not None:
+                x_try, ex = candidate(y_try)
+                if ex <= tol:
+                    return x_try, total_it, "solved_fallback", ex
+        if self.fallback:
+            # Last resort, and the one that cannot be fooled by degeneracy: a primal active-set
+            # method from y = 0, which is feasible by construction (x_prev).
+            y_pas = _primal_active_set(h_reg, g, c_mat, l_vec, u_vec)
+            if y_pas is not None:
+                x_try, ex = candidate(y_pas)
+                if ex <= tol_fb:
+                    return x_try, total_it, "solved_fallback", ex
+        if raw is not None:
+            x_try, ex = candidate(raw)
+            return x_try, total_it, "solved", ex
+        raise SolverError(
+            k,
+            last_status,
+            last_res,
+            f"r={r}, n_in={c_mat.shape[0]}, iterations={total_it}, max_iter={self.max_iter}, "
+            f"eps_abs={self.eps_abs:g}, qp_solver={self.qp_solver}; "
+            + ("the exact fallbacks failed too" if self.fallback else "no fallback"),
+        )
+
+    def _proxsuite_level(
+        self,
+        k: int,
+        h: FloatArray,
+        h_reg: FloatArray,
+        g: FloatArray,
+        c_mat: FloatArray,
+        l_vec: FloatArray,
+        u_vec: FloatArray,
+        excess_of: Callable[[FloatArray], float],
+        tol_in: float,
+    ) -> tuple[FloatArray | None, int, str, float, FloatArray | None]:
+        """proxsuite on a level QP: warm, cold, then loose, each answer polished exactly.
+
+        Returns ``(y, iterations, last status, last primal residual, raw)``: ``y`` is None when
+        no attempt gave a polished answer within ``tol_in``; ``raw`` is proxsuite's unpolished
+        answer when it solved and stayed within the bounds (a last resort), else None.
+        """
+        r = c_mat.shape[1]
         h_mat = np.diag(h)
         key = (k, r, c_mat.shape[0])
         total_it = 0
@@ -449,9 +577,7 @@ class HierarchySolver:
         # whose answer is only accepted once polished exactly.
         attempts = (("warm", "cold", "loose") if qp is not None else ("cold", "loose"))
         last_status, last_res = "PROXQP_NOT_RUN", math.inf
-        raw: FloatArray | None = None  # proxsuite's unpolished answer, the last resort
-        # Curvature-free directions (damping 0) get a negligible one for the exact methods.
-        h_reg = np.maximum(h, 1e-12 * max(1.0, float(h.max(initial=0.0))))
+        raw: FloatArray | None = None
         for attempt in attempts:
             if attempt in ("cold", "loose"):
                 qp = self._new_qp(r, c_mat.shape[0])
@@ -476,9 +602,9 @@ class HierarchySolver:
                 # along damping-only directions: finish exactly on its active set.
                 y_qp = np.array(qp.results.x)
                 y = _polish(y_qp, np.array(qp.results.z), h_reg, g, c_mat, l_vec, u_vec)
-                if y is not None and not outside(y, tol_in):
-                    return y, total_it, "solved"
-                if attempt != "loose" and not outside(y_qp, tol_in):
+                if y is not None and excess_of(y) <= tol_in:
+                    return y, total_it, info.status.name, float(info.pri_res), raw
+                if attempt != "loose" and excess_of(y_qp) <= tol_in:
                     raw = y_qp
                 last_status, last_res = info.status.name, float(info.pri_res)
                 if attempt != "loose":
@@ -486,29 +612,117 @@ class HierarchySolver:
                 continue
             last_status, last_res = info.status.name, float(info.pri_res)
             self._qps.pop(key, None)  # never warm start from a failed (or loose) run
-        y_fb = _exact_box_qp(h_reg, g, c_mat, l_vec, u_vec) if self.fallback else None
-        if y_fb is not None:
-            # The fallback is exact up to rounding (≈1e-9 on rows at a bound): finish on its
-            # active set as for proxsuite's answer.
-            y_pol = _polish(y_fb, np.zeros(len(l_vec)), h_reg, g, c_mat, l_vec, u_vec)
-            for y_try, tol in ((y_pol, tol_in), (y_fb, tol_fb)):
-                if y_try is not None and not outside(y_try, tol):
-                    return y_try, total_it, "solved_fallback"
-        if self.fallback:
-            # Last resort, and the one that cannot be fooled by degeneracy: a primal active-set
-            # method from y = 0, which is feasible by construction (x_prev).
-            y_pas = _primal_active_set(h_reg, g, c_mat, l_vec, u_vec)
-            if y_pas is not None and not outside(y_pas, tol_fb):
-                return y_pas, total_it, "solved_fallback"
-        if raw is not None:
-            return raw, total_it, "solved"
-        raise SolverError(
-            k,
-            last_status,
-            last_res,
-            f"r={r}, n_in={c_mat.shape[0]}, iterations={total_it}, max_iter={self.max_iter}, "
-            f"eps_abs={self.eps_abs:g}; the exact fallback failed too",
-        )
+        return None, total_it, last_status, last_res, raw
+
+
+class _Limits:
+    """The box and the general rows of one solve as one stack ``lower ≤ R x ≤ upper``.
+
+    ``R = [I; G]``; the level QPs only see the box rows that can bind (``rows_in``: finite and
+    not fixed), ``R_in = [I_rows_in; G]``, built once per solve so that each bounded level
+    costs one product ``R_in Z V`` instead of a gather, a product and a stacking.
+    """
+
+    __slots__ = ("gen", "lower", "upper", "rows_in", "mat_in", "lower_in", "upper_in")
+
+    def __init__(self, lo: FloatArray, hi: FloatArray, rows_in: np.ndarray,
+                 ineq: LinearInequalities | None) -> None:
+        self.rows_in = rows_in
+        if ineq is None:
+            self.gen: FloatArray | None = None
+            self.lower, self.upper = lo, hi
+            self.mat_in: FloatArray | None = None
+            self.lower_in, self.upper_in = lo[rows_in], hi[rows_in]
+            return
+        self.gen = ineq.matrix
+        self.lower = np.concatenate((lo, ineq.lower))
+        self.upper = np.concatenate((hi, ineq.upper))
+        self.mat_in = np.concatenate((np.eye(lo.size)[rows_in], ineq.matrix))
+        self.lower_in = np.concatenate((lo[rows_in], ineq.lower))
+        self.upper_in = np.concatenate((hi[rows_in], ineq.upper))
+
+    def excess(self, x: FloatArray) -> float:
+        """Largest excursion of ``x`` beyond the box and the general rows (0 inside)."""
+        v = x if self.gen is None else np.concatenate((x, self.gen @ x))
+        if not v.size:
+            return 0.0
+        return max(0.0, float(np.maximum(self.lower - v, v - self.upper).max()))
+
+    def level_rows(self, x: FloatArray, zv: FloatArray,
+                   margin: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``C = R_in Z V`` and the bounds ``l ≤ C y ≤ u`` of a level at ``x``, pulled in by
+        ``margin`` where there is room (``y = 0`` stays feasible: ``l ≤ 0 ≤ u``)."""
+        if self.mat_in is None:
+            c_mat, v = zv[self.rows_in], x[self.rows_in]  # fancy indexing: C-contiguous
+        else:
+            c_mat, v = self.mat_in @ zv, self.mat_in @ x
+        return (c_mat, np.minimum(self.lower_in - v + margin, 0.0),
+                np.maximum(self.upper_in - v - margin, 0.0))
+
+
+def _daqp_level(h: FloatArray, g: FloatArray, c_mat: FloatArray, l_vec: FloatArray,
+                u_vec: FloatArray, max_iter: int,
+                ) -> tuple[FloatArray | None, int, str, float]:
+    """``min ½ yᵀdiag(h)y + gᵀy`` s.t. ``l ≤ C y ≤ u`` by daqp, called directly.
+
+    Returns ``(y, iterations, status, residual)``; ``y`` is None unless daqp reports an
+    optimum that passes :func:`_kkt_ok` (``h > 0`` is the caller's).  daqp is exact: its
+    answer solves the KKT system of its final active set (no polish needed).
+    """
+    try:
+        # Infinite bounds pass as they are: daqp reads anything beyond ±1e30 as absent.
+        y, _, flag, info = daqp.solve(np.diag(h), g, c_mat, u_vec, l_vec,
+                                      np.zeros(c_mat.shape[0], dtype=np.intc),
+                                      iter_limit=max_iter, **_DAQP_OPTIONS)
+    except Exception:  # noqa: BLE001 - a failing backend is what the next one is for
+        return None, 0, "DAQP_ERROR", math.inf
+    n_it = int(info["iterations"])
+    if flag != _DAQP_OPTIMAL:
+        return None, n_it, f"DAQP_EXITFLAG_{flag}", math.inf
+    y = np.asarray(y, dtype=np.float64)
+    lam = np.asarray(info["lam"], dtype=np.float64)
+    if not _kkt_ok(y, lam, h, g, c_mat, l_vec, u_vec):
+        return None, n_it, "DAQP_KKT_FAILED", math.inf
+    return y, n_it, "DAQP_SOLVED", 0.0
+
+
+def _kkt_ok(y: FloatArray, lam: FloatArray, h: FloatArray, g: FloatArray, c_mat: FloatArray,
+            l_vec: FloatArray, u_vec: FloatArray) -> bool:
+    """The optimality conditions of ``min ½ yᵀdiag(h)y + gᵀy, l ≤ C y ≤ u`` at ``(y, λ)``.
+
+    Stationarity ``h y + g + Cᵀ λ = 0`` (relative to the gradients' size), and a non-zero
+    multiplier only on a row at the bound its sign names (``λ > 0``: upper, ``λ < 0``: lower);
+    feasibility is the caller's (on the true bounds).
+    """
+    # Norms by dot products (BLAS), not abs + max reductions: this runs on every daqp answer.
+    act = lam != 0.0  # daqp's multipliers are exactly 0 off its active set
+    lam_a, c_a = lam[act], c_mat[act]
+    grad = h * y + g
+    resid = grad + lam_a @ c_a
+    # NaN or inf anywhere makes one of the comparisons False: the answer is rejected.
+    if not float(resid @ resid) <= _KKT_TOL**2 * (1.0 + float(grad @ grad)) < math.inf:
+        return False
+    if lam_a.size:
+        bound = np.where(lam_a > 0.0, u_vec[act], l_vec[act])
+        # ‖(C_a y − bound) / (1 + |bound|)‖ ≤ tol; an infinite bound gives NaN and fails.
+        gap = (c_a @ y - bound) / (1.0 + np.abs(bound))
+        if not float(gap @ gap) <= _KKT_TOL**2:
+            return False
+    return True
+
+
+def _svd(m_mat: FloatArray, full: bool) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``U, s, Vᵀ`` of ``m_mat`` (full ``U`` and ``V`` when ``full``, else thin).
+
+    LAPACK's ``dgesdd`` called directly (scipy, a dependency of qpsolvers): the same routine as
+    ``np.linalg.svd`` without its wrapper, which is a third of the time at these sizes.
+    """
+    if _dgesdd is not None:
+        u_mat, s, vt, info = _dgesdd(m_mat, compute_uv=1, full_matrices=int(full))
+        if info == 0:
+            return u_mat, s, vt
+    u_mat, s, vt = np.linalg.svd(m_mat, full_matrices=full)
+    return u_mat, s, vt
 
 
 def _polish(y_qp: FloatArray, mult: FloatArray, h: FloatArray, g: FloatArray,
@@ -563,18 +777,6 @@ def _polish(y_qp: FloatArray, mult: FloatArray, h: FloatArray, g: FloatArray,
     return None
 
 
-def _violation(x: FloatArray, lo: FloatArray, hi: FloatArray) -> float:
-    """Largest excursion of ``x`` beyond the bounds (0 inside)."""
-    return float(max(0.0, np.max(lo - x, initial=0.0), np.max(x - hi, initial=0.0)))
-
-
-def _excess(x: FloatArray, lo: FloatArray, hi: FloatArray,
-            ineq: LinearInequalities | None) -> float:
-    """Largest excursion of ``x`` beyond the box and the general rows (0 inside)."""
-    out = _violation(x, lo, hi)
-    return out if ineq is None else max(out, ineq.violation(x))
-
-
 def _exact_box_qp(h: FloatArray, g: FloatArray, c_mat: FloatArray, l_vec: FloatArray,
                   u_vec: FloatArray) -> FloatArray | None:
     """``min ½ yᵀdiag(h)y + gᵀy`` s.t. ``l ≤ C y ≤ u`` by an exact dual active-set method
@@ -625,6 +827,7 @@ def _primal_active_set(h: FloatArray, g: FloatArray, c_mat: FloatArray, l_vec: F
     # fix) hold at y = 0 and can never block: letting rounding make them block would put a
     # dependent row in the working set.
     live = row_norm > 1e-12 * max(1.0, float(row_norm.max(initial=0.0)))
+    dropped = -1  # the row the last iteration dropped, if it did
     for _ in range(max_iter):
         work = np.flatnonzero(side)
         grad = h * y + g
@@ -645,7 +848,8 @@ def _primal_active_set(h: FloatArray, g: FloatArray, c_mat: FloatArray, l_vec: F
             wrong = np.flatnonzero(mu * side[work] < -1e-12 * (1.0 + np.abs(mu).max()))
             if not wrong.size:
                 return y
-            side[work[wrong[0]]] = 0.0  # Bland: the lowest-index row with a wrong sign
+            dropped = int(work[wrong[0]])  # Bland: the lowest-index row with a wrong sign
+            side[dropped] = 0.0
             continue
         cp = c_mat @ p
         cy = c_mat @ y
@@ -660,8 +864,14 @@ def _primal_active_set(h: FloatArray, g: FloatArray, c_mat: FloatArray, l_vec: F
         if step >= 1.0:
             y = y + p
             continue
-        y = y + step * p
         block = int(np.flatnonzero(alpha <= step)[0])  # Bland: lowest index among ties
+        if block == dropped and step == 0.0:
+            # The row just dropped blocks at once: its multiplier's sign was rounding (rows
+            # dependent up to ~1e-8 make it inaccurate), y is a KKT point to that accuracy.
+            # Going on would drop and re-add it forever.
+            return y
+        dropped = -1
+        y = y + step * p
         side[block] = 1.0 if up[block] else -1.0
     return None
 
@@ -738,6 +948,8 @@ def _sqrt_weights(value: Any, k: int, m: int) -> FloatArray | float:
         return _sqrt_weights(float(wa), k, m)
     if wa.shape != (m,):
         raise ShapeMismatch(f"levels[{k}].weights", wa.shape, f"a scalar or shape ({m},)")
+    if not m or (float(wa.min()) > 0.0 and float(wa.max()) < math.inf):  # NaN fails both
+        return np.sqrt(wa)
     bad = ~(np.isfinite(wa) & (wa > 0.0))
     if bad.any():
         i = _first_bad(bad)[0]

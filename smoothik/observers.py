@@ -32,6 +32,17 @@ from smoothik.robot import Kinematics, Robot
 
 OBSERVER_MOTIONS = ("jacobian", "exact")
 
+# Levi-Civita symbol: cross(a, b)_i = ε_ijk a_j b_k (one einsum, several times faster than
+# np.cross on these small arrays).
+_LEVI_CIVITA = np.zeros((3, 3, 3))
+_LEVI_CIVITA[0, 1, 2] = _LEVI_CIVITA[1, 2, 0] = _LEVI_CIVITA[2, 0, 1] = 1.0
+_LEVI_CIVITA[0, 2, 1] = _LEVI_CIVITA[2, 1, 0] = _LEVI_CIVITA[1, 0, 2] = -1.0
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a × b`` along the last axis, broadcasting the others."""
+    return np.einsum("ijk,...j,...k->...i", _LEVI_CIVITA, a, b)
+
 
 @dataclass(frozen=True)
 class Observer:
@@ -71,6 +82,12 @@ class ObserverSet:
     sphere_centres_local: np.ndarray  # (Ns, 3)
     radii: np.ndarray  # (N,) sphere radius; 0 for other shapes (anchors are on the surface)
     query: DistanceQuery = field(compare=False, repr=False)
+    # (N, nv) 1 where the velocity coordinate moves the observer's frame (its joint's support),
+    # else 0: masks the world joint Jacobian into each frame's.
+    support: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), compare=False,
+                                repr=False)
+    is_sphere: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool),
+                                  compare=False, repr=False)  # (N,) bool
 
     @classmethod
     def from_observers(cls, robot: Robot, observers: Sequence[Observer]) -> ObserverSet:
@@ -83,7 +100,16 @@ class ObserverSet:
         oth = np.array([i for i, o in enumerate(obs) if not isinstance(o.shape, Sphere)], dtype=int)
         centres = np.array([obs[i].shape.center for i in sph]).reshape(-1, 3)
         radii = np.array([o.shape.radius if isinstance(o.shape, Sphere) else 0.0 for o in obs])
-        return cls(obs, fids, sph, oth, centres, radii, DistanceQuery())
+        model = robot.model
+        support = np.zeros((len(obs), robot.nv))
+        for i, fid in enumerate(fids):
+            for jid in model.supports[model.frames[int(fid)].parentJoint]:
+                joint = model.joints[jid]
+                if joint.nv > 0:  # the universe (jid 0) has none
+                    support[i, joint.idx_v:joint.idx_v + joint.nv] = 1.0
+        is_sphere = np.zeros(len(obs), dtype=bool)
+        is_sphere[sph] = True
+        return cls(obs, fids, sph, oth, centres, radii, DistanceQuery(), support, is_sphere)
 
     def __len__(self) -> int:
         return len(self.observers)
@@ -114,13 +140,12 @@ class ObserverState:
 def _placements(
     robot: Robot, frame_ids: np.ndarray, oMf: Sequence
 ) -> tuple[np.ndarray, np.ndarray]:
-    R = np.empty((len(frame_ids), 3, 3))
-    p = np.empty((len(frame_ids), 3))
-    for j, fid in enumerate(frame_ids):
-        placement = oMf[int(fid)]
-        R[j] = placement.rotation
-        p[j] = placement.translation
-    return R, p
+    """Rotations (N, 3, 3) and positions (N, 3) of the frames ``frame_ids`` in ``oMf``."""
+    if not len(frame_ids):
+        return np.empty((0, 3, 3)), np.empty((0, 3))
+    # One 4×4 homogeneous matrix per frame (one conversion each), sliced once.
+    homogeneous = np.array([oMf[fid].homogeneous for fid in frame_ids.tolist()])
+    return homogeneous[:, :3, :3], homogeneous[:, :3, 3]
 
 
 def _measure(
@@ -183,23 +208,15 @@ def approach_limits(
     if not len(oset) or not len(obstacles):
         return None
     dist = state.distances
-    close = np.argwhere(dist < reach * obstacles.zones[None, :])
-    if not close.size:
+    i_obs, k_obs = np.nonzero(dist < reach * obstacles.zones[None, :])
+    if not i_obs.size:
         return None
-    rows = np.empty((len(close), kin.robot.nv))
-    sphere = np.zeros(len(oset), dtype=bool)
-    sphere[oset.sphere_index] = True
-    jac: dict[int, np.ndarray] = {}
-    for r, (i, k) in enumerate(close):
-        if sphere[i]:  # a sphere's anchor is its centre, whatever the obstacle
-            if i not in jac:
-                jac[i] = anchor_jacobian(kin, oset, int(i), state.local_anchors[i, 0])
-            J = jac[i]
-        else:
-            J = anchor_jacobian(kin, oset, int(i), state.local_anchors[i, k])
-        rows[r] = state.normals[i, k] @ J
-    lower = -np.maximum(dist[close[:, 0], close[:, 1]], 0.0)
-    return LinearInequalities.at_least(rows, lower)
+    # Anchor a of observer i moves by v₀ + ω × a (world twist of i's frame, data.J masked by
+    # its support), so nᵀ Δa = [nᵀ, −(n × a)ᵀ] J_w Δq on the support's columns.
+    normals = state.normals[i_obs, k_obs]
+    arms = _cross(normals, state.anchors[i_obs, k_obs])
+    rows = (np.concatenate([normals, -arms], axis=1) @ kin.data.J) * oset.support[i_obs]
+    return LinearInequalities.at_least(rows, -np.maximum(dist[i_obs, k_obs], 0.0))
 
 
 @dataclass(frozen=True)
@@ -234,13 +251,10 @@ def observer_motion(
 ) -> ObserverMotion:
     """Displacement induced by ``dq`` on each anchor, by Jacobian or exactly (DESIGN §4.3)."""
     if how == "jacobian":
-        disp = np.empty_like(state.anchors)
-        for i in range(len(oset)):
-            if i in oset.sphere_index:
-                disp[i] = anchor_jacobian(kin, oset, i, state.local_anchors[i, 0]) @ dq
-            else:
-                for j in range(len(obstacles)):
-                    disp[i, j] = anchor_jacobian(kin, oset, i, state.local_anchors[i, j]) @ dq
+        # World twist [v₀; ω] of every observer's frame at once (data.J, world axes at the
+        # origin, masked by each frame's support), then each anchor's v₀ + ω × a.
+        twists = (oset.support * dq) @ kin.data.J.T  # (N, 6)
+        disp = twists[:, None, :3] + _cross(twists[:, None, 3:], state.anchors)
         end_d, end_n = _end_by_translation(oset, state, obstacles, disp)
         return ObserverMotion(disp, end_d, end_n)
     if how == "exact":

@@ -21,6 +21,7 @@ import pinocchio as pin
 
 from smoothik.errors import FrameNotFound, InvalidInput, JointNotFound, RobotLoadError
 
+
 def _models_dir() -> Path:
     """``$SMOOTHIK_MODELS``, else ``models/`` of the clone (editable install), else the copy a
     wheel installs under ``<prefix>/share/smoothik/models``."""
@@ -157,6 +158,15 @@ class Robot:
         self.q0.setflags(write=False)
         self.lower_limits = model.lowerPositionLimit.copy()
         self.upper_limits = model.upperPositionLimit.copy()
+        crossed = np.flatnonzero(self.lower_limits > self.upper_limits)
+        if crossed.size:
+            i = int(crossed[0])
+            joint = next((model.names[j] for j in range(1, model.njoints)
+                          if model.joints[j].idx_q <= i < model.joints[j].idx_q
+                          + model.joints[j].nq), "?")
+            raise RobotLoadError(self.name, f"joint {joint!r} has lower limit "
+                                 f"{float(self.lower_limits[i])!r} > upper limit "
+                                 f"{float(self.upper_limits[i])!r}")
 
     # -- sizes -------------------------------------------------------------------------------
     @property
@@ -176,6 +186,8 @@ class Robot:
     # -- names -------------------------------------------------------------------------------
     def frame_id(self, name: str) -> int:
         """Index of a frame; raises :class:`FrameNotFound` listing close names."""
+        if not isinstance(name, str):
+            raise InvalidInput("frame", name, "a frame name (a string)")
         try:
             return self._frame_ids[name]
         except KeyError:
@@ -183,6 +195,8 @@ class Robot:
 
     def joint_id(self, name: str) -> int:
         """Index of a joint in ``model.joints``; raises :class:`JointNotFound`."""
+        if not isinstance(name, str):
+            raise InvalidInput("joint", name, "a joint name (a string)")
         if name not in self.joint_names:
             raise JointNotFound(name, self.joint_names)
         return int(self.model.getJointId(name))
@@ -190,7 +204,10 @@ class Robot:
     # -- configurations ------------------------------------------------------------------------
     def validate_q(self, q: object, name: str = "q") -> np.ndarray:
         """Return ``q`` as a float array of size nq; raises :class:`InvalidInput` otherwise."""
-        arr = np.asarray(q, dtype=float)
+        try:
+            arr = np.asarray(q, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidInput(name, q, f"a vector of size nq={self.nq} of numbers") from None
         if arr.shape != (self.nq,):
             raise InvalidInput(name, q, f"a vector of size nq={self.nq}")
         if not np.all(np.isfinite(arr)):
@@ -263,7 +280,7 @@ def _package_dirs(urdf: Path) -> list[str]:
 
 def _build_from_urdf(path: Path, floating_base: bool) -> pin.Model:
     if not path.is_file():
-        raise RobotLoadError(str(path), "no such file")
+        raise RobotLoadError(str(path), "not a file" if path.exists() else "no such file")
     try:
         if floating_base:
             return pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer())
@@ -328,7 +345,11 @@ def load_robot(name_or_path: str | os.PathLike[str], *, floating_base: bool | No
     Raises:
         RobotLoadError: unknown name, missing file, or a URDF that does not parse.
     """
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        raise RobotLoadError(repr(name_or_path), "expected a robot name or a URDF path")
     key = os.fspath(name_or_path)
+    if not isinstance(key, str):  # a bytes path
+        key = os.fsdecode(key)
     if key in SHIPPED_MODELS:
         spec = SHIPPED_MODELS[key]
         fb = spec.floating_base if floating_base is None else floating_base

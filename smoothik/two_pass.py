@@ -180,6 +180,9 @@ class IK:
         guard: in ``hard`` and ``progressive`` modes, keep the linearised non-penetration rows
             as constraints of every pass and shorten a step whose real motion would still
             penetrate (see the module docstring).  ``False`` is the paper's method alone.
+        qp_solver: QP solvers of a bounded level, in order (see
+            :class:`~smoothik.hierarchy.HierarchySolver`): ``("daqp", "proxsuite")`` is about
+            twice as fast per update as the default proxsuite-first order, same answers.
     """
 
     def __init__(
@@ -199,6 +202,7 @@ class IK:
         refine_top_level: bool = True,
         promoted_rows: str = "position",
         guard: bool = True,
+        qp_solver: Sequence[str] = ("proxsuite", "daqp"),
     ) -> None:
         if not isinstance(robot, Robot):
             raise InvalidInput("robot", robot, "a smoothik.Robot (see smoothik.load_robot)")
@@ -226,7 +230,7 @@ class IK:
             raise UnknownName("promoted_rows", promoted_rows, PROMOTED_ROWS)
         self.promoted_rows = promoted_rows
         self.limits = JointLimits.from_robot(robot, max_joint_step, dt)
-        self.solver = HierarchySolver(eps_abs=eps_abs)
+        self.solver = HierarchySolver(eps_abs=eps_abs, qp_solver=qp_solver)
         self._observer_set: ObserverSet | None = None
 
     def _observers(self, observers: Sequence[Observer]) -> ObserverSet:

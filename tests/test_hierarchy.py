@@ -427,6 +427,9 @@ def test_solution_is_immutable() -> None:
         sol.x = np.zeros(3)  # type: ignore[misc]
 
 
+PROXSUITE_FIRST = ("proxsuite", "daqp")
+
+
 def _bounded_problem(rng: np.random.Generator) -> tuple[Levels, np.ndarray, np.ndarray]:
     n = 10
     levels: Levels = [
@@ -438,9 +441,11 @@ def _bounded_problem(rng: np.random.Generator) -> tuple[Levels, np.ndarray, np.n
 
 
 def test_qp_objects_are_reused_and_results_match_a_fresh_solver() -> None:
+    # proxsuite's object cache: proxsuite first (with daqp first, as by default, proxsuite
+    # only builds objects for the levels daqp fails on).
     rng = np.random.default_rng(21)
     levels, lower, upper = _bounded_problem(rng)
-    solver = HierarchySolver()
+    solver = HierarchySolver(qp_solver=PROXSUITE_FIRST)
     first = solver.solve(levels, lower, upper)
     assert first.status.count("solved") >= 2
     built = solver.n_qp_built
@@ -464,7 +469,7 @@ def test_qp_objects_are_reused_and_results_match_a_fresh_solver() -> None:
 def test_solve_hierarchy_uses_the_given_solver_only() -> None:
     rng = np.random.default_rng(22)
     levels, lower, upper = _bounded_problem(rng)
-    solver = HierarchySolver()
+    solver = HierarchySolver(qp_solver=PROXSUITE_FIRST)  # n_qp_built counts proxsuite objects
     solve_hierarchy(levels, lower, upper)  # a fresh, throw-away solver
     assert solver.n_qp_built == 0
     via = solve_hierarchy(levels, lower, upper, solver=solver)
@@ -476,7 +481,7 @@ def test_solve_hierarchy_uses_the_given_solver_only() -> None:
 def test_solver_error_carries_level_status_and_residual() -> None:
     rng = np.random.default_rng(23)
     levels, lower, upper = _bounded_problem(rng)
-    solver = HierarchySolver(max_iter=1, eps_abs=1e-12, fallback=False)
+    solver = HierarchySolver(max_iter=1, eps_abs=1e-12, fallback=False, qp_solver="proxsuite")
     with pytest.raises(SolverError) as info:
         solver.solve(levels, lower, upper)
     err = info.value
@@ -819,3 +824,121 @@ def test_inequalities_that_exclude_the_start_point_are_rejected() -> None:
     with pytest.raises(ShapeMismatch):
         solve_hierarchy([(np.eye(3), np.ones(3))],
                         inequalities=LinearInequalities.at_least(np.eye(2), -np.ones(2)))
+
+
+# ---------------------------------------------------------------------------- QP solver order
+
+
+def _random_bounded(seed: int) -> tuple[Levels, np.ndarray, np.ndarray, LinearInequalities | None]:
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(3, 12))
+    levels: Levels = []
+    for _ in range(int(rng.integers(1, 5))):
+        m = int(rng.integers(1, n + 1))
+        levels.append((rng.standard_normal((m, n)), 2.0 * rng.standard_normal(m)))
+    levels.append((np.eye(n), rng.standard_normal(n)))
+    lower, upper = -rng.uniform(0.0, 0.5, n), rng.uniform(0.0, 0.5, n)
+    ineq = None
+    if seed % 2:
+        p = int(rng.integers(1, 6))
+        ineq = LinearInequalities.at_least(rng.standard_normal((p, n)), -rng.uniform(0, 0.2, p))
+    return levels, lower, upper, ineq
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_qp_solver_orders_agree(seed: int) -> None:
+    """daqp first (the default), proxsuite first (the design card's order) and proxsuite alone
+    solve the same strictly convex level QPs: the same x to solver tolerance."""
+    levels, lower, upper, ineq = _random_bounded(seed)
+    answers = [HierarchySolver(qp_solver=order).solve(levels, lower, upper, 1e-6, ineq)
+               for order in (("daqp", "proxsuite"), PROXSUITE_FIRST, ("proxsuite",), ("daqp",))]
+    for sol in answers[1:]:
+        np.testing.assert_allclose(sol.x, answers[0].x, atol=1e-8)
+        np.testing.assert_allclose(sol.residuals, answers[0].residuals, atol=1e-8)
+    for sol in answers:
+        assert_in_bounds(sol.x, lower, upper)
+        assert ineq is None or ineq.violation(sol.x) <= BOUND_TOL
+
+
+def test_daqp_first_builds_no_proxsuite_object_and_reuse_changes_nothing() -> None:
+    rng = np.random.default_rng(24)
+    levels, lower, upper = _bounded_problem(rng)
+    assert HierarchySolver().qp_solver == ("proxsuite", "daqp")  # the design card's order
+    solver = HierarchySolver(qp_solver=("daqp", "proxsuite"))
+    for _ in range(10):
+        levels = [
+            (lv[0], lv[1] + 0.05 * rng.standard_normal(lv[1].shape), *lv[2:]) for lv in levels
+        ]
+        reused = solver.solve(levels, lower, upper)
+        fresh = HierarchySolver(qp_solver=("daqp", "proxsuite")).solve(levels, lower, upper)
+        assert reused.status == fresh.status and reused.status.count("solved") >= 2
+        np.testing.assert_array_equal(reused.x, fresh.x)  # daqp keeps no state
+    assert solver.n_qp_built == 0  # daqp solved every level of these problems
+
+
+@pytest.mark.parametrize("bad", ["cvxopt", (), ("daqp", "daqp"), ("daqp", 3)])
+def test_unknown_qp_solver_is_rejected(bad: Any) -> None:
+    with pytest.raises(InvalidInput, match="qp_solver"):
+        HierarchySolver(qp_solver=bad)
+
+
+def test_a_rejected_daqp_answer_goes_to_proxsuite(monkeypatch: pytest.MonkeyPatch) -> None:
+    """An answer that fails the optimality check is never kept: proxsuite solves the level."""
+    from smoothik import hierarchy
+
+    monkeypatch.setattr(hierarchy, "_kkt_ok", lambda *args: False)
+    levels, lower, upper = _bounded_problem(np.random.default_rng(25))
+    solver = HierarchySolver()
+    sol = solver.solve(levels, lower, upper)
+    assert solver.n_qp_built > 0 and sol.status.count("solved") >= 2
+    monkeypatch.undo()
+    np.testing.assert_allclose(sol.x, HierarchySolver().solve(levels, lower, upper).x, atol=1e-8)
+
+
+def test_kkt_check_rejects_wrong_signs_and_stationarity() -> None:
+    from smoothik.hierarchy import _kkt_ok
+
+    # min ½‖y‖² − 2 y₀  s.t.  y₀ ≤ 1: optimum y = (1, 0), multiplier +1 on the upper bound.
+    h, g = np.ones(2), np.array([-2.0, 0.0])
+    c, lo, up = np.array([[1.0, 0.0]]), np.array([-np.inf]), np.array([1.0])
+    y = np.array([1.0, 0.0])
+    assert _kkt_ok(y, np.array([1.0]), h, g, c, lo, up)
+    assert not _kkt_ok(y, np.array([-1.0]), h, g, c, lo, up)  # lower side: infinite bound
+    assert not _kkt_ok(y, np.array([0.5]), h, g, c, lo, up)  # not stationary
+    assert not _kkt_ok(np.array([0.5, 0.0]), np.array([1.5]), h, g, c, lo, up)  # off its bound
+    assert not _kkt_ok(np.array([np.nan, 0.0]), np.array([1.0]), h, g, c, lo, up)
+
+
+NEEDLES = {
+    # seed 302: two bound rows of level 2 opposite up to level 0's 5.96e-8 coupling.
+    "opposite-rows": (
+        [(np.array([[1.0, -5.96046448e-08, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0]]),
+          np.zeros(2)),
+         (np.zeros((2, 5)), np.zeros(2)),
+         (np.array([[0.0, -1.5, 0.0, 0.0, 1.0]]), np.array([-2.0]))],
+        np.array([-1.0, -0.0, -1.0, -0.0, -1.0]), np.array([0.0, 0.5, 0.0, 0.0, 0.0]),
+        LinearInequalities(np.zeros((1, 5)), np.array([-0.0]), np.array([0.0]))),
+    # seed 303: a general equality row x₄ = 1e-8 x₁ against the bounds x₄ ≤ 0 ≤ x₁.
+    "coupled-equality": (
+        [(np.array([[0.0, 0, 0, 0, 1, 1], [0, 1, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0]]),
+          np.array([1.0, 1.0, 0.0]))],
+        np.array([-0.0, -0.0, -0.0, -0.0, -1.0, -0.0]), np.array([0.0, 1, 0, 0, 0, 1]),
+        LinearInequalities(np.array([[0.0, 9.99999994e-09, 0.0, 0.0, -1.0, 0.0]]),
+                           np.array([-0.0]), np.array([0.0]))),
+}
+
+
+@pytest.mark.parametrize("case", sorted(NEEDLES))
+def test_regression_needle_feasible_sets(case: str) -> None:
+    """Found by the general-inequalities property with fresh seeds (302, 303; 3000 examples
+    each).  The feasible set is nearly a ray or a point: bound and general rows are dependent
+    up to a 1e-8 coupling; daqp reports infeasibility, proxsuite's answer cannot be polished,
+    and the primal active set, whose multipliers are then inaccurate, used to drop and re-add
+    the same row forever (it now stops there: the point is a KKT point to that accuracy)."""
+    levels, lower, upper, ineq = NEEDLES[case]
+    sol = solve_hierarchy(levels, lower, upper, 0.0, inequalities=ineq)
+    assert_in_bounds(sol.x, lower, upper)
+    assert ineq.violation(sol.x) <= BOUND_TOL
+    for k in range(len(levels)):
+        alone = solve_hierarchy(levels[: k + 1], lower, upper, 0.0, inequalities=ineq)
+        assert sol.residuals[k] <= alone.residuals[k] + RES_TOL

@@ -69,6 +69,8 @@ class SceneRun:
         errors: per configuration, task name → error norm [m or rad].
         update_s: wall time of each update [s].
         promoted: number of promoted observers at each update.
+        promoted_observers: per update, the indices (in ``setup.observers``) of the promoted
+            observers.
         level_residuals: per update, the user levels' residuals.
     """
 
@@ -86,6 +88,7 @@ class SceneRun:
     level_residuals: list[np.ndarray]
     setup: SceneSetup
     extra: dict[str, float] = field(default_factory=dict)
+    promoted_observers: list[tuple[int, ...]] = field(default_factory=list)
 
     @property
     def final_errors(self) -> dict[str, float]:
@@ -180,6 +183,8 @@ def run_scene(
     errors = []
     update_s = []
     promoted = []
+    promoted_ids: list[tuple[int, ...]] = []
+    index = {id(o): i for i, o in enumerate(setup.observers)}
     residuals = []
     for i in range(steps):
         levels = setup.levels(i, q)
@@ -192,6 +197,7 @@ def run_scene(
         result = ik.step(q, levels, obstacles, setup.observers, obstacle_motion=motion)
         update_s.append(time.perf_counter() - t0)
         promoted.append(len(result.promoted))
+        promoted_ids.append(tuple(sorted(index[id(p.observer)] for p in result.promoted)))
         residuals.append(result.user_residuals)
         q = result.q
         trajectory.append(q)
@@ -212,6 +218,7 @@ def run_scene(
         np.array(promoted),
         residuals,
         setup,
+        promoted_observers=promoted_ids,
     )
     run.extra = {k: fn(run) for k, fn in setup.metrics.items()}
     return run

@@ -80,7 +80,8 @@ def pick_a_book_setup(book: tuple[float, float, float] = BOOK_POSITION,
 register(Scene("pick-a-book", "A person with back and heels against a wall tries to pick a "
                "book on the floor (paper §4.3, 22 DoF).", "human22", 200, pick_a_book_setup))
 
-__all__ = ["BOOK_POSITION", "back_observers", "pick_a_book_setup", "Sphere"]
+__all__ = ["BOOK_POSITION", "back_observers", "human22_observers", "pick_a_book_setup", "Sphere",
+           "talos_observers"]
 
 
 # -- the same machinery on example-robot-data humanoids ------------------------------------------
@@ -126,6 +127,14 @@ def talos_wall_reach_setup() -> SceneSetup:
         # hold the whole robot below it, feet included).
         Cylinder([0.50, -0.30, 0.595], [0.0, 0.0, 1.0], 0.20, 0.05, zone=0.05),
     )
+    return _whole_body_reach("talos", None, ("left_sole_link", "right_sole_link"),
+                             "gripper_right_base_link", np.array([0.75, -0.30, 1.00]),
+                             talos_observers(), obstacles)
+
+
+def talos_observers() -> list[Observer]:
+    """Observers on Talos: spheres on both arms (elbows, wrists), the right hand, and a capsule
+    around the torso (radii in metres, coordinates in the links' frames)."""
     arm = [("arm_right_4_link", 0.07), ("arm_right_5_link", 0.06), ("arm_right_7_link", 0.06),
            ("arm_left_4_link", 0.07), ("arm_left_7_link", 0.06)]
     observers = [Observer(frame, Sphere([0.0, 0.0, 0.0], r), name=frame) for frame, r in arm]
@@ -134,9 +143,22 @@ def talos_wall_reach_setup() -> SceneSetup:
         Observer("torso_2_link", Capsule([0.0, 0.0, 0.05], [0.0, 0.0, 0.30], 0.15),
                  name="torso"),
     ]
-    return _whole_body_reach("talos", None, ("left_sole_link", "right_sole_link"),
-                             "gripper_right_base_link", np.array([0.75, -0.30, 1.00]),
-                             observers, obstacles)
+    return observers
+
+
+def human22_observers() -> list[Observer]:
+    """Observers on the whole human22 body: :func:`back_observers` plus one sphere at the middle
+    of each thigh, shank, upper arm and forearm and one on each hand.  The limb links of
+    human22 hang along their local −z axis from the proximal joint (thigh and shank 0.43 m,
+    upper arm 0.33 m, forearm and hand 0.31 m at the reference posture); radii in metres."""
+    limbs = [("thigh", -0.21, 0.07), ("shank", -0.21, 0.05), ("upper_arm", -0.16, 0.05),
+             ("forearm", -0.14, 0.04), ("hand", 0.0, 0.04)]
+    observers = back_observers()
+    for side in ("left", "right"):
+        for link, z, radius in limbs:
+            frame = f"{side}_{link}"
+            observers.append(Observer(frame, Sphere([0.0, 0.0, z], radius), name=frame))
+    return observers
 
 
 def g1_stance(robot_name: str = "g1") -> np.ndarray:

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from smoothik.errors import InvalidInput
+from smoothik.errors import InvalidInput, ShapeMismatch
 
 if TYPE_CHECKING:
     from smoothik.robot import Kinematics
@@ -122,12 +122,27 @@ class Task:
     # -- derived -------------------------------------------------------------------------------
     def compute_rows(self, kin: Kinematics) -> TaskRows:
         """Rows ``A x ≈ b`` for the level: ``A = J``, ``b = asked_step(e)``, weights ``w``."""
-        error = self.compute_error(kin)
-        A = self.compute_jacobian(kin)
-        w = np.broadcast_to(np.asarray(self.weight, dtype=float), error.shape)
-        if w.shape != error.shape:  # pragma: no cover - broadcast_to raises first
-            raise InvalidInput("weight", self.weight, f"{error.size} weights")
-        return TaskRows(A, self.asked_step(error), w, self.effector(kin))
+        error = np.asarray(self.compute_error(kin), dtype=float)
+        A = np.asarray(self.compute_jacobian(kin), dtype=float)
+        nv = kin.robot.nv
+        if error.ndim != 1 or A.shape != (error.size, nv):
+            raise ShapeMismatch(f"rows of task {self.name!r}",
+                                {"error": error.shape, "jacobian": A.shape},
+                                f"an error of m values and an (m, nv={nv}) Jacobian")
+        if not (np.isfinite(error).all() and np.isfinite(A).all()):
+            bad, what = (error, "error") if not np.isfinite(error).all() else (A, "jacobian")
+            raise InvalidInput(f"{what} of task {self.name!r}", bad,
+                               "finite values (no NaN or inf)")
+        try:
+            w = np.broadcast_to(np.asarray(self.weight, dtype=float), error.shape)
+        except ValueError:
+            raise InvalidInput("weight", self.weight, f"a scalar or {error.size} weights "
+                               f"(task {self.name!r})") from None
+        b = np.asarray(self.asked_step(error), dtype=float)
+        if b.shape != error.shape:
+            raise ShapeMismatch(f"asked step of task {self.name!r}", b.shape,
+                                f"shape {error.shape} like its error")
+        return TaskRows(A, b, w, self.effector(kin))
 
     def check_weight_size(self, rows: int) -> None:
         w = np.asarray(self.weight, dtype=float)

@@ -20,6 +20,11 @@ if TYPE_CHECKING:
     from smoothik.robot import Kinematics
 
 
+def _check_frame(value: object) -> None:
+    if not isinstance(value, str) or not value:
+        raise InvalidInput("frame", value, "a frame name (a non-empty string)")
+
+
 def _check_step(value: float, name: str) -> None:
     if not (np.isfinite(value) and value > 0):
         raise InvalidInput(name, value, "a positive number")
@@ -50,6 +55,7 @@ class PositionTask(Task):
     max_step: float = field(default=0.05, kw_only=True)
 
     def __post_init__(self) -> None:
+        _check_frame(self.frame)
         object.__setattr__(self, "target", as_vector(self.target, "target", 3))
         object.__setattr__(self, "local_point", as_vector(self.local_point, "local_point", 3))
         _check_step(self.max_step, "max_step")
@@ -93,6 +99,7 @@ class OrientationTask(Task):
     max_step: float = field(default=0.3, kw_only=True)
 
     def __post_init__(self) -> None:
+        _check_frame(self.frame)
         object.__setattr__(
             self, "target_rotation", as_rotation(self.target_rotation, "target_rotation")
         )
@@ -132,6 +139,7 @@ class FrameTask(Task):
     max_rotation_step: float = field(default=0.3, kw_only=True)
 
     def __post_init__(self) -> None:
+        _check_frame(self.frame)
         if not isinstance(self.target, pin.SE3):
             raise InvalidInput("target", self.target, "a pinocchio.SE3 placement")
         as_vector(self.target.translation, "target.translation", 3)

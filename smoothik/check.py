@@ -1,0 +1,583 @@
+"""Randomized safety sweep: ``smoothik check`` (the trust issue's "randomized sweep").
+
+:func:`run_check` draws N random scenes — a robot among chain15, Talos and human22, a random
+configuration within the joint limits, random levels (reach goals that may be out of reach or
+inside an obstacle, the feet fixed and the centre of mass over them for the humanoids, a
+posture lowest) and 1–10 random obstacles placed outside every observer at the start — and runs
+each for a number of updates in every avoidance mode.  After every update it checks:
+
+* the configuration and the step are finite;
+* the configuration is within the joint limits (to :data:`LIMIT_TOL`);
+* no observer is deeper than :data:`PENETRATION_LIMIT_M` inside an obstacle (a failure in
+  ``hard`` and ``progressive``; counted but expected in ``none``, which ignores obstacles);
+* every measured distance is finite and plausible (not below :data:`ABSURD_DEPTH_M`: coal has
+  been seen to return −DBL_MAX for a deep capsule–cylinder pair);
+* the solver did not fail (``on_failure="keep"`` flags it) and nothing raised.
+
+Scene ``i`` of seed ``S`` is drawn from ``numpy.random.default_rng([S, i])`` alone, so any
+scene can be replayed with :func:`random_scene` and a run can be split in chunks (``first``).
+Lengths are in metres, angles in radians, times in seconds.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from smoothik.errors import InvalidInput, UnknownName
+from smoothik.geometry import Capsule, Cylinder, HalfSpace, Obstacle, ObstacleBatch, Sphere
+from smoothik.observers import Observer, ObserverSet, observe_at
+from smoothik.robot import Robot, load_robot
+from smoothik.tasks import CoMTask, FrameTask, Level, PositionTask, PostureTask
+from smoothik.two_pass import IK, MODES
+
+#: Robots the sweep draws from.
+ROBOTS = ("chain15", "talos", "human22")
+#: Depth [m] beyond which an observer inside an obstacle counts as a penetration.
+PENETRATION_LIMIT_M = 1e-3
+#: Excursion beyond a joint limit [rad or m] that counts as a violation.
+LIMIT_TOL = 1e-8
+#: A measured distance below this [m] is a broken measurement, not a penetration.
+ABSURD_DEPTH_M = -10.0
+#: Updates per scene and mode by default.
+DEFAULT_UPDATES = 50
+#: Incidents kept in a report (the counts are always complete).
+MAX_INCIDENTS = 100
+#: Modes in which a penetration is a failure (``none`` ignores the obstacles by design).
+AVOIDING_MODES = ("hard", "progressive")
+
+_PLACEMENT_ATTEMPTS = 40
+
+
+@functools.cache
+def _robot(name: str) -> Robot:
+    return load_robot(name)
+
+
+@functools.cache
+def _observers(robot: str) -> tuple[Observer, ...]:
+    from smoothik.scenes.chain import chain_observers
+    from smoothik.scenes.humanoids import human22_observers, talos_observers
+
+    makers: dict[str, Callable[[], list[Observer]]] = {
+        "chain15": chain_observers, "talos": talos_observers, "human22": human22_observers}
+    return tuple(makers[robot]())
+
+
+# -- scenes ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RandomScene:
+    """One random scene of the sweep.
+
+    Attributes:
+        seed, index: the scene is ``default_rng([seed, index])``'s draw.
+        robot: robot name (:func:`smoothik.load_robot`).
+        q0: initial configuration, within the joint limits (size nq).
+        levels: the user's levels, highest priority first.
+        obstacles: 1–10 static obstacles, none touching an observer at ``q0``.
+        observers: observers on the robot.
+        ik_options: keyword arguments of :class:`~smoothik.IK` (besides ``mode``).
+    """
+
+    seed: int
+    index: int
+    robot: str
+    q0: np.ndarray
+    levels: tuple[Level, ...]
+    obstacles: tuple[Obstacle, ...]
+    observers: tuple[Observer, ...]
+    ik_options: dict[str, Any] = field(default_factory=dict)
+
+    def describe(self) -> str:
+        """A short line: robot, obstacles, goals."""
+        kinds = ", ".join(type(o).__name__ for o in self.obstacles)
+        return (f"scene {self.index} (seed {self.seed}): {self.robot}, {len(self.levels)} levels, "
+                f"{len(self.obstacles)} obstacles ({kinds}), options {self.ik_options}")
+
+
+def _unit(rng: np.random.Generator, planar: bool = False) -> np.ndarray:
+    v = rng.normal(size=3)
+    if planar:
+        v[2] *= 0.2
+    return v / np.linalg.norm(v)
+
+
+def _random_q(robot: Robot, rng: np.random.Generator) -> np.ndarray:
+    if not robot.floating_base:
+        return robot.random_configuration(rng, margin=0.02)
+    # Humanoids: between the reference posture and a random one, so the scene stays a stance.
+    blend = rng.uniform(0.0, 0.6)
+    q_rand = robot.random_configuration(rng, margin=0.02)
+    q = robot.q0.copy()
+    q[7:] = robot.q0[7:] + blend * (q_rand[7:] - robot.q0[7:])
+    return q
+
+
+def _levels(robot: Robot, q0: np.ndarray, rng: np.random.Generator) -> tuple[Level, ...]:
+    kin = robot.compute_kinematics(q0)
+
+    def where(frame: str) -> np.ndarray:
+        return np.array(kin.frame_placement(robot.frame_id(frame)).translation)
+
+    levels: list[Level] = []
+    if robot.name == "chain15":
+        # Goals up to 1.7 m from the base (the chain reaches 1.5 m), now and then off its plane.
+        goal = np.append(rng.uniform(0, 1.7) * _unit(rng, planar=True)[:2], 0.0)
+        if rng.random() < 0.2:
+            goal[2] = rng.uniform(-0.3, 0.3)
+        levels.append(Level([PositionTask("tip", goal, name="tip", gain=rng.uniform(0.2, 1.0),
+                                          max_step=rng.uniform(0.01, 0.05))], name="reach"))
+        if rng.random() < 0.5:
+            k = int(rng.integers(3, 12))
+            mid = where(f"link_{k}") + rng.uniform(-0.3, 0.3, 3) * (1, 1, 0)
+            levels.append(Level([PositionTask(f"link_{k}", mid, name=f"link {k}", gain=0.5,
+                                              max_step=0.02)], name="middle"))
+    else:
+        feet = {"talos": ("left_sole_link", "right_sole_link"),
+                "human22": ("left_sole", "right_sole")}[robot.name]
+        hands = {"talos": ("gripper_left_base_link", "gripper_right_base_link"),
+                 "human22": ("left_hand", "right_hand")}[robot.name]
+        placements = [kin.frame_placement(robot.frame_id(f)).copy() for f in feet]
+        levels.append(Level([FrameTask(f, p, name=f) for f, p in zip(feet, placements,
+                                                                        strict=True)],
+                            name="feet fixed"))
+        if rng.random() < 0.7:
+            centre = 0.5 * (placements[0].translation + placements[1].translation)
+            levels.append(Level([CoMTask(centre, axes="xy", name="centre of mass")],
+                                name="balance"))
+        reach = [PositionTask(h, where(h) + rng.uniform(-0.6, 0.6, 3), name=h,
+                              gain=rng.uniform(0.2, 1.0), max_step=0.02)
+                 for h in hands if rng.random() < 0.7] or [
+            PositionTask(hands[1], where(hands[1]) + rng.uniform(-0.6, 0.6, 3), name=hands[1],
+                         gain=0.5, max_step=0.02)]
+        if rng.random() < 0.5:
+            levels.append(Level(reach, name="reach"))
+        else:
+            levels.extend(Level([t], name=t.name) for t in reach)
+    levels.append(Level([PostureTask(robot.q0 if robot.floating_base else np.zeros(robot.nq),
+                                     gain=0.05, name="posture")], name="posture"))
+    return tuple(levels)
+
+
+def _candidate(rng: np.random.Generator, anchor: np.ndarray, reach: float,
+               planar: bool) -> Obstacle:
+    """An obstacle whose surface is ``gap`` metres beyond ``reach`` from ``anchor``."""
+    zone = rng.uniform(0.02, 0.2)
+    gap = rng.uniform(0.002, 0.25)
+    direction = _unit(rng, planar)
+    kind = rng.choice(4, p=(0.35, 0.25, 0.25, 0.15))
+    radius = rng.uniform(0.03, 0.25)
+    if kind == 0:
+        return Sphere(anchor + direction * (reach + gap + radius), radius, zone=zone)
+    if kind == 1:
+        centre = anchor + direction * (reach + gap + radius)
+        half = rng.uniform(0.02, 0.4) * _unit(rng)
+        return Capsule(centre - half, centre + half, radius, zone=zone)
+    if kind == 2:
+        axis = _unit(rng)
+        length = rng.uniform(0.05, 0.5)
+        # The nearest point of a cylinder is at most hypot(R, L/2) from its centre.
+        centre = anchor + direction * (reach + gap + float(np.hypot(radius, length / 2)))
+        return Cylinder(centre, axis, radius, length, zone=zone)
+    normal = -direction  # the half-space lies beyond the anchor, its normal toward it
+    return HalfSpace(normal, float(normal @ anchor) - reach - gap, zone=zone)
+
+
+def _obstacles(robot: Robot, q0: np.ndarray, levels: Sequence[Level], oset: ObserverSet,
+               rng: np.random.Generator) -> tuple[Obstacle, ...]:
+    """1–10 obstacles near observers or near the way to a goal, none touching an observer."""
+    kin = robot.compute_kinematics(q0)
+    anchors = [kin.point_position(int(fid), np.array(o.shape.center if isinstance(o.shape, (
+        Sphere, Cylinder)) else 0.5 * (o.shape.a + o.shape.b)))
+        for fid, o in zip(oset.frame_ids, oset.observers, strict=True)]
+    goals = [(kin.point_position(robot.frame_id(t.frame), t.local_point), t.target)
+             for lv in levels for t in lv.tasks if isinstance(t, PositionTask)]
+    planar = robot.name == "chain15"
+    wanted = int(rng.integers(1, 11))
+    out: list[Obstacle] = []
+    for _ in range(wanted):
+        for _ in range(_PLACEMENT_ATTEMPTS):
+            if goals and rng.random() < 0.5:
+                start, goal = goals[int(rng.integers(len(goals)))]
+                anchor, reach = start + rng.uniform(0.2, 1.0) * (goal - start), 0.0
+            else:
+                i = int(rng.integers(len(anchors)))
+                anchor, reach = anchors[i], 0.15
+            candidate = _candidate(rng, anchor, reach, planar)
+            state = observe_at(oset, robot, q0, ObstacleBatch([candidate]))
+            if state.min_clearance() > 0.0:  # outside every observer at q0: keep it
+                out.append(candidate)
+                break
+    if not out:  # never happens in practice; a far ball keeps the scene valid
+        out.append(Sphere(anchors[0] + np.array([0.0, 0.0, 5.0]), 0.1, zone=0.05))
+    return tuple(out)
+
+
+def random_scene(seed: int, index: int, robot_name: str | None = None) -> RandomScene:
+    """Scene ``index`` of the sweep with ``seed`` (deterministic); ``robot_name`` forces the
+    robot (the other draws are unchanged)."""
+    if robot_name is not None and robot_name not in ROBOTS:
+        raise UnknownName("robot", robot_name, ROBOTS)
+    rng = np.random.default_rng([int(seed), int(index)])
+    drawn = ROBOTS[int(rng.integers(len(ROBOTS)))]
+    name = drawn if robot_name is None else robot_name
+    robot = _robot(name)
+    observers = _observers(name)
+    oset = ObserverSet.from_observers(robot, observers)
+    q0 = _random_q(robot, rng)
+    levels = _levels(robot, q0, rng)
+    obstacles = _obstacles(robot, q0, levels, oset, rng)
+    options: dict[str, Any] = {
+        "max_joint_step": float(rng.uniform(0.03, 0.1)),
+        "observer_motion": str(rng.choice(("jacobian", "exact"))),
+        "promoted_rows": "normal" if robot.floating_base and rng.random() < 0.7 else "position",
+    }
+    return RandomScene(int(seed), int(index), name, q0, levels, obstacles, observers, options)
+
+
+# -- the sweep --------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Incident:
+    """One failed check: where it happened and what it was.
+
+    Attributes:
+        seed, scene: replay with ``random_scene(seed, scene)``.
+        robot: robot name.
+        mode: avoidance mode.
+        update: index of the update (0 = the first) after which the check failed.
+        kind: ``"penetration"``, ``"limit"``, ``"non_finite"``, ``"distance"``, ``"solver"`` or
+            ``"exception"``.
+        detail: the measured value or the error message.
+        value: the measured number (depth [m], excursion [rad or m]; NaN otherwise).
+    """
+
+    seed: int
+    scene: int
+    robot: str
+    mode: str
+    update: int
+    kind: str
+    detail: str
+    value: float = float("nan")
+
+
+@dataclass(frozen=True)
+class ModeCounts:
+    """What the sweep counted in one mode.
+
+    Attributes:
+        mode: avoidance mode.
+        runs: scenes run.
+        updates: updates done (a run stops at a solver failure, an exception or a non-finite
+            value).
+        penetrations: updates after which an observer was more than ``PENETRATION_LIMIT_M``
+            inside an obstacle (expected in ``none``).
+        penetrating_runs: runs with at least one such update.
+        worst_clearance_m: smallest observer–obstacle distance after any update [m].
+        limit_violations: updates ending beyond a joint limit by more than ``LIMIT_TOL``.
+        non_finite: updates with a NaN or inf in ``q`` or ``Δq``.
+        bad_distances: updates after which a measured observer–obstacle distance was
+            non-finite or below ``ABSURD_DEPTH_M`` (a broken distance query).
+        solver_failures: updates the solver could not solve (``StepResult.ok`` False).
+        exceptions: updates that raised.
+        shortened_steps: updates whose step the guard shortened (``step_scale < 1``).
+        seconds: wall time of the mode's updates [s].
+    """
+
+    mode: str
+    runs: int = 0
+    updates: int = 0
+    penetrations: int = 0
+    penetrating_runs: int = 0
+    worst_clearance_m: float = float("inf")
+    limit_violations: int = 0
+    non_finite: int = 0
+    bad_distances: int = 0
+    solver_failures: int = 0
+    exceptions: int = 0
+    shortened_steps: int = 0
+    seconds: float = 0.0
+
+    @property
+    def failures(self) -> int:
+        """Failed checks; penetrations count only in ``hard`` and ``progressive``."""
+        pen = self.penetrations if self.mode in AVOIDING_MODES else 0
+        return pen + self.limit_violations + self.non_finite + self.bad_distances + \
+            self.solver_failures + self.exceptions
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "mode": self.mode, "runs": self.runs, "updates": self.updates,
+            "penetrations": self.penetrations, "penetrating_runs": self.penetrating_runs,
+            "penetration_is_failure": self.mode in AVOIDING_MODES,
+            "worst_clearance_m": (self.worst_clearance_m if np.isfinite(self.worst_clearance_m)
+                                  else None),
+            "limit_violations": self.limit_violations, "non_finite": self.non_finite,
+            "bad_distances": self.bad_distances,
+            "solver_failures": self.solver_failures, "exceptions": self.exceptions,
+            "shortened_steps": self.shortened_steps, "failures": self.failures,
+            "seconds": self.seconds,
+        }
+
+
+@dataclass(frozen=True)
+class CheckReport:
+    """The outcome of :func:`run_check`.
+
+    Attributes:
+        seed: the sweep's seed.
+        first: index of the first scene.
+        scenes: number of scenes.
+        updates_per_scene: updates asked per scene and mode.
+        robots: robot name → scenes drawn with it.
+        modes: one :class:`ModeCounts` per mode.
+        incidents: the first ``MAX_INCIDENTS`` failed checks (penetrations in ``none``
+            excluded).
+        seconds: wall time of the whole sweep [s].
+    """
+
+    seed: int
+    first: int
+    scenes: int
+    updates_per_scene: int
+    robots: dict[str, int]
+    modes: tuple[ModeCounts, ...]
+    incidents: tuple[Incident, ...]
+    seconds: float
+
+    @property
+    def failures(self) -> int:
+        """Failed checks in every mode (see :attr:`ModeCounts.failures`)."""
+        return sum(m.failures for m in self.modes)
+
+    @property
+    def ok(self) -> bool:
+        return self.failures == 0
+
+    def mode(self, name: str) -> ModeCounts:
+        for m in self.modes:
+            if m.mode == name:
+                return m
+        raise UnknownName("mode", name, tuple(m.mode for m in self.modes))
+
+    def as_dict(self) -> dict[str, Any]:
+        """The JSON object of ``smoothik check --json``."""
+        return {
+            "seed": self.seed, "first": self.first, "scenes": self.scenes,
+            "updates_per_scene": self.updates_per_scene, "robots": dict(self.robots),
+            "penetration_limit_m": PENETRATION_LIMIT_M, "limit_tol": LIMIT_TOL,
+            "modes": {m.mode: m.as_dict() for m in self.modes},
+            "failures": self.failures, "ok": self.ok, "seconds": self.seconds,
+            "seconds_per_scene": self.seconds / max(self.scenes, 1),
+            "incidents": [vars(i) | {"value": i.value if np.isfinite(i.value) else None}
+                          for i in self.incidents],
+        }
+
+    def text(self) -> str:
+        """A human-readable table."""
+        lines = [f"smoothik check: {self.scenes} random scenes (seed {self.seed}, first "
+                 f"{self.first}), {self.updates_per_scene} updates each, robots "
+                 + ", ".join(f"{k} {v}" for k, v in self.robots.items())]
+        header = (f"  {'mode':<12s}{'updates':>9s}{'penetr.>1mm':>13s}{'worst mm':>10s}"
+                  f"{'limits':>8s}{'non-fin':>9s}{'bad-dist':>10s}{'solver':>8s}{'raised':>8s}"
+                  f"{'shortened':>11s}")
+        lines.append(header)
+        for m in self.modes:
+            pen = f"{m.penetrations}" + ("" if m.mode in AVOIDING_MODES else "*")
+            worst = (f"{m.worst_clearance_m * 1e3:+.2f}" if np.isfinite(m.worst_clearance_m)
+                     else "-")
+            lines.append(f"  {m.mode:<12s}{m.updates:>9d}{pen:>13s}{worst:>10s}"
+                         f"{m.limit_violations:>8d}{m.non_finite:>9d}{m.bad_distances:>10d}"
+                         f"{m.solver_failures:>8d}"
+                         f"{m.exceptions:>8d}{m.shortened_steps:>11d}")
+        lines.append("  * mode none ignores obstacles: its penetrations are expected, not failures")
+        for inc in self.incidents[:10]:
+            lines.append(f"  {inc.kind} in scene {inc.scene} ({inc.robot}, {inc.mode}, update "
+                         f"{inc.update}): {inc.detail}")
+        verdict = "no failure" if self.ok else f"{self.failures} FAILED CHECKS"
+        lines.append(f"  {verdict}; {self.seconds:.1f} s ({self.seconds / max(self.scenes, 1):.2f}"
+                     " s per scene)")
+        return "\n".join(lines)
+
+
+class _Tally:
+    """Mutable counts of one mode while the sweep runs."""
+
+    def __init__(self, mode: str) -> None:
+        self.mode = mode
+        self.counts: dict[str, float] = {k: 0 for k in (
+            "runs", "updates", "penetrations", "penetrating_runs", "limit_violations",
+            "non_finite", "bad_distances", "solver_failures", "exceptions", "shortened_steps",
+            "seconds")}
+        self.worst = float("inf")
+
+    def add(self, key: str, amount: float = 1) -> None:
+        self.counts[key] += amount
+
+    def freeze(self) -> ModeCounts:
+        c = self.counts
+        ints = {k: int(v) for k, v in c.items() if k != "seconds"}
+        return ModeCounts(self.mode, worst_clearance_m=self.worst, seconds=float(c["seconds"]),
+                          **ints)
+
+
+def run_scene_checks(scene: RandomScene, mode: str, updates: int,
+                     tally: _Tally | None = None) -> list[Incident]:
+    """Run one scene in one mode for ``updates`` updates; returns the failed checks (and adds
+    the counts to ``tally``)."""
+    tally = _Tally(mode) if tally is None else tally
+    robot = _robot(scene.robot)
+    ik = IK(robot, mode=mode, on_failure="keep", **scene.ik_options)
+    oset = ObserverSet.from_observers(robot, scene.observers)
+    batch = ObstacleBatch(scene.obstacles)
+    incidents: list[Incident] = []
+
+    def incident(update: int, kind: str, detail: str, value: float = float("nan")) -> None:
+        incidents.append(Incident(scene.seed, scene.index, scene.robot, mode, update, kind,
+                                  detail, value))
+
+    tally.add("runs")
+    q = scene.q0.copy()
+    penetrated = False
+    t0 = time.perf_counter()
+    for i in range(updates):
+        try:
+            result = ik.step(q, scene.levels, scene.obstacles, scene.observers)
+        except Exception as exc:  # noqa: BLE001 - the sweep reports every escape
+            tally.add("updates")
+            tally.add("exceptions")
+            incident(i, "exception", f"{type(exc).__name__}: {exc}")
+            break
+        tally.add("updates")
+        if not result.ok:
+            tally.add("solver_failures")
+            incident(i, "solver", str(result.failure))
+            break
+        if not (np.isfinite(result.q).all() and np.isfinite(result.dq).all()):
+            tally.add("non_finite")
+            incident(i, "non_finite", "NaN or inf in q or dq")
+            break
+        if result.step_scale < 1.0:
+            tally.add("shortened_steps")
+        q = result.q
+        excursion = ik.limits.violation(q)
+        if excursion > LIMIT_TOL:
+            tally.add("limit_violations")
+            incident(i, "limit", f"{excursion:.3g} beyond a joint limit", excursion)
+        clearance = observe_at(oset, robot, q, batch).min_clearance()
+        if not clearance >= ABSURD_DEPTH_M:  # NaN too
+            tally.add("bad_distances")
+            incident(i, "distance", f"measured distance {clearance!r} m", clearance)
+            continue
+        tally.worst = min(tally.worst, clearance)
+        if clearance < -PENETRATION_LIMIT_M:
+            tally.add("penetrations")
+            penetrated = True
+            if mode in AVOIDING_MODES:
+                incident(i, "penetration", f"observer {-clearance * 1e3:.2f} mm inside",
+                         clearance)
+    tally.add("penetrating_runs", int(penetrated))
+    tally.add("seconds", time.perf_counter() - t0)
+    return incidents
+
+
+def run_check(scenes: int, seed: int = 0, *, updates: int = DEFAULT_UPDATES, first: int = 0,
+              modes: Sequence[str] = MODES,
+              progress: Callable[[int, float], None] | None = None) -> CheckReport:
+    """Run ``scenes`` random scenes (indices ``first .. first + scenes − 1``) in every mode.
+
+    Args:
+        scenes: number of scenes, ≥ 1.
+        seed: the sweep's seed (scene ``i`` depends only on ``seed`` and ``i``).
+        updates: updates per scene and mode, ≥ 1.
+        first: index of the first scene (to split a long sweep in chunks).
+        modes: avoidance modes to run.
+        progress: called as ``progress(done, elapsed_s)`` after each scene.
+
+    Returns:
+        The :class:`CheckReport` with the counts of every mode.
+    """
+    for name, value, low in (("scenes", scenes, 1), ("updates", updates, 1), ("first", first, 0)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+            raise InvalidInput(name, value, f"an integer >= {low}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InvalidInput("seed", seed, "an integer >= 0")
+    for mode in modes:
+        if mode not in MODES:
+            raise UnknownName("mode", mode, MODES)
+    tallies = [_Tally(m) for m in modes]
+    robots = {name: 0 for name in ROBOTS}
+    incidents: list[Incident] = []
+    t0 = time.perf_counter()
+    for k in range(scenes):
+        scene = random_scene(seed, first + k)
+        robots[scene.robot] += 1
+        for tally in tallies:
+            found = run_scene_checks(scene, tally.mode, updates, tally)
+            incidents.extend(found[: max(0, MAX_INCIDENTS - len(incidents))])
+        if progress is not None:
+            progress(k + 1, time.perf_counter() - t0)
+    return CheckReport(int(seed), int(first), int(scenes), int(updates), robots,
+                       tuple(t.freeze() for t in tallies), tuple(incidents),
+                       time.perf_counter() - t0)
+
+
+# -- command line -------------------------------------------------------------------------------
+
+
+def add_check_parser(sub: Any) -> None:
+    """Add ``smoothik check`` to the CLI's subparsers."""
+    check = sub.add_parser("check", help="randomized safety sweep: N random scenes in every mode")
+    check.add_argument("--scenes", type=int, default=100, help="number of scenes (default 100)")
+    check.add_argument("--seed", type=int, default=0, help="seed of the sweep (default 0)")
+    check.add_argument("--updates", type=int, default=DEFAULT_UPDATES,
+                       help=f"updates per scene and mode (default {DEFAULT_UPDATES})")
+    check.add_argument("--first", type=int, default=0,
+                       help="index of the first scene (split a long sweep in chunks)")
+    check.add_argument("--json", action="store_true", help="print one JSON object")
+    check.add_argument("--progress", action="store_true",
+                       help="print the scenes done and the rate on stderr")
+
+
+def main_check(args: Any) -> int:
+    """``smoothik check``: exit code 0 without failure, 1 with failed checks."""
+    import json
+    import sys
+
+    def progress(done: int, elapsed: float) -> None:
+        if done % max(1, args.scenes // 100) == 0 or done == args.scenes:
+            print(f"check: {done}/{args.scenes} scenes, {elapsed:.0f} s "
+                  f"({elapsed / done:.2f} s per scene)", file=sys.stderr, flush=True)
+
+    report = run_check(args.scenes, args.seed, updates=args.updates, first=args.first,
+                       progress=progress if args.progress else None)
+    print(json.dumps(report.as_dict(), indent=2) if args.json else report.text())
+    return 0 if report.ok else 1
+
+
+__all__ = [
+    "ABSURD_DEPTH_M",
+    "AVOIDING_MODES",
+    "CheckReport",
+    "DEFAULT_UPDATES",
+    "Incident",
+    "LIMIT_TOL",
+    "ModeCounts",
+    "PENETRATION_LIMIT_M",
+    "ROBOTS",
+    "RandomScene",
+    "add_check_parser",
+    "main_check",
+    "random_scene",
+    "run_check",
+    "run_scene_checks",
+]
