@@ -22,7 +22,9 @@ part of the normal correction):
 * every pass keeps the linearised non-penetration rows ``nᵀ J Δq ≥ −max(d, 0)`` of the close
   observer–obstacle pairs as constraints (:func:`observers.approach_limits`), never traded off;
 * after integrating, the real clearances are measured; if the step's second-order motion would
-  still take an observer deeper than allowed, the step is halved until it does not.
+  still take an observer deeper than allowed, the stack is solved once more with those rows
+  tightened by their measured second-order loss, and failing that the step is halved until it
+  does not.
 """
 
 from __future__ import annotations
@@ -35,12 +37,18 @@ import numpy as np
 
 from smoothik.errors import InvalidInput, SolverError, UnknownName
 from smoothik.geometry import Obstacle, ObstacleBatch
-from smoothik.hierarchy import HierarchySolution, HierarchySolver
+from smoothik.hierarchy import (
+    HierarchySolution,
+    HierarchySolver,
+    LevelBlocks,
+    LinearInequalities,
+)
 from smoothik.limits import JointLimits
 from smoothik.observers import (
     OBSERVER_MOTIONS,
     Observer,
     ObserverSet,
+    ObserverState,
     approach_limits,
     observe,
     observe_at,
@@ -291,6 +299,7 @@ class IK:
         limits = approach_limits(oset, kin, state, batch) if guarded else None
         try:
             first = self.solver.solve(stack.blocks, lower, upper, self.damping, limits)
+            last_blocks: tuple[LevelBlocks, ...] = tuple(stack.blocks)
             clock.lap("pass1")
             solution, second = first, None
             promoted: list[Promotion] = []
@@ -315,7 +324,8 @@ class IK:
                 blocks, promoted = promoted_levels(
                     self.policy(promoted + fresh), self.promoted_rows
                 )
-                second = self.solver.solve(tuple(blocks) + stack.blocks, lower, upper,
+                last_blocks = tuple(blocks) + tuple(stack.blocks)
+                second = self.solver.solve(last_blocks, lower, upper,
                                            self.damping, limits)
                 solution = second
                 clock.lap("pass2")
@@ -349,6 +359,24 @@ class IK:
             # Allowed: down to PENETRATION_TOL_M below the surface, and never deeper than now
             # (no creeping in by a tolerance per update).
             allowed = np.minimum(state.distances, -PENETRATION_TOL_M) - _ROUNDING_M
+            landed = observe_at(oset, self.robot, q_next, batch).distances
+            if limits is not None and not (landed >= allowed).all():
+                # Second-order correction first (one more solve): tighten each close pair's
+                # row by what the real motion lost against its linear prediction, so that only
+                # the pairs at fault give way — halving the whole step would also halve the
+                # push of an observer a moving obstacle is driving out.
+                tighter = _second_order_limits(limits, state, batch, dq, landed)
+                if tighter is not None:
+                    try:
+                        retry = self.solver.solve(last_blocks, lower, upper, self.damping,
+                                                  tighter)
+                    except SolverError:
+                        retry = None
+                    if retry is not None:
+                        q_retry = self._land(q, retry.x, top, guard)
+                        if (observe_at(oset, self.robot, q_retry, batch).distances
+                                >= allowed).all():
+                            solution, dq, q_next = retry, retry.x, q_retry
             for _ in range(MAX_STEP_HALVINGS + 1):
                 if (observe_at(oset, self.robot, q_next, batch).distances >= allowed).all():
                     break
@@ -439,6 +467,22 @@ class IK:
         if errors and max(errors.values()) < tol:
             converged = True
         return SolveResult(q, tuple(trajectory), errors, len(trajectory) - 1, converged, last)
+
+
+def _second_order_limits(limits: LinearInequalities, state: ObserverState, batch: ObstacleBatch,
+                         dq: np.ndarray, landed: np.ndarray) -> LinearInequalities | None:
+    """The guard rows tightened by each pair's second-order loss under ``dq`` (the rows are
+    those of :func:`~smoothik.observers.approach_limits`, same pair selection); ``Δq = 0``
+    stays feasible.  None when no row can be tightened."""
+    i_obs, k_obs = np.nonzero(state.distances < 2.0 * batch.zones[None, :])
+    if i_obs.size != len(limits.lower):
+        return None
+    predicted = state.distances[i_obs, k_obs] + limits.matrix @ dq
+    lost = np.maximum(predicted - landed[i_obs, k_obs], 0.0)
+    lower = np.minimum(limits.lower + 1.5 * lost, 0.0)  # 1.5: the loss grows with the step
+    if not (lower > limits.lower).any():
+        return None
+    return LinearInequalities(limits.matrix, lower, limits.upper)
 
 
 def _validate_obstacle_motion(value: np.ndarray | None, k: int) -> np.ndarray | None:
