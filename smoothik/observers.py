@@ -190,6 +190,14 @@ def observe_at(oset: ObserverSet, robot: Robot, q: np.ndarray,
     return _measure(oset, obstacles, R, p)
 
 
+def close_pairs(state: ObserverState, obstacles: ObstacleBatch,
+                reach: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+    """Indices ``(observer, obstacle)`` of the pairs closer than ``reach`` times the obstacle's
+    zone: the pairs :func:`approach_limits` gives a row, in its order."""
+    i_obs, k_obs = np.nonzero(state.distances < reach * obstacles.zones[None, :])
+    return i_obs, k_obs
+
+
 def approach_limits(
     oset: ObserverSet,
     kin: Kinematics,
@@ -208,7 +216,7 @@ def approach_limits(
     if not len(oset) or not len(obstacles):
         return None
     dist = state.distances
-    i_obs, k_obs = np.nonzero(dist < reach * obstacles.zones[None, :])
+    i_obs, k_obs = close_pairs(state, obstacles, reach)
     if not i_obs.size:
         return None
     # Anchor a of observer i moves by v₀ + ω × a (world twist of i's frame, data.J masked by

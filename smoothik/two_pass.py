@@ -50,6 +50,7 @@ from smoothik.observers import (
     ObserverSet,
     ObserverState,
     approach_limits,
+    close_pairs,
     observe,
     observe_at,
     observer_motion,
@@ -374,14 +375,16 @@ class IK:
                         retry = None
                     if retry is not None:
                         q_retry = self._land(q, retry.x, top, guard)
-                        if (observe_at(oset, self.robot, q_retry, batch).distances
-                                >= allowed).all():
+                        landed_retry = observe_at(oset, self.robot, q_retry, batch).distances
+                        if (landed_retry >= allowed).all():
                             solution, dq, q_next = retry, retry.x, q_retry
+                            landed = landed_retry
             for _ in range(MAX_STEP_HALVINGS + 1):
-                if (observe_at(oset, self.robot, q_next, batch).distances >= allowed).all():
+                if (landed >= allowed).all():  # the distances at the current q_next
                     break
                 scale *= 0.5
                 q_next = self._land(q, scale * dq, top, guard)
+                landed = observe_at(oset, self.robot, q_next, batch).distances
             else:
                 scale, q_next = 0.0, q.copy()
             dq = scale * dq
@@ -474,8 +477,8 @@ def _second_order_limits(limits: LinearInequalities, state: ObserverState, batch
     """The guard rows tightened by each pair's second-order loss under ``dq`` (the rows are
     those of :func:`~smoothik.observers.approach_limits`, same pair selection); ``Δq = 0``
     stays feasible.  None when no row can be tightened."""
-    i_obs, k_obs = np.nonzero(state.distances < 2.0 * batch.zones[None, :])
-    if i_obs.size != len(limits.lower):
+    i_obs, k_obs = close_pairs(state, batch)
+    if i_obs.size != len(limits.lower):  # not the rows of approach_limits
         return None
     predicted = state.distances[i_obs, k_obs] + limits.matrix @ dq
     lost = np.maximum(predicted - landed[i_obs, k_obs], 0.0)
