@@ -23,12 +23,17 @@ Interpretation and safety beyond the paper
 * The hard branch takes precedence over the "moving away" rule: a desired end point inside an
   obstacle is always pushed onto its surface, even when ``Δn ≥ 0`` (e.g. an obstacle moved onto a
   point at rest).  Without it a point engulfed by a moving obstacle would never be pushed out.
-* The weighted average can undo part of a hard push (or, in overlapping zones, push the end point
-  into another obstacle).  After averaging, every obstacle whose *linearly predicted* corrected
-  end distance ``d'_k + n_k·(Δc − Δ)`` is negative is projected out, the most violated first
-  (``Δc ← Δc − pred_k n_k``), at most :data:`MAX_SAFETY_PUSHES` times.  These projections do not
-  change ``state`` or ``eta``; their number is reported in :attr:`Correction.pushes`.  The linear
-  model is exact for half-spaces and first-order for curved surfaces.
+* The weighted average can undo part of a hard push, push the end point into another obstacle,
+  or, since each ``Δc_k`` moves along its own normal, move it *toward* another obstacle whose
+  zone holds it (a wall's push with a downward normal component, near a floor).  After
+  averaging, two bounds are restored by projection, the most violated first (``Δc ← Δc +
+  short_k n_k``), at most :data:`MAX_SAFETY_PUSHES` times: every obstacle's *linearly predicted*
+  corrected end distance ``d'_k + n_k·(Δc − Δ)`` is at least 0, and for every obstacle whose
+  zone holds the end point (``d'_k < D_k``) the approach is not increased,
+  ``n_k·Δc ≥ min(n_k·Δ, 0)`` (zones are ignored with ``hard_only``).  With one obstacle both
+  hold without projection.  These projections do not change ``state`` or ``eta``; their number
+  is reported in :attr:`Correction.pushes`.  The linear model is exact for half-spaces and
+  first-order for curved surfaces.
 
 Distances, normals and displacements are in metres, world axes (LOCAL_WORLD_ALIGNED).
 """
@@ -50,7 +55,7 @@ from smoothik.viscosity import ViscosityLaw
 FloatArray: TypeAlias = NDArray[np.float64]
 CorrectionState: TypeAlias = Literal["free", "zone", "hard"]
 
-MAX_SAFETY_PUSHES = 8
+MAX_SAFETY_PUSHES = 16
 """Bound on the sequential safety projections after averaging (see the module docstring)."""
 
 SAFETY_TOLERANCE = 1e-12
@@ -202,16 +207,23 @@ def correct(
         return _free(dlt, d1)
     shift = pull.dot(nrm) * (-1.0 / weight)
 
-    # Safety beyond the paper: project out of every obstacle still predicted to be penetrated.
+    # Safety beyond the paper: the shift must keep n_k·shift ≥ bound_k for every obstacle.
+    # -d'_k: out of every obstacle (linearly predicted); and, for the zones that hold the end
+    # point, -max(Δn_k, 0): no more approach toward k than asked (an average of several
+    # corrections, each along its own normal, can push toward another obstacle).
+    if hard_only:
+        bound = -d1
+    else:
+        bound = np.where(np.less(d1, dz), np.maximum(-d1, np.minimum(-dn, 0.0)), -d1)
+    slack = nrm.dot(shift) - bound
     pushes = 0
-    predicted = d1 + nrm.dot(shift)
     while pushes < MAX_SAFETY_PUSHES:
-        k = int(predicted.argmin())
-        depth = float(predicted[k])
-        if depth >= -SAFETY_TOLERANCE:
+        k = int(slack.argmin())
+        short = -float(slack[k])
+        if short <= SAFETY_TOLERANCE:
             break
-        shift = shift - depth * nrm[k]
-        predicted = predicted - depth * nrm.dot(nrm[k])
+        shift = shift + short * nrm[k]
+        slack = slack + short * nrm.dot(nrm[k])
         pushes += 1
 
     state: CorrectionState = "hard" if d1[d1.argmin()] < 0.0 else "zone"

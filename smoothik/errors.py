@@ -49,13 +49,17 @@ class EmptyStack(InvalidInput):
 class FrameNotFound(SmoothIKError, KeyError):
     """A frame name does not exist in the model; lists the closest existing names."""
 
+    kind = "frame"
+
     def __init__(self, frame: str, existing: Iterable[str]) -> None:
         self.frame = frame
         self.existing = tuple(existing)
         self.close = tuple(difflib.get_close_matches(frame, self.existing, n=5, cutoff=0.4))
         hint = f"; did you mean {', '.join(map(repr, self.close))}?" if self.close else ""
         count = len(self.existing)
-        super().__init__(f"frame {frame!r} not found in the model ({count} frames){hint}")
+        super().__init__(
+            f"{self.kind} {frame!r} not found in the model ({count} {self.kind}s){hint}"
+        )
 
     def __str__(self) -> str:  # KeyError would otherwise quote the message
         return str(self.args[0])
@@ -64,9 +68,7 @@ class FrameNotFound(SmoothIKError, KeyError):
 class JointNotFound(FrameNotFound):
     """A joint name does not exist in the model; lists the closest existing names."""
 
-    def __init__(self, joint: str, existing: Iterable[str]) -> None:
-        super().__init__(joint, existing)
-        self.args = (str(self.args[0]).replace("frame", "joint", 1),)
+    kind = "joint"
 
 
 class RobotLoadError(SmoothIKError):
@@ -109,6 +111,11 @@ class SolverError(SmoothIKError):
         super().__init__(
             f"QP of level {level} failed: status {status}, primal residual {residual:.3g}{extra}"
         )
+
+
+class GeometryError(SmoothIKError):
+    """A distance query gave no usable answer (coal returned a non-finite distance even after
+    its retries with looser tolerances)."""
 
 
 class MissingExtra(SmoothIKError, ImportError):

@@ -38,7 +38,14 @@ of DESIGN §2 directly.  Known limitations of coal 3.0.3, found by comparing wit
   the cap; :func:`point_distances` returns the true one (the closed form is the reference there);
 * exactly degenerate placements (a sphere centre on a cylinder axis inside it): coal may return a
   zero normal; :class:`DistanceQuery` then falls back to the closed-form normal at the observer's
-  centre.
+  centre;
+* penetrations involving a cylinder with a tight EPA tolerance: at ``epa_tolerance`` 1e-9 or
+  1e-8, EPA silently returns depths up to 0.23 m too deep for random overlapping
+  capsule/cylinder pairs, or fails and returns ``-DBL_MAX`` with witness points near ``±1e307``
+  (about 0.3 % of deep capsule–cylinder pairs).  From 1e-7 up, the depths agree with a
+  support-function reference to its accuracy (1e-4 m).  :class:`DistanceQuery` therefore uses
+  coal's default 1e-6 and, should a query still fail, retries with 1e-4, then raises
+  :class:`~smoothik.errors.GeometryError` rather than return an absurd distance.
 """
 
 from __future__ import annotations
@@ -51,7 +58,7 @@ import coal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from smoothik.errors import InvalidInput
+from smoothik.errors import GeometryError, InvalidInput
 
 if TYPE_CHECKING:  # typing.Self is Python >= 3.11; the project supports 3.10
     from typing_extensions import Self
@@ -61,6 +68,10 @@ FloatArray: TypeAlias = NDArray[np.float64]
 _MIN_SEGMENT_LENGTH = 1e-12  # [m] shorter segments are points (1/length² would overflow)
 _MIN_DIRECTION_NORM = 1e-12  # [m] a normal/axis shorter than this is rejected as zero
 _ROTATION_TOL = 1e-6
+_EPA_RETRY_TOLERANCES = (1e-4,)  # [m] coal's EPA tolerances tried after a failed query
+# [m] a signed distance at or below this is a failed query, not a penetration: coal's primitives
+# here are at most metres across (it returns -DBL_MAX when EPA fails).
+_ABSURD_DISTANCE = -1e6
 
 
 # --------------------------------------------------------------------------------------------
@@ -810,11 +821,14 @@ class DistanceQuery:
 
     Parameters
     ----------
-    gjk_tolerance, epa_tolerance : float
-        Tolerances [m] of coal's GJK and EPA (used for the pairs without a closed form in coal).
+    gjk_tolerance : float
+        Tolerance [m] of coal's GJK (separated shapes without a closed form in coal).
+    epa_tolerance : float
+        Tolerance [m] of coal's EPA (overlapping shapes).  Keep it ``>= 1e-7``: tighter, coal
+        3.0.3 gives wrong depths for cylinder pairs (see the module docstring).
     """
 
-    def __init__(self, gjk_tolerance: float = 1e-9, epa_tolerance: float = 1e-9) -> None:
+    def __init__(self, gjk_tolerance: float = 1e-9, epa_tolerance: float = 1e-6) -> None:
         self.request = coal.DistanceRequest()
         self.request.enable_signed_distance = True
         self.request.gjk_tolerance = _scalar(
@@ -824,6 +838,16 @@ class DistanceQuery:
             epa_tolerance, "epa_tolerance", minimum=0.0, strict=True
         )
         self.result = coal.DistanceResult()
+        # Looser EPA tolerances for the retries (see the module docstring: coal's EPA can fail
+        # on deep penetrations at 1e-9 and return -DBL_MAX).
+        self._retries = []
+        for tol in _EPA_RETRY_TOLERANCES:
+            if tol > self.request.epa_tolerance:
+                retry = coal.DistanceRequest()
+                retry.enable_signed_distance = True
+                retry.gjk_tolerance = self.request.gjk_tolerance
+                retry.epa_tolerance = tol
+                self._retries.append(retry)
 
     def shape_distance(
         self,
@@ -862,6 +886,8 @@ class DistanceQuery:
         res = self.result
         res.clear()
         d = float(coal.distance(g_obs, tf_obs, g_shape, tf_shape, self.request, res))
+        if not d > _ABSURD_DISTANCE:  # EPA failed (-DBL_MAX) or NaN: retry looser
+            d = self._retry(g_obs, tf_obs, g_shape, tf_shape, obstacle, shape)
         normal = np.array(res.normal, dtype=np.float64)
         norm = float(np.linalg.norm(normal))
         if norm < 0.5:  # degenerate placement: coal gives no direction
@@ -872,6 +898,19 @@ class DistanceQuery:
         p1 = np.array(res.getNearestPoint1(), dtype=np.float64)
         p2 = np.array(res.getNearestPoint2(), dtype=np.float64)
         return Proximity(d, _readonly(normal), _readonly(p1), _readonly(p2))
+
+    def _retry(self, g_obs: Any, tf_obs: Any, g_shape: Any, tf_shape: Any,
+               obstacle: Obstacle, shape: ObserverShape) -> float:
+        res = self.result
+        for request in self._retries:
+            res.clear()
+            d = float(coal.distance(g_obs, tf_obs, g_shape, tf_shape, request, res))
+            if d > _ABSURD_DISTANCE and np.isfinite(res.getNearestPoint1()).all():
+                return d
+        raise GeometryError(
+            f"coal returned a distance of {d!r} m between {obstacle!r} and {shape!r}, "
+            f"also with EPA tolerances {_EPA_RETRY_TOLERANCES}"
+        )
 
 
 def shape_distance(

@@ -145,7 +145,7 @@ class LinearInequalities:
         if np.isnan(lo).any() or np.isnan(hi).any() or not (lo <= hi).all():
             i = int(np.flatnonzero(~(lo <= hi))[0])
             raise InvalidInput(f"inequalities.lower[{i}]", float(lo[i]),
-                               f"<= inequalities.upper[{i}] = {hi[i]!r}, neither NaN")
+                               f"<= inequalities.upper[{i}] = {float(hi[i])!r}, neither NaN")
         object.__setattr__(self, "matrix", G)
         object.__setattr__(self, "lower", lo)
         object.__setattr__(self, "upper", hi)
@@ -985,7 +985,7 @@ def _validate_bounds(
                 i = _first_bad(bad)[0]
                 raise InvalidInput(f"{name}[{i}]", float(arr[i]), f"a number < {forbidden}")
         i = _first_bad(~(lo <= hi))[0]
-        raise InvalidInput(f"lower[{i}]", float(lo[i]), f"<= upper[{i}] = {hi[i]!r}")
+        raise InvalidInput(f"lower[{i}]", float(lo[i]), f"<= upper[{i}] = {float(hi[i])!r}")
     return lo, hi, width
 
 

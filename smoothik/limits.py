@@ -19,7 +19,8 @@ class JointLimits:
     ``[lo − q, hi − q]`` (exact: integration is addition for these joints).  ``max_step`` [rad
     or m per update] additionally bounds every tangent component, floating base included; it
     is the per-update velocity bound (``velocity · dt``).  A joint found outside its limits is
-    brought back, at most ``max_step`` per update.
+    brought back, at most ``max_step`` per update.  A joint whose limits are equal is locked at
+    that value, as the URDF says (the loader rejects ``lower > upper``).
     """
 
     idx_q: np.ndarray
@@ -42,7 +43,7 @@ class JointLimits:
                 if (
                     np.isfinite(robot.lower_limits[i])
                     and np.isfinite(robot.upper_limits[i])
-                    and robot.lower_limits[i] < robot.upper_limits[i]
+                    and robot.lower_limits[i] <= robot.upper_limits[i]  # == : a locked joint
                 ):
                     iq.append(i)
                     iv.append(joint.idx_v)

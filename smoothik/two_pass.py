@@ -29,6 +29,7 @@ part of the normal correction):
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -149,6 +150,18 @@ class SolveResult:
     iterations: int
     converged: bool
     last: StepResult | None
+
+    def unmet(self, tol: float = 1e-4) -> tuple[str, ...]:
+        """Names of the tasks whose final error norm exceeds ``tol`` [m or rad], in stack order.
+
+        An unreachable ask (a target beyond reach, a goal inside an obstacle, levels in
+        conflict) is not an error: :meth:`IK.solve` ends at the best the higher levels allow,
+        and this says which tasks that left short.
+        """
+        tol = float(tol)
+        if not (math.isfinite(tol) and tol >= 0.0):
+            raise InvalidInput("tol", tol, "a finite tolerance >= 0 [m or rad]")
+        return tuple(name for name, error in self.errors.items() if error > tol)
 
 
 def task_errors(levels: Sequence[Level], kin: Kinematics) -> dict[str, float]:

@@ -14,12 +14,12 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import pytest
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 import smoothik as sik
 from smoothik.check import LIMIT_TOL, PENETRATION_LIMIT_M, ROBOTS, random_scene
+from smoothik.correction import MAX_SAFETY_PUSHES, correct
 from smoothik.geometry import ObstacleBatch, point_distances, sphere_distances
 from smoothik.hierarchy import HierarchySolver, LinearInequalities
 from smoothik.observers import ObserverSet, observe_at
@@ -188,8 +188,9 @@ def test_correction_is_idempotent_outside_every_zone(point: np.ndarray, delta: n
 
 # Found by the property below (several obstacles): the viscosity-weighted average ignores the
 # obstacles that do not act (here the floor: the asked motion is tangential to it), so the zone
-# correction of one obstacle (the slanted wall B) makes the point approach the other one by
-# 10.7 mm, inside its zone, although the asked displacement did not approach it at all.
+# correction of one obstacle (the slanted wall B) made the point approach the other one by
+# 10.7 mm, inside its zone, although the asked displacement did not approach it at all.  The
+# correction now projects such approaches out after averaging (correction.py).
 #   A = HalfSpace([0, 0, 1], 0.0, zone=0.1)                  (floor z <= 0)
 #   B = HalfSpace([1, 0, -1]/sqrt(2), -0.0854, zone=0.1)     (a wall 5 cm from the point)
 #   correct_displacement([0, 0, 0.05], [-0.03, 0, 0], [A, B]) = [-0.0193, 0, -0.0107]
@@ -198,11 +199,34 @@ FLOOR_AND_WALL = [sik.HalfSpace([0, 0, 1], 0.0, zone=0.1),
                   sik.HalfSpace(_N_B, float(_N_B @ [0, 0, 0.05]) - 0.05, zone=0.1)]
 
 
-@pytest.mark.xfail(strict=True, reason="the weighted average of several obstacles can increase "
-                   "the approach toward one of them (reproduction: FLOOR_AND_WALL)")
 def test_correction_never_increases_the_approach_toward_any_of_several_obstacles() -> None:
     point, delta = np.array([0.0, 0.0, 0.05]), np.array([-0.03, 0.0, 0.0])
     corrected = sik.correct_displacement(point, delta, FLOOR_AND_WALL)
     _, n = _end_normals(point, delta, FLOOR_AND_WALL, 0.0)
     for k in range(len(FLOOR_AND_WALL)):
         assert _approach(n[k], corrected) <= _approach(n[k], delta) + 1e-12
+    # ... and the wall's damping is still applied: the point approaches it less than asked.
+    assert _approach(n[1], corrected) < _approach(n[1], delta) - 1e-3
+
+
+@settings(max_examples=400, deadline=None)
+@given(point=vec, delta=displacements, obs=st.lists(obstacles, min_size=2, max_size=4),
+       r=observer_radius, where=st.floats(-0.2, 1.5))
+def test_correction_with_several_obstacles_never_increases_an_approach_in_a_zone(
+        point: np.ndarray, delta: np.ndarray, obs: list, r: float, where: float) -> None:
+    """Toward every obstacle whose zone holds the asked end point, the corrected displacement
+    approaches no more than asked; and no obstacle is predicted (to first order) to be
+    entered.  Asserted when the safety projections converged (they stop after
+    MAX_SAFETY_PUSHES, e.g. in a wedge too narrow for the point)."""
+    point = _near(obs[0], point, where, r)
+    d, n = _end_normals(point, delta, obs, r)
+    zones = np.array([o.zone for o in obs])
+    result = correct(delta, d[0], d[1], n, zones)
+    assume(result.pushes < MAX_SAFETY_PUSHES)
+    np.testing.assert_array_equal(result.delta, sik.correct_displacement(point, delta, obs,
+                                                                         radius=r))
+    shift = result.delta - delta
+    for k in range(len(obs)):
+        if d[1, k] < zones[k]:
+            assert _approach(n[k], result.delta) <= _approach(n[k], delta) + 1e-9
+        assert d[1, k] + n[k] @ shift >= -1e-9

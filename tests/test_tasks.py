@@ -113,7 +113,7 @@ def test_unknown_frame_lists_close_names(chain15):
 
 def test_unknown_joint(chain15):
     task = JointTask(["joint_99"], [0.0])
-    with pytest.raises(JointNotFound, match="joint_99"):
+    with pytest.raises(JointNotFound, match=r"joint .joint_99. not found in the model \(\d+ joi"):
         task.compute_error(chain15.compute_kinematics(chain15.q0))
 
 

@@ -160,7 +160,7 @@ BAD_INPUTS: list[Case] = [
      ShapeMismatch, ("levels[1].A", "3 columns")),
     ("lower > upper",
      lambda c: sik.solve_hierarchy([(np.eye(2), np.ones(2))], [0.0, 2.0], [1.0, 1.0]),
-     InvalidInput, ("lower[1]", "2.0", "upper[1]")),
+     InvalidInput, ("lower[1]: 2.0", "<= upper[1] = 1.0")),
     # -- robots
     ("URDF that does not exist", lambda c: sik.load_robot("/no/such/robot.urdf"),
      RobotLoadError, ("/no/such/robot.urdf", "no such file")),
@@ -406,10 +406,11 @@ def test_sweep_scene_89_hard_update_is_solved(qp_solver: tuple[str, str]) -> Non
 
 
 # `smoothik check --scenes 1000 --seed 0` (scene 236: Talos, mode none, update 36): coal 3.0.3
-# returns a signed distance of -DBL_MAX (witness points ~1e307) for a capsule observer deep in
-# a cylinder; in hard/progressive mode a step from such a configuration then raises
-# InvalidInput ("invalid delta ... 1e305") from the correction.  Reproduced on chain15: the
-# capsule observer on link_1 (identity placement at q = 0) and this cylinder.
+# returned a signed distance of -DBL_MAX (witness points ~1e307) for a capsule observer deep in
+# a cylinder: its EPA fails at our 1e-9 tolerance.  In hard/progressive mode a step from such a
+# configuration then raised InvalidInput ("invalid delta ... 1e305") from the correction.
+# DistanceQuery now retries with looser EPA tolerances.  Reproduced on chain15: the capsule
+# observer on link_1 (identity placement at q = 0) and this cylinder.
 DEEP_CYLINDER = sik.Cylinder(
     [0.08430421796078014, 0.08035415884923892, 0.2264254170587402],
     [-0.9611058813250641, -0.14851338311656748, 0.23285029507742389],
@@ -417,18 +418,82 @@ DEEP_CYLINDER = sik.Cylinder(
 TORSO_CAPSULE = sik.Capsule([0.0, 0.0, 0.05], [0.0, 0.0, 0.3], 0.15)
 
 
-@pytest.mark.xfail(strict=True, reason="coal gives -DBL_MAX for this capsule-cylinder pair")
+def _support(shape: Any, u: np.ndarray) -> np.ndarray:
+    """Support function ``max_{x ∈ shape} u·x`` of a capsule or cylinder, rows of ``u`` unit."""
+    if isinstance(shape, sik.Capsule):
+        return np.maximum(u @ shape.a, u @ shape.b) + shape.radius
+    along = u @ shape.axis
+    return (u @ shape.center + shape.radius * np.sqrt(np.maximum(1.0 - along * along, 0.0))
+            + 0.5 * shape.length * np.abs(along))
+
+
+def _penetration_reference(a: Any, b: Any, rng: np.random.Generator) -> float:
+    """Signed distance −min_u (h_a(u) + h_b(−u)) of two overlapping convex shapes, by sampling
+    unit directions and refining around the best (independent of coal; accurate to ~1e-4 m)."""
+    u = rng.normal(size=(20000, 3))
+    best = u[0]
+    for scale in (0.0, 1e-1, 1e-2, 1e-3, 1e-4):
+        if scale:
+            u = np.vstack((best, best + scale * rng.normal(size=(4000, 3))))
+        u /= np.linalg.norm(u, axis=1)[:, None]
+        value = _support(a, u) + _support(b, -u)
+        best = u[value.argmin()]
+    return -float(value.min())
+
+
+def _assert_consistent(prox: Any) -> None:
+    assert np.isfinite(prox.point_obstacle).all() and np.isfinite(prox.point_other).all()
+    assert np.linalg.norm(prox.normal) == pytest.approx(1.0, abs=1e-9)
+    # coal's convention in both regimes: p_other = p_obstacle + d n.
+    np.testing.assert_allclose(prox.point_other, prox.point_obstacle + prox.distance * prox.normal,
+                               atol=1e-6)
+
+
 def test_deep_capsule_in_cylinder_distance_is_finite() -> None:
     from smoothik.geometry import shape_distance
 
     prox = shape_distance(DEEP_CYLINDER, TORSO_CAPSULE, np.eye(3), np.zeros(3))
-    # Both shapes fit in a 0.5 m ball: no penetration can be deeper than that.
-    assert -0.5 < prox.distance < 0.0
-    assert np.isfinite(prox.point_obstacle).all() and np.isfinite(prox.point_other).all()
+    reference = _penetration_reference(DEEP_CYLINDER, TORSO_CAPSULE, np.random.default_rng(0))
+    assert prox.distance == pytest.approx(reference, abs=2e-4)
+    _assert_consistent(prox)
 
 
-@pytest.mark.xfail(strict=True, raises=InvalidInput,
-                   reason="the -DBL_MAX distance reaches the correction, which raises")
+def test_random_overlapping_capsule_cylinder_pairs_give_true_depths() -> None:
+    """Random overlapping pairs, either order (at EPA tolerance 1e-9 coal was up to 0.23 m too
+    deep on such pairs, or returned -DBL_MAX): every depth matches the support-function
+    reference, and the witness points are consistent."""
+    from smoothik.geometry import DistanceQuery
+
+    rng = np.random.default_rng(1)
+    query = DistanceQuery()
+    checked = 0
+    while checked < 150:
+        cylinder = sik.Cylinder(rng.uniform(-0.1, 0.1, 3), rng.normal(size=3),
+                                rng.uniform(0.02, 0.2), rng.uniform(0.05, 0.5))
+        capsule = sik.Capsule(rng.uniform(-0.1, 0.1, 3), rng.uniform(-0.3, 0.3, 3),
+                              rng.uniform(0.01, 0.2))
+        obstacle, shape = (cylinder, capsule) if checked % 2 else (capsule, cylinder)
+        prox = query.shape_distance(obstacle, shape, np.eye(3), np.zeros(3))
+        if prox.distance >= 0.0:
+            continue
+        checked += 1
+        assert prox.distance == pytest.approx(_penetration_reference(obstacle, shape, rng),
+                                              abs=2e-4)
+        _assert_consistent(prox)
+
+
+def test_a_distance_coal_cannot_give_raises_geometry_error(monkeypatch: pytest.MonkeyPatch
+                                                           ) -> None:
+    from smoothik import geometry
+
+    def broken(*args: Any) -> float:
+        return -float(np.finfo(np.float64).max)
+
+    monkeypatch.setattr(geometry.coal, "distance", broken)
+    with pytest.raises(sik.errors.GeometryError, match="EPA tolerances"):
+        geometry.shape_distance(DEEP_CYLINDER, TORSO_CAPSULE, np.eye(3), np.zeros(3))
+
+
 @pytest.mark.parametrize("mode", ["hard", "progressive"])
 def test_step_with_a_capsule_observer_deep_in_a_cylinder(chain15: sik.Robot, mode: str) -> None:
     observers = [sik.Observer("link_1", TORSO_CAPSULE)]
@@ -436,3 +501,23 @@ def test_step_with_a_capsule_observer_deep_in_a_cylinder(chain15: sik.Robot, mod
     result = sik.IK(chain15, mode=mode, max_joint_step=0.05).step(
         np.zeros(chain15.nq), levels, [DEEP_CYLINDER], observers)
     assert result.ok and np.isfinite(result.q).all()
+
+
+def test_a_joint_with_equal_limits_is_locked(tmp_path: Any) -> None:
+    """A URDF joint with lower == upper is held at that value (it used to be left unbounded)."""
+    urdf = tmp_path / "locked.urdf"
+    links = "".join(f"<link name='l{i}'/>" for i in range(4))
+    joints = "".join(
+        f"<joint name='j{i}' type='revolute'><parent link='l{i}'/><child link='l{i + 1}'/>"
+        f"<origin xyz='0.3 0 0'/><axis xyz='0 0 1'/>"
+        f"<limit lower='{lo}' upper='{hi}' effort='1' velocity='1'/></joint>"
+        for i, (lo, hi) in enumerate([(-2.0, 2.0), (0.4, 0.4), (-2.0, 2.0)]))
+    urdf.write_text(f"<robot name='locked'>{links}{joints}</robot>")
+    robot = sik.load_robot(str(urdf))
+    q = np.array([0.0, 0.4, 0.0])
+    levels = [sik.Level([sik.PositionTask("l3", [0.0, 0.6, 0.0])])]
+    ik = sik.IK(robot, mode="none", max_joint_step=0.2)
+    for _ in range(30):
+        q = ik.step(q, levels).q
+        assert q[1] == pytest.approx(0.4, abs=1e-9)
+    assert abs(q[0]) > 0.1  # the free joints did move toward the target

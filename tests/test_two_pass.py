@@ -60,6 +60,20 @@ def test_talos_unreachable_hand_stops_at_best_the_feet_allow():
         assert np.linalg.norm(foot.compute_error(kin)[:3]) < 1e-2
     assert result.errors["centre of mass"] < 1e-2
     assert result.errors["right hand"] > 0.5  # not reached, and no error raised
+    # The result says which task was left short, and only that one.
+    assert "right hand" in result.unmet(tol=0.5)
+    assert "centre of mass" not in result.unmet(tol=1e-2)
+
+
+def test_solve_reports_no_unmet_task_when_the_goal_is_reached(chain15, rng):
+    kin = chain15.compute_kinematics(chain15.random_configuration(rng))
+    reachable = kin.frame_placement(chain15.frame_id("tip")).translation.copy()
+    levels = [sik.Level([sik.PositionTask("tip", reachable, name="tip")])]
+    result = sik.IK(chain15, mode="none").solve(chain15.q0, levels, max_iterations=200)
+    assert result.errors["tip"] < 1e-6
+    assert result.unmet() == ()
+    with pytest.raises(sik.errors.InvalidInput, match="tol"):
+        result.unmet(tol=float("nan"))
 
 
 @pytest.mark.parametrize("robot_name", ["chain15", "talos"])
