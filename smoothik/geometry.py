@@ -667,6 +667,7 @@ class ObstacleBatch:
         for o in self.obstacles:
             _kernel(o)  # validates the type
         self.zones = np.array([o.zone for o in self.obstacles], dtype=np.float64)
+        self.zones.setflags(write=False)  # shared by every update that reuses the batch
         groups: list[tuple[np.ndarray, Callable[..., tuple[FloatArray, FloatArray]], tuple]] = []
         for kind, packer in _PACKERS.items():
             idx = [k for k, o in enumerate(self.obstacles) if type(o) is kind]

@@ -88,6 +88,11 @@ class ObserverSet:
                                 repr=False)
     is_sphere: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool),
                                   compare=False, repr=False)  # (N,) bool
+    # The distinct frames, and per observer the index of its frame among them: observers often
+    # share a link, and reading a placement out of Pinocchio is a Python call per frame.
+    unique_frame_ids: tuple[int, ...] = field(default=(), compare=False, repr=False)
+    frame_slot: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int),
+                                   compare=False, repr=False)  # (N,)
 
     @classmethod
     def from_observers(cls, robot: Robot, observers: Sequence[Observer]) -> ObserverSet:
@@ -109,7 +114,9 @@ class ObserverSet:
                     support[i, joint.idx_v:joint.idx_v + joint.nv] = 1.0
         is_sphere = np.zeros(len(obs), dtype=bool)
         is_sphere[sph] = True
-        return cls(obs, fids, sph, oth, centres, radii, DistanceQuery(), support, is_sphere)
+        unique, slot = np.unique(fids, return_inverse=True)
+        return cls(obs, fids, sph, oth, centres, radii, DistanceQuery(), support, is_sphere,
+                   tuple(int(f) for f in unique), slot.reshape(-1).astype(int))
 
     def __len__(self) -> int:
         return len(self.observers)
@@ -137,14 +144,13 @@ class ObserverState:
         return float(self.distances.min()) if self.distances.size else float("inf")
 
 
-def _placements(
-    robot: Robot, frame_ids: np.ndarray, oMf: Sequence
-) -> tuple[np.ndarray, np.ndarray]:
-    """Rotations (N, 3, 3) and positions (N, 3) of the frames ``frame_ids`` in ``oMf``."""
-    if not len(frame_ids):
+def _placements(oset: ObserverSet, oMf: Sequence) -> tuple[np.ndarray, np.ndarray]:
+    """Rotations (N, 3, 3) and positions (N, 3) of the observers' frames in ``oMf``."""
+    if not len(oset.frame_ids):
         return np.empty((0, 3, 3)), np.empty((0, 3))
-    # One 4×4 homogeneous matrix per frame (one conversion each), sliced once.
-    homogeneous = np.array([oMf[fid].homogeneous for fid in frame_ids.tolist()])
+    # One 4×4 homogeneous matrix per distinct frame (one conversion each), spread and sliced.
+    homogeneous = np.array([oMf[fid].homogeneous for fid in oset.unique_frame_ids])
+    homogeneous = homogeneous[oset.frame_slot]
     return homogeneous[:, :3, :3], homogeneous[:, :3, 3]
 
 
@@ -178,7 +184,7 @@ def _measure(
 
 def observe(oset: ObserverSet, kin: Kinematics, obstacles: ObstacleBatch) -> ObserverState:
     """Every observer–obstacle pair at the configuration of ``kin``."""
-    R, p = _placements(kin.robot, oset.frame_ids, kin.data.oMf)
+    R, p = _placements(oset, kin.data.oMf)
     return _measure(oset, obstacles, R, p)
 
 
@@ -186,7 +192,7 @@ def observe_at(oset: ObserverSet, robot: Robot, q: np.ndarray,
                obstacles: ObstacleBatch) -> ObserverState:
     """Every observer–obstacle pair at ``q``, from forward kinematics on the robot's look-ahead
     data (no Jacobians; the update's own kinematics are untouched)."""
-    R, p = _placements(robot, oset.frame_ids, robot.frame_placements_at(q))
+    R, p = _placements(oset, robot.frame_placements_at(q))
     return _measure(oset, obstacles, R, p)
 
 
@@ -267,7 +273,7 @@ def observer_motion(
         return ObserverMotion(disp, end_d, end_n)
     if how == "exact":
         oMf = kin.robot.frame_placements_at(kin.robot.integrate(kin.q, dq))
-        R, p = _placements(kin.robot, oset.frame_ids, oMf)
+        R, p = _placements(oset, oMf)
         moved = p[:, None, :] + np.einsum("nij,nkj->nki", R, state.local_anchors)
         disp = moved - state.anchors
         end = _measure(oset, obstacles, R, p)

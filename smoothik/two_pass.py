@@ -254,6 +254,7 @@ class IK:
         self.limits = JointLimits.from_robot(robot, max_joint_step, dt)
         self.solver = HierarchySolver(eps_abs=eps_abs, qp_solver=qp_solver)
         self._observer_set: ObserverSet | None = None
+        self._obstacle_batch: ObstacleBatch | None = None
 
     def _observers(self, observers: Sequence[Observer]) -> ObserverSet:
         # Resolved once and reused while the caller passes the same observer objects.
@@ -265,6 +266,20 @@ class IK:
         ):
             cached = ObserverSet.from_observers(self.robot, observers)
             self._observer_set = cached
+        return cached
+
+    def _obstacles(self, obstacles: Sequence[Obstacle] | Obstacle) -> ObstacleBatch:
+        # Packed once and reused while the caller passes the same obstacle objects (they are
+        # frozen, so the same objects are the same obstacles); a moved obstacle is a new one.
+        items = validate_obstacles(obstacles)
+        cached = self._obstacle_batch
+        if (
+            cached is None
+            or len(cached.obstacles) != len(items)
+            or any(a is not b for a, b in zip(cached.obstacles, items, strict=False))
+        ):
+            cached = ObstacleBatch(items)
+            self._obstacle_batch = cached
         return cached
 
     def step(
@@ -287,7 +302,7 @@ class IK:
         clock = _Clock()
         q = self.robot.validate_q(q)
         levels = validate_levels(levels)
-        batch = ObstacleBatch(validate_obstacles(obstacles))
+        batch = self._obstacles(obstacles)
         motion_o = _validate_obstacle_motion(obstacle_motion, len(batch))
         oset = self._observers(tuple(observers))
         avoid = self.mode != "none"

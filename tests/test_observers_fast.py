@@ -16,8 +16,9 @@ import numpy as np
 import pytest
 
 import smoothik as sik
-from smoothik.geometry import ObstacleBatch
+from smoothik.geometry import ObstacleBatch, Sphere
 from smoothik.observers import (
+    Observer,
     ObserverSet,
     _placements,
     approach_limits,
@@ -71,8 +72,14 @@ def _cases() -> list[tuple[str, Robot, tuple, list]]:
     chain = get_scene("chain-sphere").build()
     talos = get_scene("talos-wall-reach").build()  # spheres and a capsule, four obstacles
     pick = get_scene("pick-a-book").build()  # free-flyer human, a wall
+    # Several observers per link, interleaved (the placements are read once per distinct frame).
+    shared = tuple(o for pair in zip(chain.observers, reversed(chain.observers), strict=True)
+                   for o in pair) + tuple(
+        Observer(o.frame, Sphere(o.shape.center + [0.01, 0.02, 0.0], 0.01), name=f"{o.name}+")
+        for o in chain.observers if isinstance(o.shape, Sphere))
     return [
         ("chain15", chain.robot, tuple(chain.observers), list(chain.obstacles(0))),
+        ("chain15-shared-links", chain.robot, shared, list(chain.obstacles(0))),
         ("talos", talos.robot, tuple(talos.observers), list(talos.obstacles(0))),
         ("human22", pick.robot, tuple(pick.observers), list(pick.obstacles(0))),
     ]
@@ -93,7 +100,7 @@ def test_vectorised_observer_kinematics_match_the_reference(case: tuple) -> None
     for trial in range(12):
         q = robot.q0.copy() if trial == 0 else robot.random_configuration(rng, margin=0.05)
         kin = robot.compute_kinematics(q)
-        R, p = _placements(robot, oset.frame_ids, kin.data.oMf)
+        R, p = _placements(oset, kin.data.oMf)
         R_ref, p_ref = reference_placements(oset.frame_ids, kin.data.oMf)
         np.testing.assert_array_equal(R, R_ref)
         np.testing.assert_array_equal(p, p_ref)
@@ -132,7 +139,7 @@ def test_no_observer_or_no_close_pair() -> None:
     empty = ObserverSet.from_observers(robot, ())
     batch = ObstacleBatch(obstacles)
     assert approach_limits(empty, kin, observe(empty, kin, batch), batch) is None
-    R, p = _placements(robot, empty.frame_ids, kin.data.oMf)
+    R, p = _placements(empty, kin.data.oMf)
     assert R.shape == (0, 3, 3) and p.shape == (0, 3)
     oset = ObserverSet.from_observers(robot, observers)
     state = observe(oset, kin, batch)

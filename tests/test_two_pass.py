@@ -373,3 +373,23 @@ def test_obstacle_motion_is_validated(chain15):
     for bad in (np.zeros((2, 3)), np.zeros(3), np.full((1, 3), np.nan)):
         with pytest.raises(InvalidInput):
             ik.step(q, levels, [sphere], chain_observers(), obstacle_motion=bad)
+
+
+def test_reused_obstacle_packing_follows_the_obstacles_passed(chain15):
+    """The IK reuses its packed obstacles while it is given the same obstacle objects; a moved
+    obstacle (a new object) must be seen at once: every step equals a fresh IK's."""
+    observers = [sik.Observer(f"link_{i}", sik.Sphere([0.05, 0.0, 0.0], 0.02))
+                 for i in range(1, 15)]
+    levels = [sik.Level([sik.PositionTask("tip", [0.6, 0.9, 0.0], max_step=0.05)])]
+    sphere = sik.Sphere([0.9, 0.5, 0.0], 0.1, zone=0.2)
+    sequence = [[sphere], [sphere], [sphere.translated([0.0, -0.2, 0.0])],
+                [sphere.translated([0.0, -0.2, 0.0])], [sphere, sphere.translated([0, 0.3, 0])]]
+    ik = sik.IK(chain15, mode="progressive", max_joint_step=0.05)
+    q = chain15.q0.copy()
+    for obstacles in sequence:
+        fresh = sik.IK(chain15, mode="progressive", max_joint_step=0.05).step(
+            q, levels, obstacles, observers)
+        reused = ik.step(q, levels, obstacles, observers)
+        np.testing.assert_array_equal(reused.q, fresh.q)
+        np.testing.assert_array_equal(reused.observer_distances, fresh.observer_distances)
+        q = reused.q
