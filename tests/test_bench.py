@@ -116,3 +116,20 @@ def test_cli_unknown_case(capsys) -> None:
 def test_cli_bad_repeat(capsys) -> None:
     assert main(["bench", "talos-4-levels", "--repeat", "0"]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("order", [("proxsuite", "daqp"), ("daqp", "proxsuite")])
+def test_floor_records_the_level_qps_of_either_backend(order: tuple[str, str]) -> None:
+    """The floor replays the QPs the run solved, whichever backend solved them."""
+    from smoothik.bench.runs import FloorRunner, record_floor
+    from smoothik.scenes import get_scene
+
+    setup = get_scene("pick-a-book").build()
+    record = record_floor(setup, "none", 40, qp_solver=order)
+    backends = [item.backend for update in record.qps for item in update]
+    assert backends, "pick-a-book solves bounded level QPs (joint limits bind)"
+    assert backends.count(order[0]) >= 0.9 * len(backends)  # the first backend answers
+    floor = FloorRunner(setup.robot, record, 1e-9, 300)
+    times = floor()
+    assert times.shape == (40,) and (times > 0).all()
+    assert (floor.qp_s[[bool(u) for u in record.qps]] > 0).all()

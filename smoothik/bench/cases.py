@@ -3,7 +3,7 @@
 =================  ==========================================================================
 ``pick-a-book``    the paper's humanoid scene (``smoothik.scenes.humanoids``) in every mode
 ``talos-4-levels`` Talos, feet 1 > CoM 2 > right hand 3 > posture 4 (scene ``talos-reach``),
-                   against its *floor*: the same run's bare Pinocchio kinematics and proxsuite
+                   against its *floor*: the same run's bare Pinocchio kinematics and QP
                    solves (:mod:`smoothik.bench.runs`); ``floor_ratio = median / floor``
 ``talos-vs-pink``  the same run against the same tasks as one weighted problem in pink
                    (daqp and proxqp); ``pink_ratio = smoothik / pink`` and the task errors

@@ -21,11 +21,13 @@ from types import SimpleNamespace
 from typing import Any
 from unittest import mock
 
+import daqp
 import numpy as np
 import pinocchio as pin
 from proxsuite import proxqp
 
 from smoothik import hierarchy
+from smoothik.hierarchy import _DAQP_OPTIONS
 from smoothik.robot import Kinematics, Robot
 from smoothik.scenes.base import SceneSetup
 from smoothik.tasks import Level
@@ -139,14 +141,17 @@ class KinematicsCall:
 
 @dataclass(frozen=True)
 class LevelQP:
-    """One proxsuite solve the run made: the dense QP's dimensions and its data.
+    """One level QP solve the run made: the backend, the QP's dimensions and its data.
 
-    ``data`` are the arguments of the last ``init`` / ``update`` before the solve, in
-    proxsuite's order ``(H, g, A, b, C, l, u)`` (copies; ``None`` where absent).
+    ``data`` are, in proxsuite's order ``(H, g, A, b, C, l, u)`` (copies; ``None`` where
+    absent), the arguments of the last ``init`` / ``update`` before a proxsuite solve, or the
+    arguments of a daqp solve (the hierarchy's second backend, or its first with
+    ``qp_solver=("daqp", ...)``).
     """
 
     dims: tuple[int, int, int]  # (variables, equality rows, inequality rows)
     data: tuple[np.ndarray | None, ...]
+    backend: str = "proxsuite"
 
 
 @dataclass(frozen=True)
@@ -234,6 +239,15 @@ def record_floor(setup: SceneSetup, mode: str, steps: int, **ik_overrides: Any) 
     replaced, for this run only, by a recording stand-in).
     """
     runner = SceneRunner(setup, mode, steps, **ik_overrides)
+    real_daqp_level = hierarchy._daqp_level
+
+    def recording_daqp(h: np.ndarray, g: np.ndarray, c_mat: np.ndarray, l_vec: np.ndarray,
+                       u_vec: np.ndarray, max_iter: int) -> Any:
+        seen.append(LevelQP((int(h.size), 0, int(c_mat.shape[0])),
+                            (np.diag(h), _copy(g), None, None, _copy(c_mat), _copy(l_vec),
+                             _copy(u_vec)), "daqp"))
+        return real_daqp_level(h, g, c_mat, l_vec, u_vec, max_iter)
+
     ik, robot = runner.ik, setup.robot
     seen: list[LevelQP] = []
     calls: list[tuple[np.ndarray, bool]] = []
@@ -248,7 +262,8 @@ def record_floor(setup: SceneSetup, mode: str, steps: int, **ik_overrides: Any) 
     q = setup.q0.copy()
     robot.compute_kinematics = recording  # type: ignore[method-assign]
     try:
-        with mock.patch.object(hierarchy, "proxqp", _RecordingProxQP(seen)):
+        with mock.patch.object(hierarchy, "proxqp", _RecordingProxQP(seen)), \
+                mock.patch.object(hierarchy, "_daqp_level", recording_daqp):
             for i in range(steps):
                 levels = setup.levels(i, q)
                 obstacles = setup.obstacles(i + 1)
@@ -275,7 +290,8 @@ class FloorRunner:
     Kinematics: ``computeJointJacobians`` + ``updateFramePlacements`` (+
     ``jacobianCenterOfMass``) + ``getFrameJacobian`` (LOCAL_WORLD_ALIGNED) of the frames used.
     QPs: one dense proxsuite object per shape, reused (``update`` + solve warm-started from
-    the previous result), with smoothik's tolerances.  Returns seconds per update.
+    the previous result), with smoothik's tolerances; the daqp solves by ``daqp.solve`` with
+    smoothik's options.  Returns seconds per update.
     """
 
     def __init__(self, robot: Robot, record: FloorRecord, eps_abs: float, max_iter: int) -> None:
@@ -285,6 +301,7 @@ class FloorRunner:
         self.eps_abs = eps_abs
         self.max_iter = max_iter
         self._qps: dict[tuple[int, int, int], Any] = {}
+        self._senses: dict[int, np.ndarray] = {}
         self.kinematics_s = np.zeros(len(record.kinematics))
         self.qp_s = np.zeros(len(record.qps))
 
@@ -301,6 +318,12 @@ class FloorRunner:
             self._qps[item.dims] = qp
         return qp
 
+    def _sense(self, rows: int) -> np.ndarray:
+        sense = self._senses.get(rows)
+        if sense is None:
+            sense = self._senses[rows] = np.zeros(rows, dtype=np.intc)
+        return sense
+
     def __call__(self) -> np.ndarray:
         model, data = self.model, self.data
         n = len(self.record.kinematics)
@@ -308,7 +331,8 @@ class FloorRunner:
         for i in range(n):
             kin_calls = self.record.kinematics[i]
             qps = self.record.qps[i]
-            objects = [self._qp(item) for item in qps]  # allocation is not part of the floor
+            # Allocation is not part of the floor (daqp allocates nothing ahead: None).
+            objects = [self._qp(item) if item.backend == "proxsuite" else None for item in qps]
             t0 = time.perf_counter()
             for call in kin_calls:
                 pin.computeJointJacobians(model, data, call.q)
@@ -319,6 +343,11 @@ class FloorRunner:
                     pin.getFrameJacobian(model, data, fid, _LWA)
             t1 = time.perf_counter()
             for qp, item in zip(objects, qps, strict=True):
+                if qp is None:
+                    h_mat, g, _, _, c_mat, l_vec, u_vec = item.data
+                    daqp.solve(h_mat, g, c_mat, u_vec, l_vec, self._sense(item.dims[2]),
+                               iter_limit=self.max_iter, **_DAQP_OPTIONS)
+                    continue
                 qp.update(*item.data)
                 qp.solve()
             t2 = time.perf_counter()
