@@ -26,14 +26,17 @@ Interpretation and safety beyond the paper
 * The weighted average can undo part of a hard push, push the end point into another obstacle,
   or, since each ``Δc_k`` moves along its own normal, move it *toward* another obstacle whose
   zone holds it (a wall's push with a downward normal component, near a floor).  After
-  averaging, two bounds are restored by projection, the most violated first (``Δc ← Δc +
-  short_k n_k``), at most :data:`MAX_SAFETY_PUSHES` times: every obstacle's *linearly predicted*
-  corrected end distance ``d'_k + n_k·(Δc − Δ)`` is at least 0, and for every obstacle whose
-  zone holds the end point (``d'_k < D_k``) the approach is not increased,
-  ``n_k·Δc ≥ min(n_k·Δ, 0)`` (zones are ignored with ``hard_only``).  With one obstacle both
-  hold without projection.  These projections do not change ``state`` or ``eta``; their number
-  is reported in :attr:`Correction.pushes`.  The linear model is exact for half-spaces and
-  first-order for curved surfaces.
+  averaging, the shift ``s = Δc − Δ`` must satisfy two kinds of bound: every obstacle's
+  *linearly predicted* corrected end distance ``d'_k + n_k·s`` is at least 0 (out of it), and
+  for every obstacle whose zone holds the end point (``d'_k < D_k``) the approach is not
+  increased, ``n_k·Δc ≥ min(n_k·Δ, 0)`` (zones are ignored with ``hard_only``).  With one
+  obstacle both hold as computed.  When one fails, ``s`` is replaced by the closest shift that
+  satisfies them all (an exact projection: a 3-variable QP, solved by daqp); if none does (a
+  narrow wedge), by the closest one that is out of every obstacle; if none is (a gap narrower
+  than the point's sphere), the most violated obstacles are pushed out of in turn, at most
+  :data:`MAX_SAFETY_PUSHES` times.  These steps do not change ``state`` or ``eta``;
+  :attr:`Correction.pushes` reports the bounds they made active.  The linear model is exact
+  for half-spaces and first-order for curved surfaces.
 
 Distances, normals and displacements are in metres, world axes (LOCAL_WORLD_ALIGNED).
 """
@@ -45,6 +48,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal, TypeAlias
 
+import daqp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -56,10 +60,16 @@ FloatArray: TypeAlias = NDArray[np.float64]
 CorrectionState: TypeAlias = Literal["free", "zone", "hard"]
 
 MAX_SAFETY_PUSHES = 16
-"""Bound on the sequential safety projections after averaging (see the module docstring)."""
+"""Bound on the sequential pushes of the last-resort safety step (see the module docstring)."""
 
 SAFETY_TOLERANCE = 1e-12
 """[m] predicted penetration below which no safety projection is made (rounding noise)."""
+
+_EYE3 = np.eye(3)
+_DAQP_OPTIONS = {"primal_tol": 1e-12, "dual_tol": 1e-12}
+_DAQP_OPTIMAL = 1
+_PROJECTION_TOL = 1e-10  # [m] a projected shift short of a bound by more is not accepted
+_MAX_PROJECTION_RATIO = 10.0  # longest accepted projection, relative to the bounds' scale
 
 _BUILTIN_LAWS = (viscosity.linear, viscosity.smoothstep)
 
@@ -83,7 +93,8 @@ class Correction:
     end_distance : ndarray, shape (K,)
         Signed end distances ``d'`` [m] of the uncorrected end point (read-only copy).
     pushes : int
-        Number of safety projections made after averaging (0 in the paper's cases).
+        Safety bounds made active after averaging (0 in the paper's cases; see the module
+        docstring): active bounds of the projection, or pushes of the last resort.
     """
 
     delta: FloatArray
@@ -211,11 +222,58 @@ def correct(
     # -d'_k: out of every obstacle (linearly predicted); and, for the zones that hold the end
     # point, -max(Δn_k, 0): no more approach toward k than asked (an average of several
     # corrections, each along its own normal, can push toward another obstacle).
+    out_bound = -d1
     if hard_only:
-        bound = -d1
+        bound = out_bound
     else:
-        bound = np.where(np.less(d1, dz), np.maximum(-d1, np.minimum(-dn, 0.0)), -d1)
-    slack = nrm.dot(shift) - bound
+        bound = np.where(np.less(d1, dz), np.maximum(out_bound, np.minimum(-dn, 0.0)), out_bound)
+    pushes = 0
+    if (nrm.dot(shift) - bound).min() < -SAFETY_TOLERANCE:
+        shift, pushes = _safe_shift(shift, nrm, bound, out_bound)
+
+    state: CorrectionState = "hard" if d1[d1.argmin()] < 0.0 else "zone"
+    closest = int(np.where(acting, d1, np.inf).argmin())
+    return Correction(
+        _readonly(dlt + shift), state, _readonly(eta), closest, _readonly(d1.copy()), pushes
+    )
+
+
+def _project(shift: FloatArray, nrm: FloatArray, bound: FloatArray
+             ) -> tuple[FloatArray, int] | None:
+    """The shift closest to ``shift`` with ``nrm @ s ≥ bound`` (exact: daqp on a 3-variable
+    QP) and its number of active bounds; None when no shift satisfies every bound."""
+    k = bound.shape[0]
+    try:
+        x, _, flag, info = daqp.solve(_EYE3, -shift, nrm, np.full(k, np.inf), bound,
+                                      np.zeros(k, dtype=np.intc), **_DAQP_OPTIONS)
+    except Exception:  # noqa: BLE001 - a failed projection falls back to the pushes
+        return None
+    if flag != _DAQP_OPTIMAL:
+        return None
+    s = np.asarray(x, dtype=np.float64)
+    if (nrm.dot(s) - bound).min() < -_PROJECTION_TOL:
+        return None
+    # Nearly opposite normals with a small tilt admit "solutions" metres away along the tilt:
+    # not a correction.  Any bound satisfiable within a box of half-width max|bound| gives a
+    # projection shorter than the cap (the closest point is within |shift| + √3 max|bound|).
+    scale = float(np.abs(bound).max()) + math.sqrt(float(shift.dot(shift)))
+    if math.sqrt(float(s.dot(s))) > _MAX_PROJECTION_RATIO * scale:
+        return None
+    return s, int(np.count_nonzero(np.asarray(info["lam"])))
+
+
+def _safe_shift(shift: FloatArray, nrm: FloatArray, bound: FloatArray, out_bound: FloatArray
+                ) -> tuple[FloatArray, int]:
+    """Restore the safety bounds after averaging; staying out of every obstacle comes first."""
+    projected = _project(shift, nrm, bound)
+    if projected is None and bound is not out_bound:
+        # The no-more-approach bounds conflict with staying out (a narrow wedge): keep out.
+        projected = _project(shift, nrm, out_bound)
+    if projected is not None:
+        return projected
+    # No shift is out of every obstacle (a gap narrower than the point's sphere): push out of
+    # the most violated ones in turn, as far as MAX_SAFETY_PUSHES allows.
+    slack = nrm.dot(shift) - out_bound
     pushes = 0
     while pushes < MAX_SAFETY_PUSHES:
         k = int(slack.argmin())
@@ -225,12 +283,7 @@ def correct(
         shift = shift + short * nrm[k]
         slack = slack + short * nrm.dot(nrm[k])
         pushes += 1
-
-    state: CorrectionState = "hard" if d1[d1.argmin()] < 0.0 else "zone"
-    closest = int(np.where(acting, d1, np.inf).argmin())
-    return Correction(
-        _readonly(dlt + shift), state, _readonly(eta), closest, _readonly(d1.copy()), pushes
-    )
+    return shift, pushes
 
 
 def _free(dlt: FloatArray, d1: FloatArray) -> Correction:

@@ -50,6 +50,7 @@ of DESIGN §2 directly.  Known limitations of coal 3.0.3, found by comparing wit
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, TypeAlias
@@ -887,8 +888,10 @@ class DistanceQuery:
         res = self.result
         res.clear()
         d = float(coal.distance(g_obs, tf_obs, g_shape, tf_shape, self.request, res))
-        if not d > _ABSURD_DISTANCE:  # EPA failed (-DBL_MAX) or NaN: retry looser
-            d = self._retry(g_obs, tf_obs, g_shape, tf_shape, obstacle, shape)
+        if not (d > _ABSURD_DISTANCE and math.isfinite(d)
+                and np.isfinite(res.getNearestPoint1()).all()):
+            # EPA failed (-DBL_MAX, witness points ~1e307) or NaN: retry looser.
+            d = self._retry(g_obs, tf_obs, g_shape, tf_shape, obstacle, shape, d)
         normal = np.array(res.normal, dtype=np.float64)
         norm = float(np.linalg.norm(normal))
         if norm < 0.5:  # degenerate placement: coal gives no direction
@@ -901,16 +904,19 @@ class DistanceQuery:
         return Proximity(d, _readonly(normal), _readonly(p1), _readonly(p2))
 
     def _retry(self, g_obs: Any, tf_obs: Any, g_shape: Any, tf_shape: Any,
-               obstacle: Obstacle, shape: ObserverShape) -> float:
+               obstacle: Obstacle, shape: ObserverShape, first: float) -> float:
         res = self.result
+        d, tried = first, [self.request.epa_tolerance]
         for request in self._retries:
             res.clear()
             d = float(coal.distance(g_obs, tf_obs, g_shape, tf_shape, request, res))
-            if d > _ABSURD_DISTANCE and np.isfinite(res.getNearestPoint1()).all():
+            tried.append(request.epa_tolerance)
+            if (d > _ABSURD_DISTANCE and math.isfinite(d)
+                    and np.isfinite(res.getNearestPoint1()).all()):
                 return d
         raise GeometryError(
-            f"coal returned a distance of {d!r} m between {obstacle!r} and {shape!r}, "
-            f"also with EPA tolerances {_EPA_RETRY_TOLERANCES}"
+            f"coal returned a distance of {d!r} m between {obstacle!r} and {shape!r} "
+            f"(EPA tolerances tried: {', '.join(f'{t:g}' for t in tried)})"
         )
 
 

@@ -20,7 +20,9 @@ class JointLimits:
     or m per update] additionally bounds every tangent component, floating base included; it
     is the per-update velocity bound (``velocity · dt``).  A joint found outside its limits is
     brought back, at most ``max_step`` per update.  A joint whose limits are equal is locked at
-    that value, as the URDF says (the loader rejects ``lower > upper``).
+    that value, as the URDF says — except ``0 == 0``, which urdfdom writes for a ``<limit>``
+    tag without ``lower``/``upper`` and which is read as "no position limits" (the loader
+    rejects ``lower > upper``).
     """
 
     idx_q: np.ndarray
@@ -43,7 +45,10 @@ class JointLimits:
                 if (
                     np.isfinite(robot.lower_limits[i])
                     and np.isfinite(robot.upper_limits[i])
-                    and robot.lower_limits[i] <= robot.upper_limits[i]  # == : a locked joint
+                    and robot.lower_limits[i] <= robot.upper_limits[i]
+                    # 0 == 0 is urdfdom's fill-in for a <limit> without lower/upper (common on
+                    # wheels and continuous-like knees): no limits, not a locked joint.
+                    and not robot.lower_limits[i] == robot.upper_limits[i] == 0.0
                 ):
                     iq.append(i)
                     iv.append(joint.idx_v)

@@ -161,7 +161,8 @@ class SolveResult:
         tol = float(tol)
         if not (math.isfinite(tol) and tol >= 0.0):
             raise InvalidInput("tol", tol, "a finite tolerance >= 0 [m or rad]")
-        return tuple(name for name, error in self.errors.items() if error > tol)
+        # ``not error <= tol``: a NaN error is unmet too.
+        return tuple(name for name, error in self.errors.items() if not error <= tol)
 
 
 def task_errors(levels: Sequence[Level], kin: Kinematics) -> dict[str, float]:

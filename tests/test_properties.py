@@ -14,12 +14,12 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from hypothesis import HealthCheck, assume, event, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 import smoothik as sik
 from smoothik.check import LIMIT_TOL, PENETRATION_LIMIT_M, ROBOTS, random_scene
-from smoothik.correction import MAX_SAFETY_PUSHES, correct
+from smoothik.correction import correct
 from smoothik.geometry import ObstacleBatch, point_distances, sphere_distances
 from smoothik.hierarchy import HierarchySolver, LinearInequalities
 from smoothik.observers import ObserverSet, observe_at
@@ -209,24 +209,59 @@ def test_correction_never_increases_the_approach_toward_any_of_several_obstacles
     assert _approach(n[1], corrected) < _approach(n[1], delta) - 1e-3
 
 
+def _feasible(normals: np.ndarray, bound: np.ndarray) -> bool:
+    """Whether some shift s, no longer than the bounds in each axis (``|s_i| ≤ max|bound|``),
+    has ``normals @ s ≥ bound`` (HiGHS, independent of the code).  Unbounded, nearly opposite
+    normals with a slight tilt are "satisfied" metres away: no correction."""
+    from scipy.optimize import linprog
+
+    half_width = float(np.abs(bound).max())
+    lp = linprog(np.zeros(3), A_ub=-normals, b_ub=-bound,
+                 bounds=[(-half_width, half_width)] * 3, method="highs")
+    return bool(lp.status == 0)
+
+
 @settings(max_examples=400, deadline=None)
 @given(point=vec, delta=displacements, obs=st.lists(obstacles, min_size=2, max_size=4),
        r=observer_radius, where=st.floats(-0.2, 1.5))
 def test_correction_with_several_obstacles_never_increases_an_approach_in_a_zone(
         point: np.ndarray, delta: np.ndarray, obs: list, r: float, where: float) -> None:
     """Toward every obstacle whose zone holds the asked end point, the corrected displacement
-    approaches no more than asked; and no obstacle is predicted (to first order) to be
-    entered.  Asserted when the safety projections converged (they stop after
-    MAX_SAFETY_PUSHES, e.g. in a wedge too narrow for the point)."""
+    approaches no more than asked, and no obstacle is predicted (to first order) to be
+    entered — whenever some displacement satisfies all of that; when only staying out is
+    possible (a narrow wedge), the corrected end point is predicted out of every obstacle."""
     point = _near(obs[0], point, where, r)
     d, n = _end_normals(point, delta, obs, r)
     zones = np.array([o.zone for o in obs])
     result = correct(delta, d[0], d[1], n, zones)
-    assume(result.pushes < MAX_SAFETY_PUSHES)
     np.testing.assert_array_equal(result.delta, sik.correct_displacement(point, delta, obs,
                                                                          radius=r))
     shift = result.delta - delta
-    for k in range(len(obs)):
-        if d[1, k] < zones[k]:
-            assert _approach(n[k], result.delta) <= _approach(n[k], delta) + 1e-9
-        assert d[1, k] + n[k] @ shift >= -1e-9
+    out_bound = -d[1]
+    bound = np.where(d[1] < zones, np.maximum(out_bound, np.minimum(-(n @ delta), 0.0)),
+                     out_bound)
+    if result.state == "free":
+        return
+    if _feasible(n, bound - 1e-9):
+        event("every bound can hold")
+        assert (n @ shift - bound >= -1e-9).all()
+    elif _feasible(n, out_bound - 1e-9):
+        event("only staying out can hold")
+        assert (n @ shift - out_bound >= -1e-9).all()
+    else:
+        event("no displacement is out of every obstacle")
+
+
+def test_correction_in_a_narrow_wedge_stays_out() -> None:
+    """Found in review: a sphere and a wall whose normals are at 155° (n₁·n₂ = −0.905).  The
+    sequential projections of the approach and out bounds alternated and ended 1.2 mm inside
+    the sphere after 16 pushes; the exact projection ends out of both."""
+    obs = [sik.Sphere([0.11020928, -0.1916215, 0.09152304], 0.19823209278014714, zone=0.1),
+           sik.HalfSpace([0.87355514, -0.08018799, 0.48007427], -0.07149084363634214,
+                         zone=0.1)]
+    point, delta = np.zeros(3), np.array([-0.0120063, -0.11233976, -0.02820439])
+    corrected = sik.correct_displacement(point, delta, obs)
+    end, _ = sphere_distances(obs, (point + corrected)[None], 0.0)
+    assert (end[0] >= 0.0).all()
+    _, n = _end_normals(point, delta, obs, 0.0)
+    assert _approach(n[1], corrected) <= _approach(n[1], delta) + 1e-12

@@ -482,16 +482,23 @@ def test_random_overlapping_capsule_cylinder_pairs_give_true_depths() -> None:
         _assert_consistent(prox)
 
 
-def test_a_distance_coal_cannot_give_raises_geometry_error(monkeypatch: pytest.MonkeyPatch
-                                                           ) -> None:
+@pytest.mark.parametrize("epa_tolerance", [1e-6, 1e-3])
+def test_a_distance_coal_cannot_give_raises_geometry_error(monkeypatch: pytest.MonkeyPatch,
+                                                           epa_tolerance: float) -> None:
+    """With the default tolerance the query is retried at 1e-4 first; with a tolerance already
+    looser than every retry it is not retried (found in review: that raised
+    UnboundLocalError)."""
     from smoothik import geometry
 
     def broken(*args: Any) -> float:
         return -float(np.finfo(np.float64).max)
 
+    query = geometry.DistanceQuery(epa_tolerance=epa_tolerance)
     monkeypatch.setattr(geometry.coal, "distance", broken)
-    with pytest.raises(sik.errors.GeometryError, match="EPA tolerances"):
-        geometry.shape_distance(DEEP_CYLINDER, TORSO_CAPSULE, np.eye(3), np.zeros(3))
+    with pytest.raises(sik.errors.GeometryError, match="EPA tolerances tried") as info:
+        query.shape_distance(DEEP_CYLINDER, TORSO_CAPSULE, np.eye(3), np.zeros(3))
+    tried = str(info.value).split("tried: ")[1]
+    assert tried == ("1e-06, 0.0001)" if epa_tolerance == 1e-6 else "0.001)")
 
 
 @pytest.mark.parametrize("mode", ["hard", "progressive"])
@@ -503,17 +510,20 @@ def test_step_with_a_capsule_observer_deep_in_a_cylinder(chain15: sik.Robot, mod
     assert result.ok and np.isfinite(result.q).all()
 
 
-def test_a_joint_with_equal_limits_is_locked(tmp_path: Any) -> None:
-    """A URDF joint with lower == upper is held at that value (it used to be left unbounded)."""
-    urdf = tmp_path / "locked.urdf"
+def _three_joint_urdf(path: Any, limits: list[str]) -> str:
     links = "".join(f"<link name='l{i}'/>" for i in range(4))
     joints = "".join(
         f"<joint name='j{i}' type='revolute'><parent link='l{i}'/><child link='l{i + 1}'/>"
-        f"<origin xyz='0.3 0 0'/><axis xyz='0 0 1'/>"
-        f"<limit lower='{lo}' upper='{hi}' effort='1' velocity='1'/></joint>"
-        for i, (lo, hi) in enumerate([(-2.0, 2.0), (0.4, 0.4), (-2.0, 2.0)]))
-    urdf.write_text(f"<robot name='locked'>{links}{joints}</robot>")
-    robot = sik.load_robot(str(urdf))
+        f"<origin xyz='0.3 0 0'/><axis xyz='0 0 1'/><limit {limit} effort='1' velocity='1'/>"
+        f"</joint>" for i, limit in enumerate(limits))
+    path.write_text(f"<robot name='three'>{links}{joints}</robot>")
+    return str(path)
+
+
+def test_a_joint_with_equal_limits_is_locked(tmp_path: Any) -> None:
+    """A URDF joint with lower == upper (not 0) is held at that value."""
+    robot = sik.load_robot(_three_joint_urdf(tmp_path / "locked.urdf", [
+        "lower='-2' upper='2'", "lower='0.4' upper='0.4'", "lower='-2' upper='2'"]))
     q = np.array([0.0, 0.4, 0.0])
     levels = [sik.Level([sik.PositionTask("l3", [0.0, 0.6, 0.0])])]
     ik = sik.IK(robot, mode="none", max_joint_step=0.2)
@@ -521,3 +531,14 @@ def test_a_joint_with_equal_limits_is_locked(tmp_path: Any) -> None:
         q = ik.step(q, levels).q
         assert q[1] == pytest.approx(0.4, abs=1e-9)
     assert abs(q[0]) > 0.1  # the free joints did move toward the target
+
+
+def test_a_limit_tag_without_lower_and_upper_means_no_limits(tmp_path: Any) -> None:
+    """urdfdom reads a <limit> without lower/upper as 0 and 0 (found in review on
+    example-robot-data's quadruped knees and centauro's wheels): such a joint moves freely."""
+    robot = sik.load_robot(_three_joint_urdf(tmp_path / "free.urdf", [
+        "lower='-2' upper='2'", "", "lower='-2' upper='2'"]))
+    assert robot.lower_limits[1] == robot.upper_limits[1] == 0.0
+    lower, upper = sik.IK(robot, max_joint_step=0.2).limits.bounds(np.zeros(3))
+    np.testing.assert_array_equal(lower, [-0.2, -0.2, -0.2])
+    np.testing.assert_array_equal(upper, [0.2, 0.2, 0.2])
