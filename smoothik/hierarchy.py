@@ -39,8 +39,9 @@ Z^T x_{prev}`) after an orthogonal change of variables (singular values below th
 count as 0).  Without an active bound the solution is :math:`y = -g / h` (closed form, no QP).
 Otherwise the level QP goes to the solvers of ``qp_solver``, in order, each answer accepted only
 once checked (within the bounds, optimality conditions): by default proxsuite first, as the
-product's design card asks (re-initialised on the same level's cached object, then cold, then at
-a looser tolerance; its answer finished exactly on its active set), then daqp — an exact dual
+product's design card asks (re-initialised on the same level's cached object, then cold, at
+100 eps_abs: its answer only names the active set, on which it is finished exactly and checked),
+then daqp — an exact dual
 active-set method; ``qp_solver=("daqp", "proxsuite")`` puts daqp first, measured about twice as
 fast per update on pick-a-book with the same answers. Should both fail (proxsuite reports
 spurious infeasibility or stalls on a few percent of degenerate level problems, where bounds are
@@ -99,6 +100,9 @@ _FIXED_WIDTH = 1e-12
 _MAX_CACHED_QPS = 64
 _SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED
 _PROXSUITE_MAX_ITER_IN = 50
+# proxsuite's tolerance relative to eps_abs: its answer is only the active set's guess, finished
+# exactly by the polish (see HierarchySolver._proxsuite_level).
+_PROXSUITE_EPS_FACTOR = 100.0
 # Reused QP objects start from the equality-constrained guess, not from the previous result:
 # warm starts from the previous result occasionally crawl for seconds on these problems.
 _WARM_START = proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
@@ -219,8 +223,9 @@ class HierarchySolver:
     Parameters
     ----------
     eps_abs : float
-        Absolute tolerance given to proxsuite (``eps_rel`` is 0); the bounds given to either
-        QP solver are pulled in by ``2 eps_abs`` where there is room.
+        Accuracy of the level solutions: proxsuite runs at ``100 eps_abs`` (``eps_rel`` 0) and
+        its answer is finished exactly on its active set; the bounds given to either QP solver
+        are pulled in by ``2 eps_abs`` where there is room.
     max_iter : int
         Iteration limit per QP attempt: proxsuite iterations, daqp active-set changes (both
         converge in tens of iterations when they do at all; a stalled level then goes to the
@@ -442,7 +447,7 @@ class HierarchySolver:
     def _new_qp(self, r: int, n_in: int) -> Any:
         qp = proxqp.dense.QP(r, 0, n_in)
         settings = qp.settings
-        settings.eps_abs = self.eps_abs
+        settings.eps_abs = _PROXSUITE_EPS_FACTOR * self.eps_abs
         settings.eps_rel = 0.0
         settings.max_iter = self.max_iter
         # proxsuite's inner loop (default cap 1500 per outer iteration) was measured to crawl
@@ -572,17 +577,19 @@ class HierarchySolver:
         key = (k, r, c_mat.shape[0])
         total_it = 0
         qp = self._qps.get(key)
-        # Warm start on the cached object, then cold; then a cold solve at a looser tolerance
-        # (proxsuite stalls at MAX_ITER on some degenerate vertices at 1e-9 but not at 1e-7),
-        # whose answer is only accepted once polished exactly.
-        attempts = (("warm", "cold", "loose") if qp is not None else ("cold", "loose"))
+        # proxsuite only has to name the active set: every answer is finished exactly on it by
+        # `_polish`, which checks the optimality conditions (bounds, multiplier signs).  So it
+        # runs at the looser _PROXSUITE_EPS_FACTOR × eps_abs: at eps_abs itself it stalled on
+        # degenerate vertices (damping-only curvature 1e-6, dependent bound rows) for
+        # max_iter × max_iter_in inner iterations, about 150 ms per attempt, where the looser
+        # solve takes tens of iterations; those stalls were 85 % of `smoothik check`'s time.
+        # Warm start on the cached object, then cold; then the exact methods decide.
+        attempts = ("warm", "cold") if qp is not None else ("cold",)
         last_status, last_res = "PROXQP_NOT_RUN", math.inf
         raw: FloatArray | None = None
         for attempt in attempts:
-            if attempt in ("cold", "loose"):
+            if attempt == "cold":
                 qp = self._new_qp(r, c_mat.shape[0])
-                if attempt == "loose":
-                    qp.settings.eps_abs = 100.0 * self.eps_abs
                 qp.init(h_mat, g, None, None, c_mat, l_vec, u_vec)
                 self._qps[key] = qp
                 self._qps.move_to_end(key)
@@ -597,21 +604,16 @@ class HierarchySolver:
             qp.solve()
             info = qp.results.info
             total_it += int(info.iter)
+            last_status, last_res = info.status.name, float(info.pri_res)
             if info.status == _SOLVED:
-                # proxsuite is accurate to eps_abs in the gradient, i.e. only to eps_abs / λ
-                # along damping-only directions: finish exactly on its active set.
                 y_qp = np.array(qp.results.x)
                 y = _polish(y_qp, np.array(qp.results.z), h_reg, g, c_mat, l_vec, u_vec)
                 if y is not None and excess_of(y) <= tol_in:
                     return y, total_it, info.status.name, float(info.pri_res), raw
-                if attempt != "loose" and excess_of(y_qp) <= tol_in:
+                if excess_of(y_qp) <= tol_in:
                     raw = y_qp
-                last_status, last_res = info.status.name, float(info.pri_res)
-                if attempt != "loose":
-                    break  # solved but not polishable: let the exact method decide
-                continue
-            last_status, last_res = info.status.name, float(info.pri_res)
-            self._qps.pop(key, None)  # never warm start from a failed (or loose) run
+                break  # solved but not polishable: let the exact methods decide
+            self._qps.pop(key, None)  # never warm start from a failed run
         return None, total_it, last_status, last_res, raw
 
 

@@ -27,7 +27,7 @@ import pinocchio as pin
 from proxsuite import proxqp
 
 from smoothik import hierarchy
-from smoothik.hierarchy import _DAQP_OPTIONS
+from smoothik.hierarchy import _DAQP_OPTIONS, _PROXSUITE_EPS_FACTOR, _PROXSUITE_MAX_ITER_IN
 from smoothik.robot import Kinematics, Robot
 from smoothik.scenes.base import SceneSetup
 from smoothik.tasks import Level
@@ -290,7 +290,7 @@ class FloorRunner:
     Kinematics: ``computeJointJacobians`` + ``updateFramePlacements`` (+
     ``jacobianCenterOfMass``) + ``getFrameJacobian`` (LOCAL_WORLD_ALIGNED) of the frames used.
     QPs: one dense proxsuite object per shape, reused (``update`` + solve warm-started from
-    the previous result), with smoothik's tolerances; the daqp solves by ``daqp.solve`` with
+    the previous result), with smoothik's settings; the daqp solves by ``daqp.solve`` with
     smoothik's options.  Returns seconds per update.
     """
 
@@ -309,7 +309,8 @@ class FloorRunner:
         qp = self._qps.get(item.dims)
         if qp is None:
             qp = proxqp.dense.QP(*item.dims)
-            qp.settings.eps_abs = self.eps_abs
+            qp.settings.eps_abs = _PROXSUITE_EPS_FACTOR * self.eps_abs  # as the hierarchy does
+            qp.settings.max_iter_in = _PROXSUITE_MAX_ITER_IN
             qp.settings.eps_rel = 0.0
             qp.settings.max_iter = self.max_iter
             qp.settings.verbose = False
