@@ -566,7 +566,7 @@ class HierarchySolver:
         excess_of: Callable[[FloatArray], float],
         tol_in: float,
     ) -> tuple[FloatArray | None, int, str, float, FloatArray | None]:
-        """proxsuite on a level QP: warm, cold, then loose, each answer polished exactly.
+        """proxsuite on a level QP: warm, then cold, each answer polished exactly.
 
         Returns ``(y, iterations, last status, last primal residual, raw)``: ``y`` is None when
         no attempt gave a polished answer within ``tol_in``; ``raw`` is proxsuite's unpolished
