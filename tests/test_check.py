@@ -64,20 +64,26 @@ def test_chunks_add_up_and_text_report(capsys: pytest.CaptureFixture[str]) -> No
     assert "progressive" in text and "no failure" in text and "s per scene" in text
 
 
-def test_a_broken_distance_is_counted_not_hidden() -> None:
-    """A distance query that returns -DBL_MAX (coal, see test_trust.DEEP_CYLINDER) is counted
-    as a failed check, even in mode none, and does not spoil the worst clearance."""
+def test_a_broken_distance_is_counted_not_hidden(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A distance query that returns -DBL_MAX (coal 3.0.3 did, at EPA tolerance 1e-9, for the
+    pair of test_trust.DEEP_CYLINDER; DistanceQuery now retries and raises GeometryError) is
+    counted as a failed check, even in mode none.  The broken backend is simulated here."""
     import smoothik as sik
+    from smoothik import geometry
     from smoothik.check import RandomScene, run_scene_checks
 
-    # The pair of test_trust.test_deep_capsule_in_cylinder_distance_is_finite.
-    deep_cylinder = sik.Cylinder(
-        [0.08430421796078014, 0.08035415884923892, 0.2264254170587402],
-        [-0.9611058813250641, -0.14851338311656748, 0.23285029507742389],
-        0.06807012434274815, 0.1964373964232784)
+    def broken(self: object, obstacle: object, shape: object, rotation: object,
+               translation: object) -> geometry.Proximity:
+        far = np.full(3, 1e307)
+        return geometry.Proximity(-float(np.finfo(np.float64).max), np.array([1.0, 0.0, 0.0]),
+                                  -far, far)
+
+    cylinder = sik.Cylinder([0.3, 0.0, 0.0], [0.0, 0.0, 1.0], 0.05, 0.2)
     capsule = sik.Capsule([0.0, 0.0, 0.05], [0.0, 0.0, 0.3], 0.15)
     scene = RandomScene(0, 0, "chain15", np.zeros(15),
-                        (sik.Level([sik.PostureTask(np.zeros(15))]),), (deep_cylinder,),
+                        (sik.Level([sik.PostureTask(np.zeros(15))]),), (cylinder,),
                         (sik.Observer("link_1", capsule),), {"max_joint_step": 0.05})
+    assert run_scene_checks(scene, "none", 2) == []  # a sound query: nothing to report
+    monkeypatch.setattr(geometry.DistanceQuery, "shape_distance", broken)
     incidents = run_scene_checks(scene, "none", 2)
     assert [i.kind for i in incidents] == ["distance", "distance"]
