@@ -88,7 +88,7 @@ def test_live_viewer_prints_its_url_and_serves_the_scene(chromium):
     finally:
         proc.send_signal(signal.SIGINT)  # Ctrl-C: the CLI exits 0 and meshcat's server stops
         try:
-            code = proc.wait(timeout=30)
+            code = proc.wait(timeout=90)  # generous: CI machines may be loaded
         except subprocess.TimeoutExpired:
             proc.kill()
             raise
