@@ -545,6 +545,19 @@ class HierarchySolver:
         if raw is not None:
             x_try, ex = candidate(raw)
             return x_try, total_it, "solved", ex
+        if self.fallback:
+            # Really the last resort: daqp on bounds widened by half the fallback tolerance.  At
+            # degenerate vertices (many rows active at y = 0, some nearly dependent) the exact
+            # problem made daqp report infeasibility and the primal active set cycle, where the
+            # widened one solves: 7 levels in the 10 000-scene sweep, which raised before.
+            widen = 0.5 * _FALLBACK_TOL
+            y_w, n_it, _, _ = _daqp_level(h_reg, g, c_mat, l_vec - widen, u_vec + widen,
+                                          self.max_iter)
+            total_it += n_it
+            if y_w is not None:
+                x_try, ex = candidate(y_w)
+                if ex <= tol_fb:
+                    return x_try, total_it, "solved_fallback", ex
         raise SolverError(
             k,
             last_status,

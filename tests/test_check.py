@@ -87,3 +87,15 @@ def test_a_broken_distance_is_counted_not_hidden(monkeypatch: pytest.MonkeyPatch
     monkeypatch.setattr(geometry.DistanceQuery, "shape_distance", broken)
     incidents = run_scene_checks(scene, "none", 2)
     assert [i.kind for i in incidents] == ["distance", "distance"]
+
+
+@pytest.mark.parametrize(("index", "mode", "updates"), [(1924, "hard", 21),
+                                                          (8183, "progressive", 18)])
+def test_sweep_scenes_whose_level_qp_every_solver_failed(index: int, mode: str,
+                                                         updates: int) -> None:
+    """Two of the 7 solver failures of the 10 000-scene sweep (`smoothik check --scenes 10000
+    --seed 0`): a degenerate vertex where proxsuite, daqp, quadprog and the primal active set
+    all failed; daqp on bounds widened by 2.5e-9 solves it (hierarchy.py, the last resort)."""
+    from smoothik.check import random_scene, run_scene_checks
+
+    assert run_scene_checks(random_scene(0, index), mode, updates) == []
