@@ -170,3 +170,19 @@ def test_cli_plot_and_record(tmp_path, capsys):
     out = capsys.readouterr().out
     assert f"plots written to {png}" in out and f"animation written to {html}" in out
     assert png.stat().st_size > 10_000 and html.stat().st_size > 100_000
+
+
+@pytest.mark.viz
+def test_closing_a_live_viewer_stops_its_server(chain_runs):
+    """The CLI's --view closes the viewer after Ctrl-C instead of leaving it to interpreter
+    exit (a CI run hung there and left meshcat-server running on its ports)."""
+    need("meshcat")
+    from smoothik.viz import close_viewer, view
+
+    vis = view(chain_runs["progressive"], block=False)
+    server = vis.window.server_proc
+    assert server is not None and server.poll() is None  # running
+    close_viewer(vis)
+    assert server.poll() is not None  # stopped
+    assert vis.window.zmq_socket.closed
+    close_viewer(vis)  # a second close is harmless

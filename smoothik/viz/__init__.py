@@ -91,7 +91,29 @@ def view(run: SceneRun, *, tl: Timeline | None = None, fps: float = DEFAULT_FPS,
     if block:
         print(f"viewer: {vis.url()} (Ctrl-C to stop)", flush=True)
         wait_for_interrupt()
+        close_viewer(vis)
     return vis
+
+
+def close_viewer(vis: Any, timeout_s: float = 5.0) -> None:
+    """Close a live viewer's connection and stop the ``meshcat-server`` it started.
+
+    Explicit, not left to interpreter exit: there, an open ZeroMQ socket (linger −1) can block
+    the context's termination, and a CI run once hung for 90 s after Ctrl-C with a browser
+    connected, leaving the server orphaned on its ports.
+    """
+    window = vis.window
+    socket = getattr(window, "zmq_socket", None)
+    if socket is not None:
+        socket.close(linger=0)
+    server = getattr(window, "server_proc", None)
+    if server is not None and server.poll() is None:
+        server.terminate()
+        try:
+            server.wait(timeout=timeout_s)
+        except Exception:  # noqa: BLE001 - subprocess.TimeoutExpired: kill it
+            server.kill()
+            server.wait(timeout=timeout_s)
 
 
 def wait_for_interrupt() -> None:
@@ -115,4 +137,5 @@ def notebook_view(run: SceneRun, *, height: int = 420, **options: Any) -> Any:
     )
 
 
-__all__ = ["DEFAULT_FPS", "notebook_view", "record", "scene_html", "view", "wait_for_interrupt"]
+__all__ = ["DEFAULT_FPS", "close_viewer", "notebook_view", "record", "scene_html", "view",
+           "wait_for_interrupt"]

@@ -55,10 +55,11 @@ def show_run(run: SceneRun, *, plot: str | os.PathLike[str] | None,
         path = record_html(run, record, tl=tl)
         print(f"animation written to {path} (open it in a browser)", file=out)
     if view:
+        from smoothik.viz import close_viewer, wait_for_interrupt
         from smoothik.viz import view as live_view
-        from smoothik.viz import wait_for_interrupt
 
         vis = live_view(run, tl=tl, block=False)
         print(f"viewer: {vis.url()} (plays when the page opens; Ctrl-C to stop)", file=out,
               flush=True)
         wait_for_interrupt()
+        close_viewer(vis)
