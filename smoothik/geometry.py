@@ -886,12 +886,21 @@ class DistanceQuery:
         g_shape, tf_local = shape.to_coal()
         tf_shape = coal.Transform3s(R @ tf_local.getRotation(), R @ tf_local.getTranslation() + t)
         res = self.result
-        res.clear()
-        d = float(coal.distance(g_obs, tf_obs, g_shape, tf_shape, self.request, res))
-        if not (d > _ABSURD_DISTANCE and math.isfinite(d)
-                and np.isfinite(res.getNearestPoint1()).all()):
-            # EPA failed (-DBL_MAX, witness points ~1e307) or NaN: retry looser.
-            d = self._retry(g_obs, tf_obs, g_shape, tf_shape, obstacle, shape, d)
+        tried: list[float] = []
+        for request in (self.request, *self._retries):
+            res.clear()
+            d = float(coal.distance(g_obs, tf_obs, g_shape, tf_shape, request, res))
+            p1 = np.array(res.getNearestPoint1(), dtype=np.float64)
+            tried.append(request.epa_tolerance)
+            # A failed EPA gives -DBL_MAX and witness points ~1e307 (their sum overflows), or
+            # NaN: retry looser.
+            if d > _ABSURD_DISTANCE and math.isfinite(d + float(p1.sum())):
+                break
+        else:
+            raise GeometryError(
+                f"coal returned a distance of {d!r} m between {obstacle!r} and {shape!r} "
+                f"(EPA tolerances tried: {', '.join(f'{t:g}' for t in tried)})"
+            )
         normal = np.array(res.normal, dtype=np.float64)
         norm = float(np.linalg.norm(normal))
         if norm < 0.5:  # degenerate placement: coal gives no direction
@@ -899,26 +908,8 @@ class DistanceQuery:
             normal = np.array(point_distances(obstacle, centre).normal[0])
         elif norm != 1.0:
             normal /= norm
-        p1 = np.array(res.getNearestPoint1(), dtype=np.float64)
         p2 = np.array(res.getNearestPoint2(), dtype=np.float64)
         return Proximity(d, _readonly(normal), _readonly(p1), _readonly(p2))
-
-    def _retry(self, g_obs: Any, tf_obs: Any, g_shape: Any, tf_shape: Any,
-               obstacle: Obstacle, shape: ObserverShape, first: float) -> float:
-        res = self.result
-        d, tried = first, [self.request.epa_tolerance]
-        for request in self._retries:
-            res.clear()
-            d = float(coal.distance(g_obs, tf_obs, g_shape, tf_shape, request, res))
-            tried.append(request.epa_tolerance)
-            if (d > _ABSURD_DISTANCE and math.isfinite(d)
-                    and np.isfinite(res.getNearestPoint1()).all()):
-                return d
-        raise GeometryError(
-            f"coal returned a distance of {d!r} m between {obstacle!r} and {shape!r} "
-            f"(EPA tolerances tried: {', '.join(f'{t:g}' for t in tried)})"
-        )
-
 
 def shape_distance(
     obstacle: Obstacle, shape: ObserverShape, rotation: ArrayLike, translation: ArrayLike

@@ -42,8 +42,8 @@ once checked (within the bounds, optimality conditions): by default proxsuite fi
 product's design card asks (re-initialised on the same level's cached object, then cold, at
 100 eps_abs: its answer only names the active set, on which it is finished exactly and checked),
 then daqp — an exact dual
-active-set method; ``qp_solver=("daqp", "proxsuite")`` puts daqp first, measured about twice as
-fast per update on pick-a-book with the same answers. Should both fail (proxsuite reports
+active-set method; ``qp_solver=("daqp", "proxsuite")`` puts daqp first (same answers, both
+checked). Should both fail (proxsuite reports
 spurious infeasibility or stalls on a few percent of degenerate level problems, where bounds are
 active at :math:`x_{prev}` and the bound rows are dependent), exact fallbacks take over: daqp
 and quadprog through qpsolvers, then a primal active-set method from the feasible :math:`y = 0`;

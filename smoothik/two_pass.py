@@ -165,6 +165,12 @@ class SolveResult:
         return tuple(name for name, error in self.errors.items() if not error <= tol)
 
 
+def _same_objects(cached: Sequence[object], given: Sequence[object]) -> bool:
+    """Whether ``given`` holds the very objects of ``cached``, in order (identity, not value:
+    frozen inputs, so the same objects mean the same data)."""
+    return len(cached) == len(given) and all(a is b for a, b in zip(cached, given, strict=True))
+
+
 def task_errors(levels: Sequence[Level], kin: Kinematics) -> dict[str, float]:
     """Task name → norm of its error at the configuration of ``kin`` [m or rad]."""
     return {
@@ -260,11 +266,7 @@ class IK:
     def _observers(self, observers: Sequence[Observer]) -> ObserverSet:
         # Resolved once and reused while the caller passes the same observer objects.
         cached = self._observer_set
-        if (
-            cached is None
-            or len(cached.observers) != len(observers)
-            or any(a is not b for a, b in zip(cached.observers, observers, strict=False))
-        ):
+        if cached is None or not _same_objects(cached.observers, observers):
             cached = ObserverSet.from_observers(self.robot, observers)
             self._observer_set = cached
         return cached
@@ -274,11 +276,7 @@ class IK:
         # frozen, so the same objects are the same obstacles); a moved obstacle is a new one.
         items = validate_obstacles(obstacles)
         cached = self._obstacle_batch
-        if (
-            cached is None
-            or len(cached.obstacles) != len(items)
-            or any(a is not b for a, b in zip(cached.obstacles, items, strict=False))
-        ):
+        if cached is None or not _same_objects(cached.obstacles, items):
             cached = ObstacleBatch(items)
             self._obstacle_batch = cached
         return cached

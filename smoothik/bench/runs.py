@@ -239,6 +239,9 @@ def record_floor(setup: SceneSetup, mode: str, steps: int, **ik_overrides: Any) 
     replaced, for this run only, by a recording stand-in).
     """
     runner = SceneRunner(setup, mode, steps, **ik_overrides)
+    ik, robot = runner.ik, setup.robot
+    seen: list[LevelQP] = []
+    calls: list[tuple[np.ndarray, bool]] = []
     real_daqp_level = hierarchy._daqp_level
 
     def recording_daqp(h: np.ndarray, g: np.ndarray, c_mat: np.ndarray, l_vec: np.ndarray,
@@ -248,9 +251,6 @@ def record_floor(setup: SceneSetup, mode: str, steps: int, **ik_overrides: Any) 
                              _copy(u_vec)), "daqp"))
         return real_daqp_level(h, g, c_mat, l_vec, u_vec, max_iter)
 
-    ik, robot = runner.ik, setup.robot
-    seen: list[LevelQP] = []
-    calls: list[tuple[np.ndarray, bool]] = []
     original = robot.compute_kinematics
 
     def recording(q: np.ndarray, *, with_com: bool = True) -> Kinematics:

@@ -98,9 +98,9 @@ def view(run: SceneRun, *, tl: Timeline | None = None, fps: float = DEFAULT_FPS,
 def close_viewer(vis: Any, timeout_s: float = 5.0) -> None:
     """Close a live viewer's connection and stop the ``meshcat-server`` it started.
 
-    Explicit, not left to interpreter exit: there, an open ZeroMQ socket (linger −1) can block
-    the context's termination, and a CI run once hung for 90 s after Ctrl-C with a browser
-    connected, leaving the server orphaned on its ports.
+    Explicit, not left to interpreter exit: a process killed there would leave the server
+    holding its ports, and an open ZeroMQ socket (linger −1) can block the context's
+    termination.
     """
     window = vis.window
     socket = getattr(window, "zmq_socket", None)
