@@ -47,9 +47,9 @@ checked). Should both fail (proxsuite reports
 spurious infeasibility or stalls on a few percent of degenerate level problems, where bounds are
 active at :math:`x_{prev}` and the bound rows are dependent), exact fallbacks take over: daqp
 and quadprog through qpsolvers, then a primal active-set method from the feasible :math:`y = 0`;
-the level's status says which one did (``"solved"`` or ``"solved_fallback"``), and a
-:class:`~smoothik.errors.SolverError` is raised when none reaches a point within the
-bounds.  Finally :math:`Z \\leftarrow Z V_{:, \\rho:}`; once
+the level's status says which one did (``"solved"`` or ``"solved_fallback"``; see
+:data:`LEVEL_STATUSES`), and a :class:`~smoothik.errors.SolverError` is raised when none
+reaches a point within the bounds.  Finally :math:`Z \\leftarrow Z V_{:, \\rho:}`; once
 :math:`r = 0` the remaining levels cannot move :math:`x`.
 
 All quantities are in "whatever :math:`x` is" units.
@@ -77,6 +77,7 @@ except ImportError:  # pragma: no cover
     _dgesdd = None
 
 __all__ = [
+    "LEVEL_STATUSES",
     "QP_SOLVERS",
     "HierarchySolution",
     "HierarchySolver",
@@ -111,6 +112,12 @@ QP_SOLVERS = ("daqp", "proxsuite")
 # daqp's default primal tolerance (1e-6) is far looser than the bounds we promise.
 _DAQP_OPTIONS = {"primal_tol": 1e-11, "dual_tol": 1e-11}
 _DAQP_OPTIMAL = 1  # daqp's exit flag for an optimal solution
+_DAQP_INFEASIBLE = -1  # daqp's exit flag for a (claimed) infeasible problem
+# daqp's proximal regularisation, for the retry after a spurious infeasibility (see _daqp_level).
+_DAQP_PROX_OPTIONS = {**_DAQP_OPTIONS, "eps_prox": 1e-6}
+#: Every value a level's status can take (:attr:`HierarchySolution.status`).
+LEVEL_STATUSES = ("closed_form", "solved", "solved_fallback", "unverified", "empty",
+                  "no_freedom")
 # Optimality check of an exact solver's answer: relative stationarity residual and the slack a
 # row with a non-zero multiplier may keep (the bounds are already pulled in by 2 eps_abs).
 _KKT_TOL = 1e-9
@@ -179,8 +186,14 @@ class HierarchySolution:
     residuals : ndarray, shape (K,)
         :math:`\\|A_k x - b_k\\|_2` (unweighted) of the final ``x`` for every level.
     status : tuple of str
-        Per level: ``"closed_form"`` (no bound active, no QP), ``"solved"`` (QP solved),
-        ``"no_freedom"`` (higher levels fixed x entirely) or ``"empty"`` (level without rows).
+        Per level, one of :data:`LEVEL_STATUSES`: ``"closed_form"`` (no bound active, no QP);
+        ``"solved"`` (a bounded level solved by a solver of ``qp_solver``, its answer checked
+        against the optimality conditions); ``"solved_fallback"`` (every solver of
+        ``qp_solver`` failed; an exact fallback solved it, checked the same way);
+        ``"unverified"`` (every checked method failed; proxsuite's unpolished answer, within
+        the bounds, was kept without an optimality check — the only status whose answer is
+        not verified); ``"no_freedom"`` (higher levels fixed x entirely) or ``"empty"`` (level
+        without rows).
     iterations : tuple of int
         QP iterations per level (proxsuite iterations, daqp active-set changes), all attempts
         included (0 when no QP was solved).
@@ -542,14 +555,12 @@ class HierarchySolver:
                 x_try, ex = candidate(y_pas)
                 if ex <= tol_fb:
                     return x_try, total_it, "solved_fallback", ex
-        if raw is not None:
-            x_try, ex = candidate(raw)
-            return x_try, total_it, "solved", ex
         if self.fallback:
-            # Really the last resort: daqp on bounds widened by half the fallback tolerance.  At
-            # degenerate vertices (many rows active at y = 0, some nearly dependent) the exact
-            # problem made daqp report infeasibility and the primal active set cycle, where the
-            # widened one solves: 7 levels in the 10 000-scene sweep, which raised before.
+            # The last checked method: daqp on bounds widened by half the fallback tolerance.
+            # At degenerate vertices (many rows active at y = 0, some nearly dependent) the
+            # exact problem made daqp report infeasibility and the primal active set cycle,
+            # where the widened one solves: 7 levels in the 10 000-scene sweep, which raised
+            # before.
             widen = 0.5 * _FALLBACK_TOL
             y_w, n_it, _, _ = _daqp_level(h_reg, g, c_mat, l_vec - widen, u_vec + widen,
                                           self.max_iter)
@@ -558,6 +569,11 @@ class HierarchySolver:
                 x_try, ex = candidate(y_w)
                 if ex <= tol_fb:
                     return x_try, total_it, "solved_fallback", ex
+        if raw is not None:
+            # Nothing checked succeeded: proxsuite's answer (within the bounds) is all there
+            # is; its status says that it was not verified.
+            x_try, ex = candidate(raw)
+            return x_try, total_it, "unverified", ex
         raise SolverError(
             k,
             last_status,
@@ -692,6 +708,20 @@ def _daqp_level(h: FloatArray, g: FloatArray, c_mat: FloatArray, l_vec: FloatArr
     except Exception:  # noqa: BLE001 - a failing backend is what the next one is for
         return None, 0, "DAQP_ERROR", math.inf
     n_it = int(info["iterations"])
+    if flag == _DAQP_INFEASIBLE:
+        # Spurious: every level QP is feasible (y = 0).  Seen where the level's feasible set
+        # is, to rounding, the single point y = 0 (more rows active there than variables)
+        # and most directions carry only the damping's curvature: daqp's LDP form scales
+        # those by 1/sqrt(λ), and whether it then calls the problem infeasible depends on
+        # rounding at 1e-16 (it differs between BLAS kernels).  daqp's proximal
+        # regularisation solves such problems; the answer is checked below like any other.
+        try:
+            y, _, flag, info = daqp.solve(np.diag(h), g, c_mat, u_vec, l_vec,
+                                          np.zeros(c_mat.shape[0], dtype=np.intc),
+                                          iter_limit=max_iter, **_DAQP_PROX_OPTIONS)
+        except Exception:  # noqa: BLE001 - as above
+            return None, n_it, "DAQP_ERROR", math.inf
+        n_it += int(info["iterations"])
     if flag != _DAQP_OPTIMAL:
         return None, n_it, f"DAQP_EXITFLAG_{flag}", math.inf
     y = np.asarray(y, dtype=np.float64)
