@@ -16,10 +16,12 @@ point ``p' = p + Δ``, ``n_k`` the unit normal at ``p'`` (from the obstacle towa
   max(Δn, −(d0_k − D_k))`` is the part that brings ``p`` to the zone border, kept as asked.
 
 Several acting obstacles (``η_k > 0``) are combined by the viscosity-weighted average
-``Δc = Σ η_k Δc_k / Σ η_k`` (the paper's "normalized vector average").
+``Δc = Σ η_k Δc_k / Σ η_k`` (the paper's "normalized vector average").  The *overlap rule*
+decides what happens next: ``overlap="paper"`` returns that average as it is (the paper's rule,
+nothing else); ``overlap="bounded"`` (the default) applies the safety bounds below to it.
 
-Interpretation and safety beyond the paper
-------------------------------------------
+Interpretation and safety beyond the paper (``overlap="bounded"``)
+------------------------------------------------------------------
 * The hard branch takes precedence over the "moving away" rule: a desired end point inside an
   obstacle is always pushed onto its surface, even when ``Δn ≥ 0`` (e.g. an obstacle moved onto a
   point at rest).  Without it a point engulfed by a moving obstacle would never be pushed out.
@@ -53,7 +55,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from smoothik import geometry, viscosity
-from smoothik.errors import InvalidInput
+from smoothik.errors import InvalidInput, UnknownName
 from smoothik.viscosity import ViscosityLaw
 
 FloatArray: TypeAlias = NDArray[np.float64]
@@ -72,6 +74,18 @@ _PROJECTION_TOL = 1e-10  # [m] a projected shift short of a bound by more is not
 _MAX_PROJECTION_RATIO = 10.0  # longest accepted projection, relative to the bounds' scale
 
 _BUILTIN_LAWS = (viscosity.linear, viscosity.smoothstep)
+
+#: The overlap rules of :func:`correct`: ``"bounded"`` (default: the weighted average projected
+#: onto "out of every obstacle, no more approach than asked") or ``"paper"`` (the average alone).
+OVERLAP_RULES = ("bounded", "paper")
+OverlapRule: TypeAlias = Literal["bounded", "paper"]
+
+
+def check_overlap(overlap: object) -> OverlapRule:
+    """``overlap`` if it names an overlap rule of :data:`OVERLAP_RULES`, else UnknownName."""
+    if overlap not in OVERLAP_RULES:
+        raise UnknownName("overlap", str(overlap), OVERLAP_RULES)
+    return overlap  # type: ignore[return-value]
 
 
 @dataclass(frozen=True, slots=True)
@@ -123,6 +137,7 @@ def correct(
     law: ViscosityLaw = viscosity.linear,
     *,
     hard_only: bool = False,
+    overlap: OverlapRule = "bounded",
 ) -> Correction:
     """Correct one point's desired displacement against K obstacles (DESIGN §3).
 
@@ -146,6 +161,10 @@ def correct(
         checked to return values in ``[0, 1]`` where they are used.
     hard_only : bool
         Apply only the hard branch (the product's ``hard`` mode): zones are ignored.
+    overlap : {"bounded", "paper"}
+        How several acting obstacles combine: ``"paper"`` is exactly the viscosity-weighted
+        average ``Σ η_k Δc_k / Σ η_k``; ``"bounded"`` (default) projects it onto the safety
+        bounds of the module docstring when it violates them (with one obstacle both agree).
 
     Returns
     -------
@@ -156,7 +175,11 @@ def correct(
     InvalidInput
         Wrong shapes, non-finite values, ``zone ≤ 0``, or a custom law returning values outside
         ``[0, 1]``.
+    UnknownName
+        ``overlap`` is not one of :data:`OVERLAP_RULES`.
     """
+    if overlap != "bounded":
+        check_overlap(overlap)
     dlt = np.asarray(delta, dtype=np.float64)
     d0 = np.asarray(start_distance, dtype=np.float64)
     d1 = np.asarray(end_distance, dtype=np.float64)
@@ -217,6 +240,11 @@ def correct(
     if weight <= 0.0:  # a custom law gave η = 0 for every zone entry
         return _free(dlt, d1)
     shift = pull.dot(nrm) * (-1.0 / weight)
+    state: CorrectionState = "hard" if d1[d1.argmin()] < 0.0 else "zone"
+    closest = int(np.where(acting, d1, np.inf).argmin())
+    if overlap == "paper":
+        return Correction(_readonly(dlt + shift), state, _readonly(eta), closest,
+                          _readonly(d1.copy()))
 
     # Safety beyond the paper: the shift must keep n_k·shift ≥ bound_k for every obstacle.
     # -d'_k: out of every obstacle (linearly predicted); and, for the zones that hold the end
@@ -230,9 +258,6 @@ def correct(
     pushes = 0
     if (nrm.dot(shift) - bound).min() < -SAFETY_TOLERANCE:
         shift, pushes = _safe_shift(shift, nrm, bound, out_bound)
-
-    state: CorrectionState = "hard" if d1[d1.argmin()] < 0.0 else "zone"
-    closest = int(np.where(acting, d1, np.inf).argmin())
     return Correction(
         _readonly(dlt + shift), state, _readonly(eta), closest, _readonly(d1.copy()), pushes
     )
@@ -326,6 +351,7 @@ def correct_displacement(
     *,
     radius: float = 0.0,
     hard_only: bool = False,
+    overlap: OverlapRule = "bounded",
 ) -> NDArray[np.float64]:
     """The corrected displacement [m] of a point, or of a sphere around it (DESIGN §3).
 
@@ -347,6 +373,8 @@ def correct_displacement(
         Radius [m] of the sphere centred on ``point``, ``>= 0`` (0 for a point).
     hard_only : bool
         Only push end points out of obstacles; ignore the zones.
+    overlap : {"bounded", "paper"}
+        The overlap rule of :func:`correct` (``"paper"``: the weighted average alone).
 
     Returns
     -------
@@ -357,6 +385,7 @@ def correct_displacement(
     dlt = geometry._vec3(delta, "delta")
     r = geometry._scalar(radius, "radius", minimum=0.0)
     eta_law = viscosity.get_law(law)
+    check_overlap(overlap)
     if isinstance(obstacles, geometry.MovingObstacle):
         raise _bad("obstacles", obstacles, "obstacles at one instant (use MovingObstacle.at(t))")
     if isinstance(obstacles, geometry._OBSTACLE_TYPES):
@@ -370,12 +399,14 @@ def correct_displacement(
         return np.array(dlt)
     distance, normal = geometry.sphere_distances(obs, np.stack((p, p + dlt)), r)
     zone = np.array([o.zone for o in obs])
-    result = correct(dlt, distance[0], distance[1], normal[1], zone, eta_law, hard_only=hard_only)
+    result = correct(dlt, distance[0], distance[1], normal[1], zone, eta_law,
+                     hard_only=hard_only, overlap=overlap)
     return np.array(result.delta)
 
 
 __all__ = [
     "MAX_SAFETY_PUSHES",
+    "OVERLAP_RULES",
     "SAFETY_TOLERANCE",
     "Correction",
     "CorrectionState",

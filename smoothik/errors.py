@@ -35,6 +35,25 @@ class InvalidInput(SmoothIKError, ValueError):
         super().__init__(f"invalid {name}: {shown}; expected {expected}")
 
 
+class OutsideLimits(InvalidInput):
+    """A configuration has joints outside their position limits (beyond the tolerance).
+
+    Attributes:
+        joints: per offending joint ``(name, value, lower, upper)`` [rad or m].
+    """
+
+    def __init__(self, joints: Sequence[tuple[str, float, float, float]],
+                 tolerance: float) -> None:
+        self.joints = tuple(joints)
+        shown = "; ".join(f"{name} = {value:.6g} not in [{lo:.6g}, {hi:.6g}]"
+                          for name, value, lo, hi in self.joints[:10])
+        more = f" (and {len(self.joints) - 10} more)" if len(self.joints) > 10 else ""
+        super().__init__(
+            "q", shown + more,
+            f"every joint within its limits (tolerance {tolerance:g} rad or m); "
+            "IK(..., outside_limits=\"recover\") brings such joints back within the step bounds")
+
+
 class ShapeMismatch(InvalidInput):
     """Blocks of a level (or a configuration) have incompatible shapes."""
 
@@ -46,6 +65,14 @@ class EmptyStack(InvalidInput):
         super().__init__("levels", value, "at least one level with at least one row")
 
 
+def _close_names(name: str, existing: Sequence[str], n: int = 5) -> tuple[str, ...]:
+    """Names like ``name``: similar spellings first, then names containing it (any case)."""
+    close = difflib.get_close_matches(name, existing, n=n, cutoff=0.4)
+    low = name.lower()
+    close += [e for e in existing if low and low in e.lower() and e not in close]
+    return tuple(close[:n])
+
+
 class FrameNotFound(SmoothIKError, KeyError):
     """A frame name does not exist in the model; lists the closest existing names."""
 
@@ -54,8 +81,13 @@ class FrameNotFound(SmoothIKError, KeyError):
     def __init__(self, frame: str, existing: Iterable[str]) -> None:
         self.frame = frame
         self.existing = tuple(existing)
-        self.close = tuple(difflib.get_close_matches(frame, self.existing, n=5, cutoff=0.4))
-        hint = f"; did you mean {', '.join(map(repr, self.close))}?" if self.close else ""
+        self.close = _close_names(frame, self.existing)
+        if self.close:
+            hint = f"; did you mean {', '.join(map(repr, self.close))}?"
+        elif self.existing:  # nothing alike: show what names look like
+            hint = f"; e.g. {', '.join(map(repr, self.existing[:5]))}"
+        else:
+            hint = ""
         count = len(self.existing)
         super().__init__(
             f"{self.kind} {frame!r} not found in the model ({count} {self.kind}s){hint}"

@@ -18,11 +18,13 @@ class JointLimits:
     one-degree-of-freedom joint with finite limits ``[lo, hi]``, ``Δq`` is bounded by
     ``[lo − q, hi − q]`` (exact: integration is addition for these joints).  ``max_step`` [rad
     or m per update] additionally bounds every tangent component, floating base included; it
-    is the per-update velocity bound (``velocity · dt``).  A joint found outside its limits is
-    brought back, at most ``max_step`` per update.  A joint whose limits are equal is locked at
-    that value, as the URDF says — except ``0 == 0``, which urdfdom writes for a ``<limit>``
-    tag without ``lower``/``upper`` and which is read as "no position limits" (the loader
-    rejects ``lower > upper``).
+    is the per-update velocity bound (``velocity · dt``).  A joint found outside its limits may
+    only move back toward them, as fast as ``max_step`` allows and never faster (without a step
+    bound: back within its limits in one update); :meth:`outside` names such joints (``IK``
+    raises :class:`~smoothik.errors.OutsideLimits` by default).  A joint whose limits are equal
+    is locked at that value, as the URDF says — except ``0 == 0``, which urdfdom writes for a
+    ``<limit>`` tag without ``lower``/``upper`` and which is read as "no position limits" (the
+    loader rejects ``lower > upper``).
     """
 
     idx_q: np.ndarray
@@ -30,6 +32,7 @@ class JointLimits:
     lower_q: np.ndarray
     upper_q: np.ndarray
     max_step: np.ndarray  # (nv,), inf where unbounded
+    names: tuple[str, ...] = ()  # joint name of each idx_q entry
 
     @classmethod
     def from_robot(
@@ -37,7 +40,7 @@ class JointLimits:
     ) -> JointLimits:
         """Limits of ``robot``; ``dt`` [s] turns the URDF velocity limits into step bounds."""
         model = robot.model
-        iq, iv = [], []
+        iq, iv, names = [], [], []
         for jid in range(1, model.njoints):
             joint = model.joints[jid]
             if joint.nq == 1 and joint.nv == 1:
@@ -52,6 +55,7 @@ class JointLimits:
                 ):
                     iq.append(i)
                     iv.append(joint.idx_v)
+                    names.append(str(model.names[jid]))
         step = np.full(robot.nv, np.inf)
         if max_step is not None:
             ms = np.broadcast_to(np.asarray(max_step, dtype=float), (robot.nv,))
@@ -71,6 +75,7 @@ class JointLimits:
             robot.lower_limits[q_iq].copy(),
             robot.upper_limits[q_iq].copy(),
             step,
+            tuple(names),
         )
 
     def bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -81,10 +86,19 @@ class JointLimits:
         lo = self.lower_q - qi
         hi = self.upper_q - qi
         cap = self.max_step[self.idx_v]
-        # Outside its limits, a joint may only move back toward them (and at most ``cap``).
-        lower[self.idx_v] = np.clip(np.maximum(lo, -cap), None, np.minimum(hi, cap))
-        upper[self.idx_v] = np.maximum(np.minimum(hi, cap), lower[self.idx_v])
+        # Inside: [max(lo, -cap), min(hi, cap)].  Outside, farther than one step: exactly one
+        # step back ([-cap, -cap] above the upper limit, [cap, cap] below the lower one).
+        lower[self.idx_v] = np.minimum(np.maximum(lo, -cap), cap)
+        upper[self.idx_v] = np.maximum(np.minimum(hi, cap), -cap)
         return lower, upper
+
+    def outside(self, q: np.ndarray, tol: float = 0.0) -> list[tuple[str, float, float, float]]:
+        """``(name, value, lower, upper)`` of every joint of ``q`` beyond its limits by more
+        than ``tol`` [rad or m]."""
+        qi = q[self.idx_q]
+        bad = np.flatnonzero((qi < self.lower_q - tol) | (qi > self.upper_q + tol))
+        return [(self.names[j] if self.names else f"q[{int(self.idx_q[j])}]", float(qi[j]),
+                 float(self.lower_q[j]), float(self.upper_q[j])) for j in bad]
 
     def violation(self, q: np.ndarray) -> float:
         """Largest excursion of ``q`` beyond the limits [rad or m]; 0 when inside."""

@@ -204,6 +204,21 @@ def close_pairs(state: ObserverState, obstacles: ObstacleBatch,
     return i_obs, k_obs
 
 
+@dataclass(frozen=True)
+class ApproachRows:
+    """The guard's linearised non-penetration rows and the pair each row belongs to.
+
+    Attributes:
+        limits: the rows ``nᵀ J Δq ≥ −max(d, 0)`` (one per close pair).
+        observer_index: (R,) observer of each row.
+        obstacle_index: (R,) obstacle of each row.
+    """
+
+    limits: LinearInequalities
+    observer_index: np.ndarray
+    obstacle_index: np.ndarray
+
+
 def approach_limits(
     oset: ObserverSet,
     kin: Kinematics,
@@ -211,6 +226,18 @@ def approach_limits(
     obstacles: ObstacleBatch,
     reach: float = 2.0,
 ) -> LinearInequalities | None:
+    """The rows of :func:`approach_rows` alone (None when no pair is close)."""
+    rows = approach_rows(oset, kin, state, obstacles, reach)
+    return None if rows is None else rows.limits
+
+
+def approach_rows(
+    oset: ObserverSet,
+    kin: Kinematics,
+    state: ObserverState,
+    obstacles: ObstacleBatch,
+    reach: float = 2.0,
+) -> ApproachRows | None:
     """Linearised non-penetration rows ``nᵀ J Δq ≥ −max(d, 0)`` for every close pair.
 
     ``n`` is the pair's unit normal (obstacle → observer), ``J`` its anchor's Jacobian and ``d``
@@ -230,7 +257,8 @@ def approach_limits(
     normals = state.normals[i_obs, k_obs]
     arms = _cross(normals, state.anchors[i_obs, k_obs])
     rows = (np.concatenate([normals, -arms], axis=1) @ kin.data.J) * oset.support[i_obs]
-    return LinearInequalities.at_least(rows, -np.maximum(dist[i_obs, k_obs], 0.0))
+    limits = LinearInequalities.at_least(rows, -np.maximum(dist[i_obs, k_obs], 0.0))
+    return ApproachRows(limits, i_obs, k_obs)
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from smoothik.correction import correct
+from smoothik.correction import OverlapRule, correct
 from smoothik.errors import UnknownName
 from smoothik.geometry import Obstacle, ObstacleBatch
 from smoothik.observers import (
@@ -131,6 +131,7 @@ def find_promotions(
     hard_only: bool,
     obstacle_motion: np.ndarray | None = None,
     start_distances: np.ndarray | None = None,
+    overlap: OverlapRule = "bounded",
 ) -> list[Promotion]:
     """Observers whose displacement would enter a zone (or an obstacle), with their correction.
 
@@ -147,6 +148,11 @@ def find_promotions(
     — inside the zone by the fraction η of the obstacle's normal motion, the whole of it at the
     surface.  (Relative to the closest obstacle only: with several obstacles moving
     differently, the others are corrected in that obstacle's frame.)
+
+    The promoted point is the anchor facing the closest obstacle ``k``; for a capsule or a
+    cylinder (whose anchor differs per obstacle) it is corrected with *that point's* distances
+    and normals to every other obstacle, not with those of the anchors facing them.
+    ``overlap`` is the overlap rule of :func:`smoothik.correction.correct`.
     """
     if not len(oset) or not len(obstacles):
         return []
@@ -166,14 +172,22 @@ def find_promotions(
     for i in candidates:
         k = int(np.argmin(d_end[i]))
         delta = motion.displacement[i, k]
+        if oset.is_sphere[i]:
+            # A sphere's anchor (its centre) is the same point for every obstacle.
+            start_i, end_i, normals_i = d_start[i], d_end[i], motion.end_normals[i]
+        else:
+            start_i, end_i, normals_i = _anchor_distances(
+                state, motion, obstacles, int(i), k, d_start[i],
+                obstacle_motion if moved else None)
         result = correct(
             rel[i, k],
-            d_start[i],
-            d_end[i],
-            motion.end_normals[i],
+            start_i,
+            end_i,
+            normals_i,
             zones,
             law,
             hard_only=hard_only,
+            overlap=overlap,
         )
         if result.state == "free":
             continue
@@ -192,3 +206,33 @@ def find_promotions(
             )
         )
     return promotions
+
+
+def _anchor_distances(
+    state: ObserverState,
+    motion: ObserverMotion,
+    obstacles: ObstacleBatch,
+    i: int,
+    k: int,
+    pair_start: np.ndarray,
+    obstacle_motion: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Start distances (K,), end distances (K,) and end normals (K, 3) of observer ``i``'s
+    anchor facing obstacle ``k``, to every obstacle [m].
+
+    Obstacle ``k`` keeps the pair's own measure (the observer's distance to it); the others are
+    measured from that same anchor point, before and after its displacement.  With moving
+    obstacles the start distance to ``j`` is taken to ``j`` where it was, i.e. from the point
+    shifted by ``j``'s motion to ``j`` where it is.
+    """
+    start_point = state.anchors[i, k]
+    end_d, end_n = obstacles.sphere_distances((start_point + motion.displacement[i, k])[None])
+    if obstacle_motion is None:
+        start_d = obstacles.sphere_distances(start_point[None])[0][0]
+    else:
+        start_d = np.diagonal(obstacles.sphere_distances(start_point[None] + obstacle_motion)[0])
+    start_d, end_d, end_n = start_d.copy(), end_d[0], end_n[0]
+    start_d[k] = pair_start[k]
+    end_d[k] = motion.end_distances[i, k]
+    end_n[k] = motion.end_normals[i, k]
+    return start_d, end_d, end_n

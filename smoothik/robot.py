@@ -71,21 +71,33 @@ class Kinematics:
             self.com_jacobian = np.zeros((3, model.nv))
             self.com = np.full(3, np.nan)
 
-    def frame_placement(self, frame_id: int) -> pin.SE3:
-        """World placement of a frame (translation in metres)."""
-        return self.data.oMf[frame_id]
+    def _frame(self, frame: int | str) -> int:
+        """A frame index from an index or a name (:class:`FrameNotFound` for an unknown name)."""
+        if isinstance(frame, str):
+            return self.robot.frame_id(frame)
+        if isinstance(frame, int | np.integer) and not isinstance(frame, bool):
+            if not 0 <= int(frame) < self.robot.model.nframes:
+                raise InvalidInput("frame", frame,
+                                   f"a frame name or an index in [0, {self.robot.model.nframes})")
+            return int(frame)
+        raise InvalidInput("frame", frame, "a frame name (str) or index (int)")
 
-    def frame_jacobian(self, frame_id: int) -> np.ndarray:
+    def frame_placement(self, frame: int | str) -> pin.SE3:
+        """World placement of a frame, given by name or index (translation in metres)."""
+        return self.data.oMf[self._frame(frame)]
+
+    def frame_jacobian(self, frame: int | str) -> np.ndarray:
         """(6, nv) frame Jacobian in LOCAL_WORLD_ALIGNED: rows [linear; angular]."""
-        return pin.getFrameJacobian(self.robot.model, self.data, frame_id, _LWA)
+        return pin.getFrameJacobian(self.robot.model, self.data, self._frame(frame), _LWA)
 
-    def point_position(self, frame_id: int, local_point: np.ndarray) -> np.ndarray:
+    def point_position(self, frame: int | str, local_point: np.ndarray) -> np.ndarray:
         """World position [m] of a point given in the frame's coordinates."""
-        placement = self.data.oMf[frame_id]
+        placement = self.data.oMf[self._frame(frame)]
         return placement.translation + placement.rotation @ local_point
 
-    def point_jacobian(self, frame_id: int, local_point: np.ndarray) -> np.ndarray:
+    def point_jacobian(self, frame: int | str, local_point: np.ndarray) -> np.ndarray:
         """(3, nv) Jacobian of the world position of a point fixed in a frame."""
+        frame_id = self._frame(frame)
         J = self.frame_jacobian(frame_id)
         offset = self.data.oMf[frame_id].rotation @ local_point
         # v_point = v_origin + ω × r = v_origin − [r]× ω

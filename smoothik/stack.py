@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from smoothik.correction import correct
+from smoothik.correction import OverlapRule, correct
 from smoothik.errors import EmptyStack, InvalidInput
 from smoothik.geometry import (
     Capsule,
@@ -111,13 +111,15 @@ class EffectorCorrection:
 
 
 def correct_effectors(
-    stack: Stack, obstacles: ObstacleBatch, law: ViscosityLaw, hard_only: bool
+    stack: Stack, obstacles: ObstacleBatch, law: ViscosityLaw, hard_only: bool,
+    overlap: OverlapRule = "bounded",
 ) -> tuple[Stack, tuple[EffectorCorrection, ...]]:
     """Pass 1: correct every effector's asked displacement against the obstacles (DESIGN §3).
 
     Effectors are points (radius 0): a goal inside an obstacle is pushed onto its surface, a
     goal inside a smooth zone has its approach damped.  Returns the stack with corrected
-    right-hand sides, and one record per effector that was changed.
+    right-hand sides, and one record per effector that was changed.  ``overlap`` is the
+    overlap rule of :func:`smoothik.correction.correct`.
     """
     if not stack.effectors or not len(obstacles):
         return stack, ()
@@ -129,7 +131,8 @@ def correct_effectors(
     b_new = [b.copy() for _, b, _ in stack.blocks]
     records = []
     for i, eff in enumerate(stack.effectors):
-        result = correct(asked[i], d0[i], d1[i], n1[i], zones, law, hard_only=hard_only)
+        result = correct(asked[i], d0[i], d1[i], n1[i], zones, law, hard_only=hard_only,
+                         overlap=overlap)
         if result.state != "free":
             b_new[eff.level][eff.row : eff.row + 3] = result.delta
             records.append(EffectorCorrection(eff.task.name, result.state, asked[i], result.delta))

@@ -32,11 +32,12 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from smoothik.errors import InvalidInput, SolverError, UnknownName
+from smoothik.correction import check_overlap
+from smoothik.errors import InvalidInput, OutsideLimits, SolverError, UnknownName
 from smoothik.geometry import Obstacle, ObstacleBatch
 from smoothik.hierarchy import (
     HierarchySolution,
@@ -47,11 +48,12 @@ from smoothik.hierarchy import (
 from smoothik.limits import JointLimits
 from smoothik.observers import (
     OBSERVER_MOTIONS,
+    ApproachRows,
     Observer,
     ObserverSet,
     ObserverState,
     approach_limits,
-    close_pairs,
+    approach_rows,
     observe,
     observe_at,
     observer_motion,
@@ -78,6 +80,9 @@ from smoothik.viscosity import ViscosityLaw, get_law
 
 MODES = ("none", "hard", "progressive")
 ON_FAILURE = ("raise", "keep")
+OUTSIDE_LIMITS = ("raise", "recover")
+#: Excursion beyond a joint limit accepted as rounding in an input configuration [rad or m].
+LIMIT_TOL = 1e-6
 #: Depth below an obstacle's surface an update may take an observer to before the step is
 #: shortened [m] (an observer already deeper, e.g. pushed by a moving obstacle, may not go
 #: deeper still).
@@ -101,13 +106,16 @@ class StepResult:
         promoted: the promoted observers with their level in the re-solved stack.
         corrected_effectors: pass-1 corrections of the user's position effectors.
         observer_distances: (N, K) observer–obstacle signed distances at the input ``q`` [m].
-        user_residuals: ‖A_k Δθ − b_k‖ of each user level in the applied solution.
+        user_residuals: ‖A_k Δθ − b_k‖ of each user level for the applied step ``dq``.
         timings: seconds spent per stage (``kinematics``, ``tasks``, ``pass1``, ``observers``,
             ``pass2``, ``integrate``, ``total``).
         ok: False when a solver failure was caught (``on_failure="keep"``): ``q`` is then the
             input configuration and ``failure`` holds the error.
         step_scale: fraction of the solved step applied (1 unless the clearance check after
-            integration shortened it; 0 when no shortened step was safe).
+            integration shortened it; 0 when no shortened step was safe).  ``solution`` and
+            ``user_residuals`` then describe the applied (shortened) step.
+        outside_limits: names of the joints that were outside their limits at the input ``q``
+            and are being brought back (``IK(outside_limits="recover")``); empty otherwise.
     """
 
     q: np.ndarray
@@ -123,6 +131,7 @@ class StepResult:
     ok: bool = True
     failure: SolverError | None = None
     step_scale: float = 1.0
+    outside_limits: tuple[str, ...] = ()
 
     @property
     def min_clearance(self) -> float:
@@ -212,6 +221,13 @@ class IK:
         qp_solver: QP solvers of a bounded level, in order (see
             :class:`~smoothik.hierarchy.HierarchySolver`): ``("daqp", "proxsuite")`` is about
             twice as fast per update as the default proxsuite-first order, same answers.
+        overlap: how overlapping zones combine in the corrections (see
+            :func:`smoothik.correction.correct`): ``"bounded"`` (default) or ``"paper"`` (the
+            paper's viscosity-weighted average alone).
+        outside_limits: an input ``q`` with joints beyond their limits (by more than
+            :data:`LIMIT_TOL`): ``"raise"`` :class:`~smoothik.errors.OutsideLimits` (default),
+            or ``"recover"``: bring them back as fast as the step bounds allow, named in
+            :attr:`StepResult.outside_limits`.
     """
 
     def __init__(
@@ -232,6 +248,8 @@ class IK:
         promoted_rows: str = "position",
         guard: bool = True,
         qp_solver: Sequence[str] = ("proxsuite", "daqp"),
+        overlap: str = "bounded",
+        outside_limits: str = "raise",
     ) -> None:
         if not isinstance(robot, Robot):
             raise InvalidInput("robot", robot, "a smoothik.Robot (see smoothik.load_robot)")
@@ -241,6 +259,10 @@ class IK:
             raise UnknownName("observer_motion", observer_motion, OBSERVER_MOTIONS)
         if on_failure not in ON_FAILURE:
             raise UnknownName("on_failure", on_failure, ON_FAILURE)
+        if outside_limits not in OUTSIDE_LIMITS:
+            raise UnknownName("outside_limits", outside_limits, OUTSIDE_LIMITS)
+        self.overlap = check_overlap(overlap)
+        self.outside_limits = outside_limits
         if not (np.isfinite(damping) and damping >= 0):
             raise InvalidInput("damping", damping, "a finite number ≥ 0")
         if not (isinstance(max_passes, int) and max_passes >= 1):
@@ -300,6 +322,9 @@ class IK:
         """
         clock = _Clock()
         q = self.robot.validate_q(q)
+        outside = self.limits.outside(q, LIMIT_TOL)
+        if outside and self.outside_limits == "raise":
+            raise OutsideLimits(outside, LIMIT_TOL)
         levels = validate_levels(levels)
         batch = self._obstacles(obstacles)
         motion_o = _validate_obstacle_motion(obstacle_motion, len(batch))
@@ -314,7 +339,8 @@ class IK:
         stack = build_stack(levels, kin)
         corrected: tuple[EffectorCorrection, ...] = ()
         if avoid:
-            stack, corrected = correct_effectors(stack, batch, self.law, hard_only)
+            stack, corrected = correct_effectors(stack, batch, self.law, hard_only,
+                                                 self.overlap)
         clock.lap("tasks")
 
         state = observe(oset, kin, batch)
@@ -324,7 +350,8 @@ class IK:
                                                                         strict=True)])
             start_distances = observe(oset, kin, before).distances
         guarded = avoid and self.guard
-        limits = approach_limits(oset, kin, state, batch) if guarded else None
+        rows = approach_rows(oset, kin, state, batch) if guarded else None
+        limits = rows.limits if rows is not None else None
         try:
             first = self.solver.solve(stack.blocks, lower, upper, self.damping, limits)
             last_blocks: tuple[LevelBlocks, ...] = tuple(stack.blocks)
@@ -342,7 +369,7 @@ class IK:
                     p
                     for p in find_promotions(
                         oset, kin, state, motion, batch, self.law, hard_only,
-                        motion_o, start_distances,
+                        motion_o, start_distances, self.overlap,
                     )
                     if id(p.observer) not in seen
                 ]
@@ -373,13 +400,14 @@ class IK:
                 clock.done(),
                 ok=False,
                 failure=failure,
+                outside_limits=tuple(name for name, *_ in outside),
             )
 
         dq = solution.x
         guard = (oset, batch) if guarded and len(oset) and len(batch) else None
         # The top level's error and Jacobian at q, taken now: landing recomputes the kinematics
         # (on the same data) at each trial configuration.
-        top = _TopLevel.at(levels[0], kin) if self.refine_top_level else None
+        top = _TopLevel.highest(levels, kin) if self.refine_top_level else None
         q_next = self._land(q, dq, top, guard)
         scale = 1.0
         if guard is not None:
@@ -388,12 +416,12 @@ class IK:
             # (no creeping in by a tolerance per update).
             allowed = np.minimum(state.distances, -PENETRATION_TOL_M) - _ROUNDING_M
             landed = observe_at(oset, self.robot, q_next, batch).distances
-            if limits is not None and not (landed >= allowed).all():
+            if rows is not None and not (landed >= allowed).all():
                 # Second-order correction first (one more solve): tighten each close pair's
                 # row by what the real motion lost against its linear prediction, so that only
                 # the pairs at fault give way — halving the whole step would also halve the
                 # push of an observer a moving obstacle is driving out.
-                tighter = _second_order_limits(limits, state, batch, dq, landed)
+                tighter = _second_order_limits(rows, state, dq, landed)
                 if tighter is not None:
                     try:
                         retry = self.solver.solve(last_blocks, lower, upper, self.damping,
@@ -406,15 +434,19 @@ class IK:
                         if (landed_retry >= allowed).all():
                             solution, dq, q_next = retry, retry.x, q_retry
                             landed = landed_retry
-            for _ in range(MAX_STEP_HALVINGS + 1):
-                if (landed >= allowed).all():  # the distances at the current q_next
-                    break
+            safe = bool((landed >= allowed).all())  # the distances at the current q_next
+            halvings = 0
+            while not safe and halvings < MAX_STEP_HALVINGS:
                 scale *= 0.5
+                halvings += 1
                 q_next = self._land(q, scale * dq, top, guard)
-                landed = observe_at(oset, self.robot, q_next, batch).distances
-            else:
+                safe = bool((observe_at(oset, self.robot, q_next, batch).distances
+                             >= allowed).all())
+            if not safe:
                 scale, q_next = 0.0, q.copy()
-            dq = scale * dq
+            if scale != 1.0:  # report what is applied, not what was solved
+                dq = scale * dq
+                solution = _applied(solution, last_blocks, dq)
         clock.lap("integrate")
         n_promoted = len(solution.residuals) - len(levels)
         return StepResult(
@@ -429,6 +461,7 @@ class IK:
             solution.residuals[n_promoted:],
             clock.done(),
             step_scale=scale,
+            outside_limits=tuple(name for name, *_ in outside),
         )
 
     def _land(self, q: np.ndarray, dq: np.ndarray, top: _TopLevel | None,
@@ -456,6 +489,14 @@ class IK:
             return q_next
         A = np.vstack([t.compute_jacobian(kin_next) for t in tasks])
         lower, upper = self.limits.bounds(q_next)
+        # The update's step bound holds for Δq + δ as a whole: δ gets what Δq left of it.
+        # Where nothing is left in the direction the limits ask (a joint still outside its
+        # limits, already moving back at the step bound), δ is 0.
+        step = self.limits.max_step
+        lower, upper = np.maximum(lower, -step - dq), np.minimum(upper, step - dq)
+        empty = lower > upper
+        if empty.any():
+            lower[empty] = upper[empty] = 0.0
         limits = None
         if guard is not None:  # the correction may not push an observer in either
             oset, batch = guard
@@ -499,14 +540,21 @@ class IK:
         return SolveResult(q, tuple(trajectory), errors, len(trajectory) - 1, converged, last)
 
 
-def _second_order_limits(limits: LinearInequalities, state: ObserverState, batch: ObstacleBatch,
-                         dq: np.ndarray, landed: np.ndarray) -> LinearInequalities | None:
-    """The guard rows tightened by each pair's second-order loss under ``dq`` (the rows are
-    those of :func:`~smoothik.observers.approach_limits`, same pair selection); ``Δq = 0``
+def _applied(solution: HierarchySolution, blocks: Sequence[LevelBlocks],
+             x: np.ndarray) -> HierarchySolution:
+    """``solution`` with ``x`` in place of its own and the residuals ‖A_k x − b_k‖ of ``x``."""
+    residuals = np.array([float(np.linalg.norm(blk[0] @ x - blk[1])) for blk in blocks])
+    x = x.copy()
+    x.setflags(write=False)
+    residuals.setflags(write=False)
+    return replace(solution, x=x, residuals=residuals)
+
+
+def _second_order_limits(rows: ApproachRows, state: ObserverState, dq: np.ndarray,
+                         landed: np.ndarray) -> LinearInequalities | None:
+    """The guard rows tightened by each pair's second-order loss under ``dq``; ``Δq = 0``
     stays feasible.  None when no row can be tightened."""
-    i_obs, k_obs = close_pairs(state, batch)
-    if i_obs.size != len(limits.lower):  # not the rows of approach_limits
-        return None
+    limits, i_obs, k_obs = rows.limits, rows.observer_index, rows.obstacle_index
     predicted = state.distances[i_obs, k_obs] + limits.matrix @ dq
     lost = np.maximum(predicted - landed[i_obs, k_obs], 0.0)
     lower = np.minimum(limits.lower + 1.5 * lost, 0.0)  # 1.5: the loss grows with the step
@@ -538,7 +586,9 @@ class _TopLevel:
     jacobian: np.ndarray
 
     @classmethod
-    def at(cls, level: Level, kin: Kinematics) -> _TopLevel:
+    def highest(cls, levels: Sequence[Level], kin: Kinematics) -> _TopLevel:
+        """The highest level with tasks (empty levels are skipped, as the solver does)."""
+        level = next(lv for lv in levels if lv.tasks)  # validate_levels: one has tasks
         return cls(level, np.concatenate([t.compute_error(kin) for t in level.tasks]),
                    np.vstack([t.compute_jacobian(kin) for t in level.tasks]))
 
