@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
-from smoothik.errors import SmoothIKError
+from smoothik.errors import InvalidInput, SmoothIKError
 from smoothik.two_pass import MODES
 
 
@@ -82,9 +84,26 @@ def _print_summary(summary: dict, description: str) -> None:
         print(f"  goal '{goal}': {verdict}")
 
 
+def check_output_paths(**paths: str | None) -> None:
+    """Fail before any work when an output file could not be written: its folder must exist
+    and be writable (``--plot /nonexistent/x.png`` used to fail after the whole run)."""
+    for option, path in paths.items():
+        if path is None:
+            continue
+        folder = Path(path).expanduser().resolve().parent
+        if Path(path).is_dir():
+            raise InvalidInput(f"--{option}", path, "a file name, not a folder")
+        if not folder.is_dir():
+            raise InvalidInput(f"--{option}", path, f"a file in an existing folder ({folder} "
+                               "does not exist)")
+        if not os.access(folder, os.W_OK):
+            raise InvalidInput(f"--{option}", path, f"a file in a writable folder ({folder})")
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from smoothik.scenes import get_scene, run_scene
 
+    check_output_paths(plot=args.plot, record=args.record)
     scene = get_scene(args.scene)
     if args.plot or args.record or args.view:
         from smoothik.viz.outputs import require_extras
@@ -118,6 +137,7 @@ def _add_bench_parser(sub: argparse._SubParsersAction) -> None:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from smoothik.bench import main_bench
 
+    check_output_paths(out=args.out)
     return main_bench(args.cases, repeat=args.repeat, steps=args.steps, as_json=args.json,
                       out=args.out)
 

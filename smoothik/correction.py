@@ -1,4 +1,4 @@
-"""Progressive directional viscosity: correcting a desired displacement (DESIGN §3).
+"""Progressive directional viscosity: correcting a desired displacement (docs/design.md §3).
 
 For a point ``p`` with desired displacement ``Δ`` [m] and obstacles ``k = 0..K−1`` of zone
 thickness ``D_k`` [m], let ``d0_k`` be the signed distance [m] of ``p``, ``d'_k`` that of the end
@@ -90,7 +90,7 @@ def check_overlap(overlap: object) -> OverlapRule:
 
 @dataclass(frozen=True, slots=True)
 class Correction:
-    """The outcome of :func:`correct` (DESIGN §3).
+    """The outcome of :func:`correct` (docs/design.md §3).
 
     Attributes
     ----------
@@ -139,7 +139,7 @@ def correct(
     hard_only: bool = False,
     overlap: OverlapRule = "bounded",
 ) -> Correction:
-    """Correct one point's desired displacement against K obstacles (DESIGN §3).
+    """Correct one point's desired displacement against K obstacles (docs/design.md §3).
 
     Vectorised over the obstacles (no Python loop over them); see the module docstring for the
     rules, the weighted average and the safety projections.
@@ -353,7 +353,7 @@ def correct_displacement(
     hard_only: bool = False,
     overlap: OverlapRule = "bounded",
 ) -> NDArray[np.float64]:
-    """The corrected displacement [m] of a point, or of a sphere around it (DESIGN §3).
+    """The corrected displacement [m] of a point, or of a sphere around it (docs/design.md §3).
 
     A pure function: the start and end distances and the end normals are computed with the
     closed forms of :func:`smoothik.geometry.point_distances` (minus ``radius``), then

@@ -1,11 +1,11 @@
-"""Obstacle and observer primitives, and their signed distances (DESIGN §2).
+"""Obstacle and observer primitives, and their signed distances (docs/design.md §2).
 
 Primitives
 ----------
 Obstacles are :class:`Sphere`, :class:`Capsule` (a segment with a radius; radius 0 is a bare
 segment), :class:`Cylinder` (solid, finite) and :class:`HalfSpace` (the paper's "half-plane",
 the set ``{x : normal·x ≤ offset}``).  Each carries ``zone``, the thickness ``D`` [m] of its
-smooth collision zone (DESIGN §3).  Observers are spheres, capsules and cylinders whose
+smooth collision zone (docs/design.md §3).  Observers are spheres, capsules and cylinders whose
 coordinates are expressed in a link frame (their ``zone`` is unused).  Every length is in metres.
 Shapes are frozen; an obstacle is moved by building a moved copy (:meth:`Sphere.translated`,
 :func:`moving`).
@@ -31,7 +31,8 @@ penetration depth with a minus sign).  ``result.normal`` is a unit vector pointi
 ``o2``, in penetration too (it is then the direction that separates ``o2`` from ``o1``);
 ``getNearestPoint1()`` lies on ``o1``, ``getNearestPoint2()`` on ``o2`` and
 ``p2 = p1 + d · normal`` in both regimes.  Passing the obstacle first therefore gives the normal
-of DESIGN §2 directly.  Known limitations of coal 3.0.3, found by comparing with the closed form:
+of docs/design.md §2 directly.  Known limitations of coal 3.0.3, found by comparing with the
+closed form:
 
 * sphere vs cylinder, sphere centre *inside* the cylinder with a cap nearer than the side: coal
   reports the side-ward (radial) penetration, which is deeper than the true minimal one through
@@ -201,7 +202,7 @@ class _ValueEquality:
 
 @dataclass(frozen=True, eq=False)
 class Sphere(_ValueEquality):
-    """A solid sphere (DESIGN §2).
+    """A solid sphere (docs/design.md §2).
 
     Parameters
     ----------
@@ -248,7 +249,7 @@ class Sphere(_ValueEquality):
 
 @dataclass(frozen=True, eq=False)
 class Capsule(_ValueEquality):
-    """The set of points within ``radius`` of the segment ``a → b`` (DESIGN §2).
+    """The set of points within ``radius`` of the segment ``a → b`` (docs/design.md §2).
 
     Parameters
     ----------
@@ -311,7 +312,7 @@ class Capsule(_ValueEquality):
 
 @dataclass(frozen=True, eq=False)
 class Cylinder(_ValueEquality):
-    """A solid finite cylinder (DESIGN §2).
+    """A solid finite cylinder (docs/design.md §2).
 
     Parameters
     ----------
@@ -378,7 +379,7 @@ class Cylinder(_ValueEquality):
 
 @dataclass(frozen=True, eq=False)
 class HalfSpace(_ValueEquality):
-    """The obstacle ``{x : normal·x ≤ offset}`` (the paper's half-plane, DESIGN §2).
+    """The obstacle ``{x : normal·x ≤ offset}`` (the paper's half-plane, docs/design.md §2).
 
     Parameters
     ----------
@@ -438,7 +439,7 @@ _OBSERVER_TYPES = (Sphere, Capsule, Cylinder)
 
 @dataclass(frozen=True)
 class MovingObstacle:
-    """An obstacle translated along a trajectory (DESIGN §2: obstacles can move).
+    """An obstacle translated along a trajectory (docs/design.md §2: obstacles can move).
 
     ``trajectory(t)`` is the translation [m] of ``shape`` at time ``t`` [s].
     """
@@ -489,7 +490,7 @@ def obstacle_displacement(before: Obstacle, after: Obstacle) -> FloatArray:
 
 @dataclass(frozen=True, slots=True)
 class PointProximity:
-    """Signed distances of points to one obstacle (DESIGN §2).
+    """Signed distances of points to one obstacle (docs/design.md §2).
 
     Attributes
     ----------
@@ -579,7 +580,7 @@ def _kernel(obstacle: Any) -> _Kernel:
 
 
 def point_distances(obstacle: Obstacle, points: ArrayLike) -> PointProximity:
-    """Closed-form signed distances of points to an obstacle (DESIGN §2).
+    """Closed-form signed distances of points to an obstacle (docs/design.md §2).
 
     Vectorised over the points (no Python loop).  Inside the obstacle the distance is negative
     and the normal still points outward (the direction that pushes the point out):
@@ -615,7 +616,7 @@ def point_distances(obstacle: Obstacle, points: ArrayLike) -> PointProximity:
 def sphere_distances(
     obstacles: Sequence[Obstacle], centres: ArrayLike, radii: ArrayLike
 ) -> tuple[FloatArray, FloatArray]:
-    """Signed distances and normals of N spheres against K obstacles (hot path, DESIGN §2).
+    """Signed distances and normals of N spheres against K obstacles (hot path, docs/design.md §2).
 
     For a convex obstacle the signed distance of a ball is that of its centre minus its radius,
     with the same normal, so this is exact (``tests/test_geometry.py`` checks it against
@@ -793,7 +794,7 @@ _PACKERS: dict[type, Callable[[Any], tuple[Callable[..., Any], tuple]]] = {
 
 @dataclass(frozen=True, slots=True)
 class Proximity:
-    """Signed distance between an obstacle and another shape (DESIGN §2).
+    """Signed distance between an obstacle and another shape (docs/design.md §2).
 
     Attributes
     ----------
@@ -858,7 +859,7 @@ class DistanceQuery:
         rotation: ArrayLike,
         translation: ArrayLike,
     ) -> Proximity:
-        """Signed distance from ``obstacle`` to ``shape`` placed by a link pose (DESIGN §2).
+        """Signed distance from ``obstacle`` to ``shape`` placed by a link pose (docs/design.md §2).
 
         Parameters
         ----------
@@ -914,7 +915,7 @@ class DistanceQuery:
 def shape_distance(
     obstacle: Obstacle, shape: ObserverShape, rotation: ArrayLike, translation: ArrayLike
 ) -> Proximity:
-    """One-shot :meth:`DistanceQuery.shape_distance` (creates its own query; DESIGN §2)."""
+    """One-shot :meth:`DistanceQuery.shape_distance` (creates its own query; docs/design.md §2)."""
     return DistanceQuery().shape_distance(obstacle, shape, rotation, translation)
 
 

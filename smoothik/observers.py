@@ -1,4 +1,4 @@
-"""Observers: primitives on the links that watch the obstacles (DESIGN §4.3).
+"""Observers: primitives on the links that watch the obstacles (docs/design.md §4.3).
 
 An :class:`Observer` is a sphere, capsule or cylinder fixed in a frame of the robot.  Each
 update, :func:`observe` measures every observer–obstacle pair at ``q`` and
@@ -291,7 +291,8 @@ def observer_motion(
     dq: np.ndarray,
     how: str,
 ) -> ObserverMotion:
-    """Displacement induced by ``dq`` on each anchor, by Jacobian or exactly (DESIGN §4.3)."""
+    """Displacement induced by ``dq`` on each anchor, by Jacobian or exactly
+    (docs/design.md §4.3)."""
     if how == "jacobian":
         # World twist [v₀; ω] of every observer's frame at once (data.J, world axes at the
         # origin, masked by each frame's support), then each anchor's v₀ + ω × a.

@@ -1,4 +1,4 @@
-"""Promotion: colliding observers become high-priority position effectors (DESIGN §4.4).
+"""Promotion: colliding observers become high-priority position effectors (docs/design.md §4.4).
 
 An observer whose motion under the first solution would enter an obstacle's smooth zone (or
 the obstacle itself) is *promoted*, for this update only, to a position effector that asks for
@@ -136,8 +136,9 @@ def find_promotions(
     """Observers whose displacement would enter a zone (or an obstacle), with their correction.
 
     Each observer's anchor displacement toward its closest obstacle (smallest end distance) is
-    corrected against every obstacle (DESIGN §3).  Observers ending outside every zone (outside
-    every obstacle in ``hard_only`` mode), or inside a zone but moving away, are not promoted;
+    corrected against every obstacle (docs/design.md §3).  Observers ending outside every zone
+    (outside every obstacle in ``hard_only`` mode), or inside a zone but moving away, are not
+    promoted;
     an observer that would end inside an obstacle always is.
 
     ``obstacles`` are where they will be at the end of the update.  With ``obstacle_motion``

@@ -265,7 +265,7 @@ class Robot:
     def frame_placements_at(self, q: np.ndarray) -> list[pin.SE3]:
         """Frame placements at ``q`` computed on the look-ahead data (``data`` is untouched).
 
-        Used for the exact observer motion at ``q ⊕ Δθ`` (DESIGN §4.3).
+        Used for the exact observer motion at ``q ⊕ Δθ`` (docs/design.md §4.3).
         """
         pin.framesForwardKinematics(self.model, self.lookahead_data, q)
         return self.lookahead_data.oMf

@@ -1,7 +1,7 @@
 """The user's levels as numeric blocks, and the correction of their position effectors.
 
 :func:`build_stack` turns ``Level`` objects into ``(A, b, w)`` blocks for
-:mod:`smoothik.hierarchy`; :func:`correct_effectors` is pass 1's correction (DESIGN §4.2):
+:mod:`smoothik.hierarchy`; :func:`correct_effectors` is pass 1's correction (docs/design.md §4.2):
 the asked displacement of every position effector is corrected against the obstacles.
 """
 
@@ -114,7 +114,8 @@ def correct_effectors(
     stack: Stack, obstacles: ObstacleBatch, law: ViscosityLaw, hard_only: bool,
     overlap: OverlapRule = "bounded",
 ) -> tuple[Stack, tuple[EffectorCorrection, ...]]:
-    """Pass 1: correct every effector's asked displacement against the obstacles (DESIGN §3).
+    """Pass 1: correct every effector's asked displacement against the obstacles
+    (docs/design.md §3).
 
     Effectors are points (radius 0): a goal inside an obstacle is pushed onto its surface, a
     goal inside a smooth zone has its approach damped.  Returns the stack with corrected

@@ -9,7 +9,7 @@ solver, what the plots and the 3-D viewer show:
 * each observer's state: ``"free"`` (outside every smooth zone), ``"zone"`` (inside the zone
   of thickness ``D`` of some obstacle), ``"hard"`` (inside an obstacle, by more than
   :data:`HARD_TOLERANCE_M`) or ``"promoted"`` (promoted to a position effector by the update
-  that leaves this configuration, DESIGN §4.4);
+  that leaves this configuration, docs/design.md §4.4);
 * the error of each user level (norm of its tasks' errors) [m or rad].
 
 Which observers each update promoted is recorded by the run itself

@@ -1,4 +1,4 @@
-"""One IK update with progressive Cartesian inequality constraints (DESIGN §4).
+"""One IK update with progressive Cartesian inequality constraints (docs/design.md §4).
 
 This file is the method; each step is one call into the module named for it::
 
@@ -197,7 +197,7 @@ class IK:
         mode: ``"progressive"`` (the paper's full method), ``"hard"`` (hard collisions only:
             end points inside an obstacle are pushed onto its surface) or ``"none"``.
         observer_motion: ``"jacobian"`` (``J_obs Δθ₁``) or ``"exact"`` (kinematics of a copy at
-            ``q ⊕ Δθ₁``), DESIGN §4.3.
+            ``q ⊕ Δθ₁``), docs/design.md §4.3.
         promotion: ``"paper"`` (hard level, then one level per smooth collider sorted by
             distance), ``"single-level"``, or a policy function (see :mod:`smoothik.promotion`).
         viscosity: law ``η(d, D)`` by name (``"linear"``, ``"smoothstep"``) or a callable.
@@ -312,7 +312,7 @@ class IK:
         *,
         obstacle_motion: np.ndarray | None = None,
     ) -> StepResult:
-        """One update from ``q`` (DESIGN §4); ``levels`` are in priority order, highest first.
+        """One update from ``q`` (docs/design.md §4); ``levels`` in priority order, highest first.
 
         ``obstacles`` are where they will be when the update lands.  ``obstacle_motion``
         ((K, 3) [m], optional) is how far each moved over the update (see

@@ -1,4 +1,4 @@
-"""Progressive directional viscosity laws ``η(d, D)`` (DESIGN §3).
+"""Progressive directional viscosity laws ``η(d, D)`` (docs/design.md §3).
 
 A law maps the signed distance ``d`` [m] of a displacement's end point to an obstacle, and the
 obstacle's zone thickness ``D`` [m] (``> 0``), to a viscosity ``η ∈ [0, 1]``: 0 at the zone's
@@ -29,7 +29,7 @@ ViscosityLaw: TypeAlias = Callable[[NDArray[np.float64], "NDArray[np.float64] | 
 
 
 def linear(d: ArrayLike, D: ArrayLike) -> NDArray[np.float64]:
-    """Linear viscosity ``η = clip(1 − d/D, 0, 1)`` (the default law, DESIGN §3).
+    """Linear viscosity ``η = clip(1 − d/D, 0, 1)`` (the default law, docs/design.md §3).
 
     Parameters
     ----------
@@ -48,7 +48,7 @@ def linear(d: ArrayLike, D: ArrayLike) -> NDArray[np.float64]:
 
 
 def smoothstep(d: ArrayLike, D: ArrayLike) -> NDArray[np.float64]:
-    """Smoothstep viscosity ``η = 3s² − 2s³`` with ``s = clip(1 − d/D, 0, 1)`` (DESIGN §3).
+    """Smoothstep viscosity ``η = 3s² − 2s³`` with ``s = clip(1 − d/D, 0, 1)`` (docs/design.md §3).
 
     Same end values as :func:`linear` (1 for ``d ≤ 0`` [m], 0 for ``d ≥ D`` [m]) with zero
     slope at both borders of the zone; ``η = 1/2`` in the middle of the zone, like the linear law.

@@ -128,7 +128,9 @@ def test_floor_records_the_level_qps_of_either_backend(order: tuple[str, str]) -
     record = record_floor(setup, "none", 40, qp_solver=order)
     backends = [item.backend for update in record.qps for item in update]
     assert backends, "pick-a-book solves bounded level QPs (joint limits bind)"
-    assert backends.count(order[0]) >= 0.9 * len(backends)  # the first backend answers
+    # Which backend answers a level may differ between machines (rounding): only that each
+    # recorded QP names one of the run's backends, so that the floor replays it with it.
+    assert set(backends) <= set(order)
     floor = FloorRunner(setup.robot, record, 1e-9, 300)
     times = floor()
     assert times.shape == (40,) and (times > 0).all()

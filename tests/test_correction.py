@@ -1,4 +1,4 @@
-"""Progressive directional viscosity and the corrected displacement (DESIGN §3).
+"""Progressive directional viscosity and the corrected displacement (docs/design.md §3).
 
 The paper's Figure 2 situations, every branch of the correction (free, zone, partial entry,
 hard, overlapping zones, safety projections, hard-only mode), the viscosity laws, and
@@ -455,7 +455,7 @@ def test_corrected_end_is_out_of_every_half_space(obstacle_list, p, delta) -> No
 @settings(max_examples=200, deadline=None)
 @given(obstacles(), vec3, step3)
 def test_weighted_average_formula_matches_a_per_obstacle_loop(obstacle, p, delta) -> None:
-    """The vectorised kernel vs a direct transcription of DESIGN §3 for K copies of zones."""
+    """The vectorised kernel vs a direct transcription of docs/design.md §3 for K zones."""
     others = [obstacle.translated([0.05, 0.0, 0.0]), obstacle.translated([0.0, -0.04, 0.02])]
     obs = [obstacle, *others]
     states = [end_state(o, p, delta) for o in obs]

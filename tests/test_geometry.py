@@ -1,4 +1,4 @@
-"""Obstacle primitives and their distances (DESIGN §2).
+"""Obstacle primitives and their distances (docs/design.md §2).
 
 The central check: the closed forms of ``point_distances`` (used on the hot path for sphere
 observers) agree with ``coal.distance`` to 1e-9 on distance and normal for every obstacle type,

@@ -275,3 +275,20 @@ def test_frame_placement_takes_a_name_and_unknown_names_are_explained(chain15):
         chain15.joint_id("joint_1x")
     with pytest.raises(JointNotFound, match="e.g. 'joint_1'"):  # nothing alike: examples
         chain15.joint_id("elbow")
+
+
+@pytest.mark.parametrize("argv", [["run", "chain-sphere", "--plot", "/nonexistent/x.png"],
+                                  ["run", "chain-sphere", "--record", "/nonexistent/r.html"],
+                                  ["bench", "pick-a-book", "--out", "/nonexistent/b.json"]])
+def test_unwritable_outputs_fail_before_the_run(argv, capsys, monkeypatch):
+    """A one-line error and exit code 2, before any update is computed."""
+    from smoothik import bench, cli, scenes
+
+    def no_run(*args, **kwargs):
+        raise AssertionError("the run started before the output path was checked")
+
+    monkeypatch.setattr(scenes, "run_scene", no_run)
+    monkeypatch.setattr(bench, "main_bench", no_run)
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "does not exist" in err[0] and err[0].startswith("smoothik: error:")

@@ -118,7 +118,8 @@ def _whole_body_reach(robot_name: str, q0: np.ndarray | None, feet: tuple[str, s
 
 def talos_wall_reach_setup() -> SceneSetup:
     """Talos reaches for a point behind a wall in front of it, past a ball and a pole; the
-    target, inside the wall, is pushed onto the wall's surface (DESIGN §3, hard collision)."""
+    target, inside the wall, is pushed onto the wall's surface (docs/design.md §3, hard
+    collision)."""
     obstacles = (
         HalfSpace([-1.0, 0.0, 0.0], -0.60, zone=0.05),  # wall: x ≥ 0.60
         Sphere([0.35, -0.30, 0.95], 0.07, zone=0.05),  # a ball on the way

@@ -46,7 +46,7 @@ class PositionTask(Task):
     Error ``e = p − target`` [m], with ``p`` the world position of ``local_point`` (given in the
     frame's coordinates).  The asked displacement ``−gain·e`` is clamped to ``max_step`` metres
     per update.  Its three rows are a *position effector*: pass 1 of an update corrects the
-    asked displacement against obstacles (DESIGN §4.2).
+    asked displacement against obstacles (docs/design.md §4.2).
     """
 
     frame: str
