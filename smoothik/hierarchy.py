@@ -69,6 +69,7 @@ import numpy as np
 from numpy.typing import NDArray
 from proxsuite import proxqp
 
+from smoothik import core as _core_switch
 from smoothik.errors import EmptyStack, InvalidInput, ShapeMismatch, SolverError
 
 try:  # scipy comes with qpsolvers; numpy's SVD (the same LAPACK routine) otherwise
@@ -260,6 +261,7 @@ class HierarchySolver:
     def __init__(
         self, *, eps_abs: float = 1e-9, max_iter: int = 300, rank_tol: float = 1e-9,
         fallback: bool = True, qp_solver: Sequence[str] = ("proxsuite", "daqp"),
+        core: str | None = None,
     ) -> None:
         for name, value in (("eps_abs", eps_abs), ("rank_tol", rank_tol)):
             ok = isinstance(value, int | float) and not isinstance(value, bool)
@@ -279,6 +281,9 @@ class HierarchySolver:
         self.qp_solver: tuple[str, ...] = order
         self._qps: OrderedDict[tuple[int, int, int], Any] = OrderedDict()
         self._n_qp_built = 0
+        # "compiled" or "python" (smoothik.core); levels the compiled core handed back so far.
+        self.core = _core_switch.resolve(core)
+        self.n_core_fallbacks = 0
 
     @property
     def n_qp_built(self) -> int:
@@ -340,6 +345,8 @@ class HierarchySolver:
             elif lo is None or hi is None:
                 lo, hi = np.full(stack.n, -np.inf), np.full(stack.n, np.inf)
                 width = hi - lo
+        if self.core == "compiled":
+            return _core_switch.solve_compiled(self, stack, lo, hi, width, lam, inequalities)
         return self._solve(stack, lo, hi, width, lam, inequalities)
 
     # ------------------------------------------------------------------ internals
@@ -1034,11 +1041,13 @@ def solve_hierarchy(
     *,
     solver: HierarchySolver | None = None,
     inequalities: LinearInequalities | None = None,
+    core: str | None = None,
 ) -> HierarchySolution:
-    """Convenience: uses `solver` if given, else a fresh HierarchySolver (no hidden global cache).
+    """Convenience: uses `solver` if given, else a fresh HierarchySolver (no hidden global cache)
+    running ``core`` (``"compiled"`` or ``"python"``, see :mod:`smoothik.core`).
 
     See :meth:`HierarchySolver.solve` for the parameters and the maths.
     """
-    return (solver if solver is not None else HierarchySolver()).solve(
+    return (solver if solver is not None else HierarchySolver(core=core)).solve(
         levels, lower, upper, damping, inequalities
     )

@@ -1,0 +1,153 @@
+"""Which implementation solves the level hierarchy: the compiled core or the Python reference.
+
+``core="compiled"`` (the default) runs :func:`smoothik._core.solve_hierarchy`, a C++ port of
+:meth:`smoothik.hierarchy.HierarchySolver._solve`: the same SVD per level with the same rank
+decision (singular values ``> rank_tol · max(1, σ_max)``), the same closed form when no bound
+binds, and for a bounded level an exact dual active-set method (Goldfarb–Idnani, written for
+smoothik) whose answer is accepted only when it passes the optimality check of the Python
+reference (:func:`smoothik.hierarchy._kkt_ok`) and stays within the bounds.  A level whose
+compiled answer fails that check is handed to the Python chain
+(:meth:`HierarchySolver._solve_qp`: proxsuite, daqp, the exact fallbacks, else
+:class:`~smoothik.errors.SolverError`); its status is then ``"solved_fallback"``.
+
+``core="python"`` is the reference implementation, unchanged.
+
+When the extension is missing (a machine without a C++ compiler installed smoothik from its
+sources as pure Python), ``"compiled"`` runs the Python reference instead and warns once
+(:class:`CompiledCoreMissing`).  ``SMOOTHIK_CORE=python`` in the environment changes the
+default core.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from smoothik.errors import InvalidInput, UnknownName
+
+if TYPE_CHECKING:
+    from smoothik.hierarchy import (
+        HierarchySolution,
+        HierarchySolver,
+        LinearInequalities,
+        _Stack,
+    )
+
+__all__ = ["CORES", "CompiledCoreMissing", "available", "default_core", "resolve"]
+
+#: The implementations of the hierarchy, by name.
+CORES = ("compiled", "python")
+
+try:
+    from smoothik import _core as _ext  # type: ignore[attr-defined]
+except ImportError as exc:  # no compiler at install time, or a broken build
+    _ext = None
+    _IMPORT_ERROR: ImportError | None = exc
+else:
+    _IMPORT_ERROR = None
+
+_warned = False
+
+# Level status codes of smoothik._core (hierarchy.hpp, LevelStatus).
+_STATUS = ("closed_form", "solved", "solved_fallback", "no_freedom", "empty")
+
+
+class CompiledCoreMissing(UserWarning):
+    """The compiled core (``smoothik._core``) is not installed: the Python reference runs."""
+
+
+def available() -> bool:
+    """Whether the compiled extension ``smoothik._core`` could be imported."""
+    return _ext is not None
+
+
+def default_core() -> str:
+    """``$SMOOTHIK_CORE`` when set, else ``"compiled"``."""
+    return os.environ.get("SMOOTHIK_CORE", "compiled")
+
+
+def resolve(core: str | None) -> str:
+    """The core that will run for ``core`` (None: :func:`default_core`).
+
+    Raises:
+        UnknownName: ``core`` is not one of :data:`CORES`.
+    """
+    name = default_core() if core is None else core
+    if name not in CORES:
+        raise UnknownName("core", name, CORES)
+    if name == "compiled" and _ext is None:
+        global _warned
+        if not _warned:
+            _warned = True
+            warnings.warn(
+                "smoothik's compiled core (smoothik._core) is not installed "
+                f"({_IMPORT_ERROR}); running the Python reference implementation, which is "
+                "exact but slower. Reinstall on a machine with a C++17 compiler "
+                "(pip install -e .) for the compiled core.",
+                CompiledCoreMissing, stacklevel=3)
+        return "python"
+    return name
+
+
+def solve_compiled(
+    solver: HierarchySolver,
+    st: _Stack,
+    lo: np.ndarray | None,
+    hi: np.ndarray | None,
+    width: np.ndarray | None,
+    lam: float,
+    ineq: LinearInequalities | None,
+    *,
+    force_fallback: bool = False,
+) -> HierarchySolution:
+    """:meth:`HierarchySolver._solve` by the compiled core, on inputs ``solve`` validated.
+
+    ``force_fallback`` hands every bounded level to the Python chain (tests of that path).
+    """
+    from smoothik import hierarchy as hy
+
+    n = st.n
+    bounded = lo is not None and hi is not None
+    empty_row = np.zeros((0, n))
+    empty = np.zeros(0)
+    if bounded:
+        assert lo is not None and hi is not None and width is not None  # for mypy
+        if ineq is not None:
+            x0 = np.minimum(np.maximum(lo, 0.0), hi)
+            excess = ineq.violation(x0)
+            if excess > hy._BOUND_TOL:
+                raise InvalidInput(
+                    "inequalities", f"violated by {excess:.3g} at the start point",
+                    "rows that x = 0 (clipped into the bounds) satisfies")
+        lo_a, hi_a = lo, hi
+    else:
+        lo_a = hi_a = empty
+    g_mat, g_lo, g_hi = ((ineq.matrix, ineq.lower, ineq.upper) if ineq is not None
+                         else (empty_row, empty, empty))
+    sqrt_w = np.concatenate([
+        np.full(st.starts[k + 1] - st.starts[k], sw) if isinstance(sw, float) else sw
+        for k, sw in enumerate(st.sqrt_w)])
+    limits: list[Any] = []
+
+    def fallback(k: int, x: np.ndarray, base: float, zv: np.ndarray, h: np.ndarray,
+                 g: np.ndarray) -> tuple[np.ndarray, int, float]:
+        # The Python reference's chain for this one level, on the very level problem.
+        if not limits:
+            rows_in = np.flatnonzero((np.isfinite(lo) | np.isfinite(hi))  # type: ignore[arg-type]
+                                     & (width > hy._FIXED_WIDTH))  # type: ignore[operator]
+            limits.append(hy._Limits(lo, hi, rows_in, ineq))  # type: ignore[arg-type]
+        x_new, n_it, _how, ex = solver._solve_qp(k, x, base, zv, h, g, limits[0])
+        return x_new, n_it, ex
+
+    x, residuals, status, iters, ranks, times, n_fb = _ext.solve_hierarchy(
+        st.a, st.b, sqrt_w, st.starts, bounded, lo_a, hi_a, g_mat, g_lo, g_hi, lam,
+        solver.rank_tol, solver.eps_abs, solver.max_iter, fallback, force_fallback)
+    solver.n_core_fallbacks += n_fb
+    x.setflags(write=False)
+    residuals.setflags(write=False)
+    return hy.HierarchySolution(
+        x=x, residuals=residuals, status=tuple(_STATUS[s] for s in status),
+        iterations=tuple(iters), solve_time_s=tuple(times), ranks=tuple(ranks))
