@@ -212,6 +212,8 @@ class IK:
         qp_solver: QP solvers of a bounded level, in order (see
             :class:`~smoothik.hierarchy.HierarchySolver`): ``("daqp", "proxsuite")`` is about
             twice as fast per update as the default proxsuite-first order, same answers.
+        core: ``"compiled"`` (default) or ``"python"``: which implementation solves the levels
+            (see :mod:`smoothik.core`; the compiled one falls back to ``qp_solver`` per level).
     """
 
     def __init__(
@@ -232,6 +234,7 @@ class IK:
         promoted_rows: str = "position",
         guard: bool = True,
         qp_solver: Sequence[str] = ("proxsuite", "daqp"),
+        core: str | None = None,
     ) -> None:
         if not isinstance(robot, Robot):
             raise InvalidInput("robot", robot, "a smoothik.Robot (see smoothik.load_robot)")
@@ -259,7 +262,7 @@ class IK:
             raise UnknownName("promoted_rows", promoted_rows, PROMOTED_ROWS)
         self.promoted_rows = promoted_rows
         self.limits = JointLimits.from_robot(robot, max_joint_step, dt)
-        self.solver = HierarchySolver(eps_abs=eps_abs, qp_solver=qp_solver)
+        self.solver = HierarchySolver(eps_abs=eps_abs, qp_solver=qp_solver, core=core)
         self._observer_set: ObserverSet | None = None
         self._obstacle_batch: ObstacleBatch | None = None
 

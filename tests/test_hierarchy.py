@@ -445,7 +445,7 @@ def test_qp_objects_are_reused_and_results_match_a_fresh_solver() -> None:
     # only builds objects for the levels daqp fails on).
     rng = np.random.default_rng(21)
     levels, lower, upper = _bounded_problem(rng)
-    solver = HierarchySolver(qp_solver=PROXSUITE_FIRST)
+    solver = HierarchySolver(qp_solver=PROXSUITE_FIRST, core="python")
     first = solver.solve(levels, lower, upper)
     assert first.status.count("solved") >= 2
     built = solver.n_qp_built
@@ -469,7 +469,8 @@ def test_qp_objects_are_reused_and_results_match_a_fresh_solver() -> None:
 def test_solve_hierarchy_uses_the_given_solver_only() -> None:
     rng = np.random.default_rng(22)
     levels, lower, upper = _bounded_problem(rng)
-    solver = HierarchySolver(qp_solver=PROXSUITE_FIRST)  # n_qp_built counts proxsuite objects
+    # n_qp_built counts proxsuite objects (the Python core)
+    solver = HierarchySolver(qp_solver=PROXSUITE_FIRST, core="python")
     solve_hierarchy(levels, lower, upper)  # a fresh, throw-away solver
     assert solver.n_qp_built == 0
     via = solve_hierarchy(levels, lower, upper, solver=solver)
@@ -888,7 +889,7 @@ def test_a_rejected_daqp_answer_goes_to_proxsuite(monkeypatch: pytest.MonkeyPatc
 
     monkeypatch.setattr(hierarchy, "_kkt_ok", lambda *args: False)
     levels, lower, upper = _bounded_problem(np.random.default_rng(25))
-    solver = HierarchySolver()
+    solver = HierarchySolver(core="python")  # the Python chain's order
     sol = solver.solve(levels, lower, upper)
     assert solver.n_qp_built > 0 and sol.status.count("solved") >= 2
     monkeypatch.undo()

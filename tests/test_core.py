@@ -1,0 +1,310 @@
+"""The compiled core (smoothik._core) against the Python reference (smoothik.hierarchy).
+
+The reference for equality is the Python core with daqp first: both are exact dual active-set
+methods, so they agree to rounding amplified by the level's conditioning.  (proxsuite's answer is
+only polished on its active set, which the check accepts within its tolerance: on the g1 scene
+it was measured 9e-4 away from both exact answers on one level with damping-only curvature.)
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import smoothik as sik
+from smoothik import core, hierarchy
+from smoothik.errors import InvalidInput, ShapeMismatch, SolverError, UnknownName
+from smoothik.hierarchy import HierarchySolver, LinearInequalities
+from smoothik.scenes import get_scene, run_scene, scene_names
+
+ROOT = Path(__file__).resolve().parents[1]
+EXACT_FIRST = ("daqp", "proxsuite")
+# Scene level problems: damping-only curvature (1e-6) in the last levels amplifies rounding; the
+# two Python orders differ by up to 1.5e-9 there and the compiled core by up to 6.7e-9 [rad].
+SCENE_DQ_TOL = 1e-7
+RES_TOL = 1e-9
+BOUND_TOL = 1e-9
+
+pytestmark = pytest.mark.skipif(not core.available(), reason="smoothik._core is not built")
+
+
+def _same_statuses(python: tuple[str, ...], compiled: tuple[str, ...]) -> bool:
+    # "solved_fallback" in the compiled core means its answer failed the check and the Python
+    # chain solved the level: the same level problem, solved.
+    norm = {"solved_fallback": "solved"}
+    return [norm.get(s, s) for s in python] == [norm.get(s, s) for s in compiled]
+
+
+def _compare(problem: tuple[Any, ...], dq_tol: float, relative: bool) -> None:
+    levels, lower, upper, damping, ineq, eps_abs = problem
+    ref = HierarchySolver(core="python", eps_abs=eps_abs, qp_solver=EXACT_FIRST).solve(
+        levels, lower, upper, damping, ineq)
+    got = HierarchySolver(core="compiled", eps_abs=eps_abs).solve(
+        levels, lower, upper, damping, ineq)
+    assert _same_statuses(ref.status, got.status), (ref.status, got.status)
+    assert ref.ranks == got.ranks
+    scale = max(1.0, float(np.abs(ref.x).max())) if relative else 1.0
+    assert np.abs(got.x - ref.x).max() <= dq_tol * scale
+    assert np.all(np.abs(got.residuals - ref.residuals)
+                  <= RES_TOL * np.maximum(1.0, ref.residuals))
+    if lower is not None:
+        assert np.all(got.x >= lower - BOUND_TOL) and np.all(got.x <= upper + BOUND_TOL)
+    if ineq is not None:
+        assert ineq.violation(got.x) <= BOUND_TOL
+    assert not got.x.flags.writeable and got.x.shape == ref.x.shape
+
+
+# ------------------------------------------------------------------ every scene
+
+
+def _record_scene(name: str, steps: int, mode: str) -> list[tuple[Any, ...]]:
+    """The level problems a Python-core run of the scene solves, as given to the solver."""
+    problems: list[tuple[Any, ...]] = []
+    real = HierarchySolver.solve
+
+    def spy(self: HierarchySolver, levels: Any, lower: Any = None, upper: Any = None,
+            damping: float = 1e-8, inequalities: Any = None) -> Any:
+        problems.append((
+            [tuple(np.array(part) for part in level) for level in levels],
+            None if lower is None else np.array(lower), None if upper is None else np.array(upper),
+            damping, inequalities, self.eps_abs))
+        return real(self, levels, lower, upper, damping, inequalities)
+
+    HierarchySolver.solve = spy  # type: ignore[method-assign]
+    try:
+        run_scene(name, mode=mode, steps=steps, core="python")
+    finally:
+        HierarchySolver.solve = real  # type: ignore[method-assign]
+    return problems
+
+
+@pytest.mark.parametrize("name", scene_names())
+def test_both_cores_solve_every_scene_problem_alike(name: str) -> None:
+    scene = get_scene(name)
+    modes = ("progressive", "hard") if name.startswith("chain") else (scene.default_mode,)
+    problems = [p for mode in modes
+                for p in _record_scene(name, min(25, scene.default_steps), mode)]
+    assert problems
+    for problem in problems:
+        _compare(problem, SCENE_DQ_TOL, relative=False)
+
+
+@pytest.mark.parametrize("name", ["pick-a-book", "chain-sphere"])
+def test_compiled_runs_keep_joint_limits_and_clearance(name: str) -> None:
+    steps = 30
+    run_c = run_scene(name, steps=steps, core="compiled")
+    run_p = run_scene(name, steps=steps, core="python", qp_solver=EXACT_FIRST)
+    robot = run_c.setup.robot
+    lo, hi = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
+    finite = (np.abs(lo) < 1e10) & (np.abs(hi) < 1e10)  # URDF "no limit" is ±1.8e308
+    for q in run_c.trajectory:
+        assert np.all(q[finite] >= lo[finite] - 1e-9) and np.all(q[finite] <= hi[finite] + 1e-9)
+    # The same run to rounding over these updates (the same clearances, the same goal error).
+    np.testing.assert_allclose(run_c.clearance, run_p.clearance, atol=1e-6)
+    np.testing.assert_allclose(run_c.trajectory[-1], run_p.trajectory[-1], atol=1e-6)
+
+
+# ------------------------------------------------------------------ random stacks
+
+
+@st.composite
+def stacks(draw: st.DrawFn) -> tuple[Any, ...]:
+    """Rank-deficient bounded stacks: A = B C with rank below the rows, boxes that may bind,
+    fixed and unbounded coordinates, weights, general inequalities feasible at the start."""
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    n = draw(st.integers(2, 12))
+    levels = []
+    for _ in range(draw(st.integers(1, 4))):
+        m = draw(st.integers(1, 7))
+        rank = draw(st.integers(0, min(m, n)))
+        a = rng.standard_normal((m, rank)) @ rng.standard_normal((rank, n))
+        b = rng.standard_normal(m)
+        kind = draw(st.sampled_from(["none", "scalar", "rows"]))
+        if kind == "none":
+            levels.append((a, b))
+        elif kind == "scalar":
+            levels.append((a, b, float(rng.uniform(0.1, 10.0))))
+        else:
+            levels.append((a, b, rng.uniform(0.1, 10.0, m)))
+    lower = upper = None
+    if draw(st.booleans()):
+        width = draw(st.sampled_from([0.05, 0.3, 2.0]))
+        lower = -width * rng.uniform(0.2, 1.0, n)
+        upper = width * rng.uniform(0.2, 1.0, n)
+        shift = rng.uniform(-0.5, 0.5, n) * width * draw(st.sampled_from([0.0, 1.0]))
+        lower, upper = lower + shift, upper + shift  # bounds need not contain 0
+        if draw(st.booleans()):
+            i = int(rng.integers(n))
+            lower[i] = upper[i] = shift[i]  # a fixed coordinate
+        if draw(st.booleans()):
+            i = int(rng.integers(n))
+            lower[i], upper[i] = -np.inf, np.inf
+    ineq = None
+    if draw(st.booleans()):
+        p = draw(st.integers(1, 5))
+        g = rng.standard_normal((p, n))
+        x0 = np.zeros(n) if lower is None else np.clip(0.0, lower, upper)
+        gx = g @ x0
+        ineq = LinearInequalities(g, gx - rng.uniform(0.0, 0.2, p), gx + rng.uniform(0.0, 0.2, p))
+    damping = draw(st.sampled_from([1e-8, 1e-6, 1e-3]))
+    return levels, lower, upper, damping, ineq, 1e-9
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(problem=stacks())
+def test_both_cores_agree_on_random_rank_deficient_bounded_stacks(problem: tuple[Any, ...]) -> None:
+    _compare(problem, 1e-9, relative=True)
+
+
+@settings(max_examples=100, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), r=st.integers(1, 30), m=st.integers(1, 40))
+def test_dual_qp_matches_daqp(seed: int, r: int, m: int) -> None:
+    """The compiled dual active set alone: the same exact minimiser as daqp, checked KKT."""
+    from smoothik import _core  # type: ignore[attr-defined]
+
+    rng = np.random.default_rng(seed)
+    h = rng.uniform(1e-3, 10.0, r)
+    g = rng.standard_normal(r)
+    c = rng.standard_normal((m, r))
+    lo = -rng.uniform(0.0, 1.0, m)
+    hi = rng.uniform(0.0, 1.0, m)
+    lo[rng.random(m) < 0.2] = -np.inf
+    y, lam, status, _ = _core.dual_qp(h, g, c, lo, hi)
+    y_ref, _, flag, _ = hierarchy._daqp_level(h, g, c, lo, hi, 300)
+    assert status == 0 and y is not None and y_ref is not None
+    assert hierarchy._kkt_ok(y, lam, h, g, c, lo, hi)
+    assert np.all(c @ y >= lo - 1e-10) and np.all(c @ y <= hi + 1e-10)
+    np.testing.assert_allclose(y, y_ref, atol=1e-8 * (1.0 + np.abs(y_ref).max()))
+
+
+# ------------------------------------------------------------------ fallback and failures
+
+
+def _bounded_stack(seed: int) -> tuple[Any, ...]:
+    rng = np.random.default_rng(seed)
+    n = 8
+    levels = [(rng.standard_normal((3, n)), 3 * rng.standard_normal(3)),
+              (rng.standard_normal((2, n)) @ rng.standard_normal((n, n)), rng.standard_normal(2)),
+              (np.eye(n), rng.standard_normal(n))]
+    return levels, -0.3 * np.ones(n), 0.3 * np.ones(n)
+
+
+def _solve_forced_fallback(solver: HierarchySolver, levels: Any, lower: Any,
+                           upper: Any) -> sik.HierarchySolution:
+    stack = hierarchy._validate_levels(levels)
+    lo, hi, width = hierarchy._validate_bounds(lower, upper, stack.n)
+    return core.solve_compiled(solver, stack, lo, hi, width, 1e-8, None, force_fallback=True)
+
+
+def test_a_level_the_compiled_core_hands_back_is_solved_by_the_python_chain() -> None:
+    levels, lower, upper = _bounded_stack(3)
+    ref = HierarchySolver(core="python", qp_solver=EXACT_FIRST).solve(levels, lower, upper)
+    assert "solved" in ref.status
+    solver = HierarchySolver(core="compiled", qp_solver=EXACT_FIRST)
+    got = _solve_forced_fallback(solver, levels, lower, upper)
+    assert got.status == tuple("solved_fallback" if s == "solved" else s for s in ref.status)
+    assert solver.n_core_fallbacks == ref.status.count("solved")
+    np.testing.assert_allclose(got.x, ref.x, atol=1e-9)
+    np.testing.assert_allclose(got.residuals, ref.residuals, atol=1e-9)
+
+
+def test_a_solver_error_of_the_fallback_is_raised_not_swallowed(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    levels, lower, upper = _bounded_stack(4)
+    solver = HierarchySolver(core="compiled")
+
+    def fail(*args: Any) -> Any:
+        raise SolverError(int(args[0]), "TEST_FAILURE", 1.0, "simulated")
+
+    monkeypatch.setattr(solver, "_solve_qp", fail)
+    with pytest.raises(SolverError, match="TEST_FAILURE") as info:
+        _solve_forced_fallback(solver, levels, lower, upper)
+    assert info.value.level == 0
+
+
+def test_a_compiled_answer_failing_its_check_goes_to_the_fallback() -> None:
+    # One iteration cannot finish these levels: the compiled solver stops, the Python chain
+    # (whose iteration limit is the same but whose fallbacks are not limited) solves them.
+    levels, lower, upper = _bounded_stack(5)
+    solver = HierarchySolver(core="compiled", max_iter=1)
+    got = solver.solve(levels, lower, upper)
+    ref = HierarchySolver(core="python", qp_solver=EXACT_FIRST).solve(levels, lower, upper)
+    assert "solved_fallback" in got.status and solver.n_core_fallbacks >= 1
+    np.testing.assert_allclose(got.x, ref.x, atol=1e-8)
+
+
+@pytest.mark.parametrize("core_name", core.CORES)
+def test_both_cores_reject_the_same_bad_inputs(core_name: str) -> None:
+    solver = HierarchySolver(core=core_name)
+    a, b = np.eye(3), np.ones(3)
+    with pytest.raises(ShapeMismatch):
+        solver.solve([(a, np.ones(2))])
+    with pytest.raises(InvalidInput):
+        solver.solve([(a, b)], np.ones(3), np.zeros(3))
+    with pytest.raises(InvalidInput):
+        solver.solve([(a, b)], damping=-1.0)
+    with pytest.raises(InvalidInput, match="start point"):
+        solver.solve([(a, b)], inequalities=LinearInequalities.at_least(np.eye(3), np.ones(3)))
+
+
+def test_unknown_core_names_are_rejected() -> None:
+    with pytest.raises(UnknownName):
+        HierarchySolver(core="fortran")
+    with pytest.raises(UnknownName):
+        sik.IK(sik.load_robot("chain15"), core="fortran")
+
+
+# ------------------------------------------------------------------ installation
+
+
+def test_without_the_extension_smoothik_warns_once_and_runs_the_python_core() -> None:
+    """A machine without a compiler: the package imports, warns once, and gives the Python
+    reference's answers (the import failure simulated by blocking smoothik._core)."""
+    script = textwrap.dedent("""
+        import sys, warnings
+        sys.modules["smoothik._core"] = None  # import smoothik._core now raises ImportError
+        import numpy as np
+        import smoothik as sik
+        from smoothik import core
+        assert not core.available()
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            robot = sik.load_robot("chain15")
+            ik = sik.IK(robot, max_joint_step=0.1)
+            sik.IK(robot, core="compiled")
+            levels = [sik.Level([sik.PositionTask("tip", [0.3, 0.4, 0.0])])]
+            step = ik.step(np.full(robot.nq, 0.1), levels)
+        missing = [w for w in caught if issubclass(w.category, core.CompiledCoreMissing)]
+        assert len(missing) == 1, [str(w.message) for w in caught]
+        assert ik.solver.core == "python"
+        ref = sik.IK(robot, max_joint_step=0.1, core="python").step(np.full(robot.nq, 0.1), levels)
+        assert np.array_equal(step.q, ref.q)
+        print("OK")
+    """)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         env=env, timeout=300, check=False)
+    assert out.returncode == 0 and out.stdout.strip().endswith("OK"), out.stderr
+
+
+@pytest.mark.skipif(shutil.which("cmake") is None, reason="needs cmake on PATH")
+def test_the_build_without_a_compiler_configures_a_pure_python_install(tmp_path: Path) -> None:
+    """CMakeLists.txt with no usable C++ compiler: a warning, no failure (the wheel then holds
+    the Python package only)."""
+    env = {**os.environ, "CXX": str(tmp_path / "no-such-compiler")}
+    out = subprocess.run(
+        ["cmake", "-S", str(ROOT), "-B", str(tmp_path / "build"), "-DSKBUILD_STATE=wheel"],
+        capture_output=True, text=True, env=env, timeout=300, check=False)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "no C++ compiler found" in out.stderr
