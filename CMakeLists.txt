@@ -45,7 +45,8 @@ execute_process(
   OUTPUT_VARIABLE Eigen3_DIR OUTPUT_STRIP_TRAILING_WHITESPACE COMMAND_ERROR_IS_FATAL ANY)
 find_package(Eigen3 3.4 CONFIG REQUIRED)
 
-nanobind_add_module(_core NB_STATIC
+# NOMINSIZE: nanobind would compile the module with -Os, which makes Eigen several times slower.
+nanobind_add_module(_core NB_STATIC NOMINSIZE
   src/core/module.cpp
   src/core/hierarchy.cpp
   src/core/dual_qp.cpp)

@@ -113,12 +113,15 @@ def _add_bench_parser(sub: argparse._SubParsersAction) -> None:
                        help="updates per run (default: each case's own)")
     bench.add_argument("--json", action="store_true", help="print one JSON object per case")
     bench.add_argument("--out", default=None, metavar="FILE", help="also write the JSON here")
+    bench.add_argument("--core", action="append", choices=("python", "compiled"), default=None,
+                       help="core(s) the 'cores' case measures, repeatable (default both)")
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     from smoothik.bench import main_bench
 
     return main_bench(args.cases, repeat=args.repeat, steps=args.steps, as_json=args.json,
+                      cores=args.core,
                       out=args.out)
 
 

@@ -102,12 +102,14 @@ def results_json(results: Sequence[CaseResult]) -> str:
 
 def main_bench(names: Sequence[str], *, repeat: int, steps: int | None, as_json: bool,
                out: str | None, stdout: TextIO | None = None,
-               stderr: TextIO | None = None) -> int:
+               stderr: TextIO | None = None, cores: Sequence[str] | None = None) -> int:
     """``smoothik bench``: progress on stderr, tables on stdout (on stderr with ``--json``,
     stdout then holds only the JSON document); ``out`` also writes the JSON to a file."""
     stdout = sys.stdout if stdout is None else stdout
     stderr = sys.stderr if stderr is None else stderr
     options = _check_options(BenchOptions(repeat=repeat, steps=steps))
+    if cores:  # the cores the `cores` case measures, each once, in the order given
+        options = BenchOptions(repeat=repeat, steps=steps, cores=tuple(dict.fromkeys(cores)))
     chosen = _check_names(names) if names else case_names()
     fancy = rich_available()
     progress: Any = RichProgress() if fancy else PlainProgress(stderr)

@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from smoothik.bench.cores import _units as cores_units
+from smoothik.bench.cores import run_cores
 from smoothik.bench.measure import (
     LineFit,
     PlaneFit,
@@ -64,11 +66,13 @@ class BenchOptions:
         repeat: timed runs of every runner (after ``warmup`` untimed ones).
         steps: updates per run; ``None`` keeps each case's own (the scene's length).
         warmup: untimed runs of every runner first (QP objects, caches).
+        cores: the cores the ``cores`` case measures (:mod:`smoothik.bench.cores`).
     """
 
     repeat: int = 5
     steps: int | None = None
     warmup: int = 1
+    cores: tuple[str, ...] = ("python", "compiled")
 
     def steps_or(self, default: int) -> int:
         return default if self.steps is None else self.steps
@@ -474,6 +478,8 @@ CASES: dict[str, BenchCase] = {
                                         o.repeat, o.warmup)),
         BenchCase("scaling", "chain sweeps: observers, obstacles, levels, DoF",
                   run_scaling, _scaling_units),
+        BenchCase("cores", "the compiled-core targets for each core of --core (pick-a-book, "
+                  "talos vs pink and floor, talos + table + wall)", run_cores, cores_units),
     )
 }
 

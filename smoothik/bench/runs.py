@@ -238,7 +238,8 @@ def record_floor(setup: SceneSetup, mode: str, steps: int, **ik_overrides: Any) 
     the proxsuite boundary (``proxsuite.proxqp`` as seen by :mod:`smoothik.hierarchy` is
     replaced, for this run only, by a recording stand-in).
     """
-    runner = SceneRunner(setup, mode, steps, **ik_overrides)
+    # The Python core: its level QPs are what the floor replays (the compiled core's are C++).
+    runner = SceneRunner(setup, mode, steps, **{"core": "python", **ik_overrides})
     ik, robot = runner.ik, setup.robot
     seen: list[LevelQP] = []
     calls: list[tuple[np.ndarray, bool]] = []

@@ -63,6 +63,29 @@ struct Limits {
   }
 };
 
+// M = U diag(s) V' with U thin (m x min(m, r)), V full (r x r), s sorted down.  A wide M (the
+// usual level: a few rows, many free directions) goes through the QR of M' first, M' = Q [R; 0]:
+// the SVD of the small R' gives U, s and the first columns of V, and Q's last columns are the
+// rest of V (the null space of M) at the cost of one Householder QR instead of a full r x r SVD.
+void level_svd(const Mat& m_mat, Mat& u, Vec& s, Mat& v) {
+  const Eigen::Index m = m_mat.rows(), r = m_mat.cols();
+  if (m < r) {
+    Eigen::HouseholderQR<Mat> qr(m_mat.transpose());
+    v = qr.householderQ();  // r x r
+    const Mat rt = qr.matrixQR().topRows(m).triangularView<Eigen::Upper>().toDenseMatrix()
+                       .transpose();  // m x m
+    Eigen::JacobiSVD<Mat> small(rt, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    u = small.matrixU();
+    s = small.singularValues();
+    v.leftCols(m) = v.leftCols(m) * small.matrixV();
+  } else {
+    Eigen::BDCSVD<Mat> svd(m_mat, Eigen::ComputeThinU | Eigen::ComputeFullV);
+    u = svd.matrixU();
+    s = svd.singularValues();
+    v = svd.matrixV();
+  }
+}
+
 double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
@@ -110,8 +133,8 @@ HierarchyOutput solve_hierarchy(const HierarchyInput& in, const Fallback& fallba
     for (Eigen::Index j = 0; j < r; ++j) z_basis(free_cols[j], j) = 1.0;
   }
 
-  Mat m_mat, zv, c_mat;
-  Vec c, h, g, y, x_new, l_vec, u_vec;
+  Mat m_mat, zv, c_mat, u_mat, v_mat;
+  Vec c, h, g, y, x_new, l_vec, u_vec, s;
   for (int k = 0; k < n_levels; ++k) {
     const auto t0 = std::chrono::steady_clock::now();
     const Eigen::Index i0 = in.starts[k], i1 = in.starts[k + 1];
@@ -133,17 +156,16 @@ HierarchyOutput solve_hierarchy(const HierarchyInput& in, const Fallback& fallba
     c = (in.b.segment(i0, mk) - a_k * x).cwiseProduct(sw);
     // z = V y with M = U S V': the level's Hessian becomes diag(s^2 + lambda).  The whole of V
     // is needed (its last columns span the next null space), U only up to the rank.
-    Eigen::JacobiSVD<Mat> svd(m_mat, Eigen::ComputeThinU | Eigen::ComputeFullV);
-    const Vec& s = svd.singularValues();
+    level_svd(m_mat, u_mat, s, v_mat);
     const double s_max = s.size() ? s[0] : 0.0;
     Eigen::Index rank = 0;
     for (Eigen::Index i = 0; i < s.size(); ++i) {
       if (s[i] > in.rank_tol * std::max(1.0, s_max)) ++rank;
     }
     if (identity) {
-      zv = svd.matrixV();
+      zv = v_mat;
     } else {
-      zv.noalias() = z_basis * svd.matrixV();
+      zv.noalias() = z_basis * v_mat;
     }
     h = Vec::Constant(r, lam);
     h.head(rank) += s.head(rank).cwiseAbs2();
@@ -153,7 +175,7 @@ HierarchyOutput solve_hierarchy(const HierarchyInput& in, const Fallback& fallba
       g = Vec::Zero(r);
     }
     if (rank) {
-      g.head(rank) -= s.head(rank).cwiseProduct(svd.matrixU().leftCols(rank).transpose() * c);
+      g.head(rank) -= s.head(rank).cwiseProduct(u_mat.leftCols(rank).transpose() * c);
     }
     // Unconstrained optimum (directions without curvature, lambda = 0, are left at 0).
     y.resize(r);
