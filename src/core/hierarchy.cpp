@@ -79,7 +79,8 @@ void level_svd(const Mat& m_mat, Mat& u, Vec& s, Mat& v) {
     s = small.singularValues();
     v.leftCols(m) = v.leftCols(m) * small.matrixV();
   } else {
-    Eigen::BDCSVD<Mat> svd(m_mat, Eigen::ComputeThinU | Eigen::ComputeFullV);
+    // Tall: Jacobi on M (after its own QR preconditioner); r x r V is thin and full alike.
+    Eigen::JacobiSVD<Mat> svd(m_mat, Eigen::ComputeThinU | Eigen::ComputeFullV);
     u = svd.matrixU();
     s = svd.singularValues();
     v = svd.matrixV();
