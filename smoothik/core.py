@@ -92,6 +92,66 @@ def resolve(core: str | None) -> str:
     return name
 
 
+def solve_fast(
+    solver: HierarchySolver,
+    levels: Any,
+    lower: Any,
+    upper: Any,
+    damping: Any,
+    inequalities: Any,
+) -> HierarchySolution | None:
+    """:meth:`HierarchySolver.solve` by the compiled core straight from its arguments, or None
+    when they need the Python validation (which then raises, or converts them and calls
+    :func:`solve_compiled`).
+
+    The extension reads float64 C-contiguous arrays without copies and checks what the
+    validation would (shapes, finite rows, positive weights, ordered bounds, inequalities
+    feasible at the start point); validating constant inputs in Python on every call was a
+    large part of a compiled solve's time.
+    """
+    from smoothik import hierarchy as hy
+
+    if type(damping) is not float or (inequalities is not None
+                                       and type(inequalities) is not hy.LinearInequalities):
+        return None
+    g_mat = g_lo = g_hi = None
+    if inequalities is not None and len(inequalities.lower):
+        g_mat, g_lo, g_hi = inequalities.matrix, inequalities.lower, inequalities.upper
+    limits: list[Any] = []
+
+    def fallback(k: int, x: np.ndarray, base: float, zv: np.ndarray, h: np.ndarray,
+                 g: np.ndarray) -> tuple[np.ndarray, int, float]:
+        if not limits:  # the Python chain's view of the bounds, built only when needed
+            n = x.size
+            lo, hi, width = hy._validate_bounds(lower, upper, n)
+            if lo is None or hi is None or width is None:
+                lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
+            rows_in = np.flatnonzero((np.isfinite(lo) | np.isfinite(hi))
+                                     & (hi - lo > hy._FIXED_WIDTH))
+            ineq = inequalities if g_mat is not None else None
+            limits.append(hy._Limits(lo, hi, rows_in, ineq))
+        x_new, n_it, _how, ex = solver._solve_qp(k, x, base, zv, h, g, limits[0])
+        return x_new, n_it, ex
+
+    out = _ext.solve_levels(levels, lower, upper, damping, g_mat, g_lo, g_hi, solver.rank_tol,
+                            solver.eps_abs, solver.max_iter, fallback)
+    if out is None:
+        return None
+    return _solution(solver, out)
+
+
+def _solution(solver: HierarchySolver, out: tuple[Any, ...]) -> HierarchySolution:
+    from smoothik import hierarchy as hy
+
+    x, residuals, status, iters, ranks, times, n_fb = out
+    solver.n_core_fallbacks += n_fb
+    x.setflags(write=False)
+    residuals.setflags(write=False)
+    return hy.HierarchySolution(
+        x=x, residuals=residuals, status=tuple(_STATUS[s] for s in status),
+        iterations=tuple(iters), solve_time_s=tuple(times), ranks=tuple(ranks))
+
+
 def solve_compiled(
     solver: HierarchySolver,
     st: _Stack,
@@ -142,12 +202,6 @@ def solve_compiled(
         x_new, n_it, _how, ex = solver._solve_qp(k, x, base, zv, h, g, limits[0])
         return x_new, n_it, ex
 
-    x, residuals, status, iters, ranks, times, n_fb = _ext.solve_hierarchy(
+    return _solution(solver, _ext.solve_hierarchy(
         st.a, st.b, sqrt_w, st.starts, bounded, lo_a, hi_a, g_mat, g_lo, g_hi, lam,
-        solver.rank_tol, solver.eps_abs, solver.max_iter, fallback, force_fallback)
-    solver.n_core_fallbacks += n_fb
-    x.setflags(write=False)
-    residuals.setflags(write=False)
-    return hy.HierarchySolution(
-        x=x, residuals=residuals, status=tuple(_STATUS[s] for s in status),
-        iterations=tuple(iters), solve_time_s=tuple(times), ranks=tuple(ranks))
+        solver.rank_tol, solver.eps_abs, solver.max_iter, fallback, force_fallback))

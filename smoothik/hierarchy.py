@@ -331,6 +331,10 @@ class HierarchySolver:
             No solver of ``qp_solver`` (nor, with ``fallback``, the exact fallbacks) reached a
             checked answer on some level.
         """
+        if self.core == "compiled":  # inputs as the validation would make them: no copies
+            fast = _core_switch.solve_fast(self, levels, lower, upper, damping, inequalities)
+            if fast is not None:
+                return fast
         stack = _validate_levels(levels)
         lo, hi, width = _validate_bounds(lower, upper, stack.n)
         lam = _validate_damping(damping)

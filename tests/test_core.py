@@ -308,3 +308,33 @@ def test_the_build_without_a_compiler_configures_a_pure_python_install(tmp_path:
         capture_output=True, text=True, env=env, timeout=300, check=False)
     assert out.returncode == 0, out.stdout + out.stderr
     assert "no C++ compiler found" in out.stderr
+
+
+def test_the_no_copy_path_gives_what_the_validated_path_gives() -> None:
+    """Arrays as the validation makes them go to the extension without copies; the same problem
+    given as lists and Fortran-ordered arrays (validated and stacked in Python) must give the
+    same solution, bit for bit."""
+    levels, lower, upper = _bounded_stack(6)
+    w = np.linspace(0.5, 2.0, 2)
+    fast_levels = [levels[0] + (3.0,), levels[1] + (w,), levels[2]]
+    slow_levels = [(a.tolist(), list(b), *rest) for a, b, *rest in fast_levels]
+    slow_levels[2] = (np.asfortranarray(levels[2][0]), levels[2][1])
+    ineq = LinearInequalities.at_least(np.ones((1, 8)), np.array([-0.5]))
+    calls: list[bool] = []
+    real = core.solve_fast
+
+    def spy(*args: Any) -> Any:
+        out = real(*args)
+        calls.append(out is not None)
+        return out
+
+    solver = HierarchySolver(core="compiled")
+    try:
+        core.solve_fast = spy  # type: ignore[assignment]
+        fast = solver.solve(fast_levels, lower, upper, 1e-6, ineq)
+        slow = solver.solve(slow_levels, list(lower), list(upper), 1e-6, ineq)
+    finally:
+        core.solve_fast = real  # type: ignore[assignment]
+    assert calls == [True, False]
+    assert np.array_equal(fast.x, slow.x) and fast.status == slow.status
+    assert np.array_equal(fast.residuals, slow.residuals) and fast.ranks == slow.ranks

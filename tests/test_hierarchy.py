@@ -455,7 +455,7 @@ def test_qp_objects_are_reused_and_results_match_a_fresh_solver() -> None:
             (lv[0], lv[1] + 0.05 * rng.standard_normal(lv[1].shape), *lv[2:]) for lv in levels
         ]
         reused = solver.solve(levels, lower, upper)
-        fresh = HierarchySolver().solve(levels, lower, upper)
+        fresh = HierarchySolver(core="python").solve(levels, lower, upper)
         assert solver.n_qp_built == built
         assert reused.status == fresh.status
         np.testing.assert_allclose(reused.x, fresh.x, atol=1e-9)

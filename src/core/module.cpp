@@ -1,5 +1,9 @@
 // smoothik._core: the compiled hot path of smoothik (nanobind bindings).
 #include <nanobind/eigen/dense.h>
+#include <nanobind/ndarray.h>
+
+#include <cmath>
+#include <limits>
 #include <nanobind/nanobind.h>
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
@@ -49,6 +53,135 @@ nb::tuple solve_hierarchy(RMatRef a, VecRef b, VecRef sqrt_w, const std::vector<
                         out.n_fallback);
 }
 
+// The inputs of HierarchySolver.solve read without copies when they are already what the Python
+// validation would make of them (float64 C-contiguous arrays of the right shapes, finite rows,
+// positive weights, ordered bounds, the inequalities feasible at the start point).  Anything else
+// returns None: the Python validation then runs, and raises the error it names or converts.
+using CArr1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using CArr2 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+
+bool read_weight(nb::handle w, Eigen::Index m, Vec& sqrt_w, Eigen::Index at) {
+  if (w.is_none()) {
+    sqrt_w.segment(at, m).setOnes();
+    return true;
+  }
+  if (PyFloat_CheckExact(w.ptr()) || (PyLong_CheckExact(w.ptr()))) {
+    const double v = PyFloat_AsDouble(w.ptr());
+    if (PyErr_Occurred()) {
+      PyErr_Clear();
+      return false;
+    }
+    if (!(std::isfinite(v) && v > 0.0)) return false;
+    sqrt_w.segment(at, m).setConstant(std::sqrt(v));
+    return true;
+  }
+  CArr1 arr;
+  if (!nb::try_cast(w, arr, false) || static_cast<Eigen::Index>(arr.shape(0)) != m) return false;
+  for (Eigen::Index i = 0; i < m; ++i) {
+    const double v = arr.data()[i];
+    if (!(std::isfinite(v) && v > 0.0)) return false;
+    sqrt_w[at + i] = std::sqrt(v);
+  }
+  return true;
+}
+
+nb::object solve_levels(nb::handle levels, nb::handle lower, nb::handle upper, double damping,
+                        nb::handle g_mat_h, nb::handle g_lower_h, nb::handle g_upper_h,
+                        double rank_tol, double eps_abs, int max_iter, nb::object fallback) {
+  if (!(PyList_CheckExact(levels.ptr()) || PyTuple_CheckExact(levels.ptr()))) return nb::none();
+  if (!(std::isfinite(damping) && damping >= 0.0) || max_iter < 1) return nb::none();
+  const Py_ssize_t n_levels = PySequence_Fast_GET_SIZE(levels.ptr());
+  if (n_levels == 0) return nb::none();
+  std::vector<CArr2> a_list(n_levels);
+  std::vector<CArr1> b_list(n_levels);
+  std::vector<nb::handle> w_list(n_levels);
+  std::vector<int> starts{0};
+  Eigen::Index n = -1;
+  for (Py_ssize_t k = 0; k < n_levels; ++k) {
+    nb::handle level(PySequence_Fast_GET_ITEM(levels.ptr(), k));
+    if (!(PyTuple_CheckExact(level.ptr()) || PyList_CheckExact(level.ptr()))) return nb::none();
+    const Py_ssize_t len = PySequence_Fast_GET_SIZE(level.ptr());
+    if (len != 2 && len != 3) return nb::none();
+    nb::handle a_h(PySequence_Fast_GET_ITEM(level.ptr(), 0));
+    nb::handle b_h(PySequence_Fast_GET_ITEM(level.ptr(), 1));
+    w_list[k] = len == 3 ? nb::handle(PySequence_Fast_GET_ITEM(level.ptr(), 2)) : nb::none();
+    if (!nb::try_cast(a_h, a_list[k], false) || !nb::try_cast(b_h, b_list[k], false)) {
+      return nb::none();
+    }
+    const auto m = static_cast<Eigen::Index>(a_list[k].shape(0));
+    const auto cols = static_cast<Eigen::Index>(a_list[k].shape(1));
+    if (n < 0) n = cols;
+    if (cols != n || static_cast<Eigen::Index>(b_list[k].shape(0)) != m) return nb::none();
+    starts.push_back(starts.back() + static_cast<int>(m));
+  }
+  const Eigen::Index total = starts.back();
+  if (total == 0) return nb::none();
+  RMat a(total, n);
+  Vec b(total), sqrt_w(total);
+  for (Py_ssize_t k = 0; k < n_levels; ++k) {
+    const Eigen::Index m = starts[k + 1] - starts[k];
+    if (!m) continue;
+    a.middleRows(starts[k], m) = Eigen::Map<const RMat>(a_list[k].data(), m, n);
+    b.segment(starts[k], m) = Eigen::Map<const Vec>(b_list[k].data(), m);
+    if (!read_weight(w_list[k], m, sqrt_w, starts[k])) return nb::none();
+  }
+  if (!a.allFinite() || !b.allFinite()) return nb::none();
+  const bool has_ineq = !g_mat_h.is_none();
+  RMat g_mat(0, n);
+  Vec g_lower(0), g_upper(0);
+  if (has_ineq) {
+    CArr2 gm;
+    CArr1 gl, gu;
+    if (!nb::try_cast(g_mat_h, gm, false) || !nb::try_cast(g_lower_h, gl, false) ||
+        !nb::try_cast(g_upper_h, gu, false)) {
+      return nb::none();
+    }
+    const auto p = static_cast<Eigen::Index>(gm.shape(0));
+    if (static_cast<Eigen::Index>(gm.shape(1)) != n || static_cast<Eigen::Index>(gl.shape(0)) != p ||
+        static_cast<Eigen::Index>(gu.shape(0)) != p) {
+      return nb::none();
+    }
+    g_mat = Eigen::Map<const RMat>(gm.data(), p, n);
+    g_lower = Eigen::Map<const Vec>(gl.data(), p);
+    g_upper = Eigen::Map<const Vec>(gu.data(), p);
+  }
+  const bool bounded = !lower.is_none() || !upper.is_none() || g_mat.rows() > 0;
+  Vec lo = Vec::Constant(n, -std::numeric_limits<double>::infinity());
+  Vec hi = Vec::Constant(n, std::numeric_limits<double>::infinity());
+  for (int side = 0; side < 2; ++side) {
+    nb::handle h = side == 0 ? lower : upper;
+    if (h.is_none()) continue;
+    CArr1 arr;
+    if (!nb::try_cast(h, arr, false) || static_cast<Eigen::Index>(arr.shape(0)) != n) {
+      return nb::none();
+    }
+    (side == 0 ? lo : hi) = Eigen::Map<const Vec>(arr.data(), n);
+  }
+  for (Eigen::Index i = 0; i < n; ++i) {
+    // hi - lo >= 0 fails on NaN, crossed bounds and infinities on the wrong side.
+    if (!(hi[i] - lo[i] >= 0.0)) return nb::none();
+  }
+  if (g_mat.rows()) {
+    // The start point x = clip(0, lo, hi) must satisfy the general rows (else Python raises).
+    const Vec x0 = Vec::Zero(n).cwiseMax(lo).cwiseMin(hi);
+    const Vec gx = g_mat * x0;
+    for (Eigen::Index j = 0; j < gx.size(); ++j) {
+      if (std::max(g_lower[j] - gx[j], gx[j] - g_upper[j]) > 1e-10) return nb::none();
+    }
+  }
+  smoothik::HierarchyInput in{a,       b,       sqrt_w,  starts,   bounded, lo,     hi,
+                              g_mat,   g_lower, g_upper, damping,  rank_tol, eps_abs, max_iter};
+  smoothik::Fallback fb = [&fallback](int k, const Vec& x, double base, const Mat& zv,
+                                      const Vec& h, const Vec& g) {
+    nb::object ans = fallback(k, x, base, RMatOut(zv), h, g);
+    auto t = nb::cast<std::tuple<Vec, int, double>>(ans);
+    return smoothik::FallbackAnswer{std::get<0>(t), std::get<1>(t), std::get<2>(t)};
+  };
+  smoothik::HierarchyOutput out = smoothik::solve_hierarchy(in, fb, false);
+  return nb::make_tuple(out.x, out.residuals, out.status, out.iterations, out.ranks, out.times,
+                        out.n_fallback);
+}
+
 nb::tuple dual_qp(VecRef h, VecRef g, RMatRef c, VecRef l, VecRef u, int max_iter) {
   if (g.size() != h.size() || c.cols() != h.size() || l.size() != c.rows() ||
       u.size() != c.rows() || max_iter < 1) {
@@ -67,6 +200,11 @@ NB_MODULE(_core, m) {
         "lower"_a, "upper"_a, "g_mat"_a, "g_lower"_a, "g_upper"_a, "damping"_a, "rank_tol"_a,
         "eps_abs"_a, "max_iter"_a, "fallback"_a.none(), "force_fallback"_a = false,
         "The strict-priority hierarchy of smoothik.hierarchy (see smoothik.core).");
+  m.def("solve_levels", &solve_levels, "levels"_a.none(), "lower"_a.none(), "upper"_a.none(),
+        "damping"_a, "g_mat"_a.none(), "g_lower"_a.none(), "g_upper"_a.none(), "rank_tol"_a,
+        "eps_abs"_a, "max_iter"_a, "fallback"_a,
+        "HierarchySolver.solve's inputs as given, without copies: the solve's tuple, or None "
+        "when they need the Python validation.");
   m.def("dual_qp", &dual_qp, "h"_a, "g"_a, "c"_a, "l"_a, "u"_a, "max_iter"_a = 300,
         "min 1/2 y'diag(h)y + g'y s.t. l <= C y <= u (Goldfarb-Idnani): (y or None, lam, "
         "status, iterations); status 0 optimal, 1 infeasible, 2 iteration limit, 3 bad input.");
