@@ -228,6 +228,8 @@ class IK:
             :data:`LIMIT_TOL`): ``"raise"`` :class:`~smoothik.errors.OutsideLimits` (default),
             or ``"recover"``: bring them back as fast as the step bounds allow, named in
             :attr:`StepResult.outside_limits`.
+        core: ``"compiled"`` (default) or ``"python"``: which implementation solves the levels
+            (see :mod:`smoothik.core`; the compiled one falls back to ``qp_solver`` per level).
     """
 
     def __init__(
@@ -250,6 +252,7 @@ class IK:
         qp_solver: Sequence[str] = ("proxsuite", "daqp"),
         overlap: str = "bounded",
         outside_limits: str = "raise",
+        core: str | None = None,
     ) -> None:
         if not isinstance(robot, Robot):
             raise InvalidInput("robot", robot, "a smoothik.Robot (see smoothik.load_robot)")
@@ -281,7 +284,7 @@ class IK:
             raise UnknownName("promoted_rows", promoted_rows, PROMOTED_ROWS)
         self.promoted_rows = promoted_rows
         self.limits = JointLimits.from_robot(robot, max_joint_step, dt)
-        self.solver = HierarchySolver(eps_abs=eps_abs, qp_solver=qp_solver)
+        self.solver = HierarchySolver(eps_abs=eps_abs, qp_solver=qp_solver, core=core)
         self._observer_set: ObserverSet | None = None
         self._obstacle_batch: ObstacleBatch | None = None
 

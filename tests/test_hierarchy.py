@@ -450,7 +450,7 @@ def test_qp_objects_are_reused_and_results_match_a_fresh_solver() -> None:
     # only builds objects for the levels daqp fails on).
     rng = np.random.default_rng(21)
     levels, lower, upper = _bounded_problem(rng)
-    solver = HierarchySolver(qp_solver=PROXSUITE_FIRST)
+    solver = HierarchySolver(qp_solver=PROXSUITE_FIRST, core="python")
     first = solver.solve(levels, lower, upper)
     assert sum(s in VERIFIED for s in first.status) >= 2
     assert solver.n_qp_built >= 1  # proxsuite comes first: it ran, on an object of its own
@@ -459,7 +459,7 @@ def test_qp_objects_are_reused_and_results_match_a_fresh_solver() -> None:
             (lv[0], lv[1] + 0.05 * rng.standard_normal(lv[1].shape), *lv[2:]) for lv in levels
         ]
         reused = solver.solve(levels, lower, upper)
-        fresh = HierarchySolver().solve(levels, lower, upper)
+        fresh = HierarchySolver(core="python").solve(levels, lower, upper)
         assert reused.status == fresh.status
         np.testing.assert_allclose(reused.x, fresh.x, atol=1e-9)
         np.testing.assert_allclose(reused.residuals, fresh.residuals, atol=1e-9)
@@ -473,7 +473,8 @@ def test_qp_objects_are_reused_and_results_match_a_fresh_solver() -> None:
 def test_solve_hierarchy_uses_the_given_solver_only() -> None:
     rng = np.random.default_rng(22)
     levels, lower, upper = _bounded_problem(rng)
-    solver = HierarchySolver(qp_solver=PROXSUITE_FIRST)  # n_qp_built counts proxsuite objects
+    # n_qp_built counts proxsuite objects (the Python core)
+    solver = HierarchySolver(qp_solver=PROXSUITE_FIRST, core="python")
     solve_hierarchy(levels, lower, upper)  # a fresh, throw-away solver
     assert solver.n_qp_built == 0
     via = solve_hierarchy(levels, lower, upper, solver=solver)
@@ -922,7 +923,7 @@ def test_a_rejected_daqp_answer_goes_to_proxsuite(monkeypatch: pytest.MonkeyPatc
 
     monkeypatch.setattr(hierarchy, "_kkt_ok", lambda *args: False)
     levels, lower, upper = _bounded_problem(np.random.default_rng(25))
-    solver = HierarchySolver()
+    solver = HierarchySolver(core="python")  # the Python chain's order
     sol = solver.solve(levels, lower, upper)
     assert solver.n_qp_built > 0 and sum(s in VERIFIED for s in sol.status) >= 2
     monkeypatch.undo()
@@ -991,9 +992,9 @@ def test_an_unchecked_answer_is_never_labelled_solved(monkeypatch: pytest.Monkey
     # proxsuite run tightly enough that its raw answer is inside the bounds.
     monkeypatch.setattr(hierarchy, "_PROXSUITE_EPS_FACTOR", 1e-3)
     levels, lower, upper = _bounded_problem(np.random.default_rng(26))
-    sol = HierarchySolver().solve(levels, lower, upper)
+    sol = HierarchySolver(core="python").solve(levels, lower, upper)  # the Python chain
     assert "unverified" in sol.status and "solved" not in sol.status
     assert set(sol.status) <= set(hierarchy.LEVEL_STATUSES)
     assert_in_bounds(sol.x, lower, upper)
     with pytest.raises(SolverError):  # without proxsuite's answer there is nothing left
-        HierarchySolver(qp_solver="daqp").solve(levels, lower, upper)
+        HierarchySolver(qp_solver="daqp", core="python").solve(levels, lower, upper)
