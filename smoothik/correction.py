@@ -17,28 +17,30 @@ point ``p' = p + Δ``, ``n_k`` the unit normal at ``p'`` (from the obstacle towa
 
 Several acting obstacles (``η_k > 0``) are combined by the viscosity-weighted average
 ``Δc = Σ η_k Δc_k / Σ η_k`` (the paper's "normalized vector average").  The *overlap rule*
-decides what happens next: ``overlap="paper"`` returns that average as it is (the paper's rule,
-nothing else); ``overlap="bounded"`` (the default) applies the safety bounds below to it.
+decides what happens next: ``overlap="paper"`` returns that average as it is (the paper's rule);
+``overlap="bounded"`` (the default) applies the safety projection below to it.  Both keep the
+per-obstacle rules above, including the first interpretation below (a hard push also when
+moving away); only the projection distinguishes them.
 
-Interpretation and safety beyond the paper (``overlap="bounded"``)
-------------------------------------------------------------------
+Interpretation and safety beyond the paper
+------------------------------------------
 * The hard branch takes precedence over the "moving away" rule: a desired end point inside an
   obstacle is always pushed onto its surface, even when ``Δn ≥ 0`` (e.g. an obstacle moved onto a
   point at rest).  Without it a point engulfed by a moving obstacle would never be pushed out.
-* The weighted average can undo part of a hard push, push the end point into another obstacle,
-  or, since each ``Δc_k`` moves along its own normal, move it *toward* another obstacle whose
-  zone holds it (a wall's push with a downward normal component, near a floor).  After
-  averaging, the shift ``s = Δc − Δ`` must satisfy two kinds of bound: every obstacle's
-  *linearly predicted* corrected end distance ``d'_k + n_k·s`` is at least 0 (out of it), and
-  for every obstacle whose zone holds the end point (``d'_k < D_k``) the approach is not
-  increased, ``n_k·Δc ≥ min(n_k·Δ, 0)`` (zones are ignored with ``hard_only``).  With one
+* ``overlap="bounded"``: the weighted average can undo part of a hard push, push the end point
+  into another obstacle, or, since each ``Δc_k`` moves along its own normal, move it *toward*
+  another obstacle whose zone holds it (a wall's push with a downward normal component, near a
+  floor).  After averaging, the shift ``s = Δc − Δ`` must satisfy two kinds of bound: every
+  obstacle's *linearly predicted* corrected end distance ``d'_k + n_k·s`` is at least 0 (out of
+  it), and for every obstacle whose zone holds the end point (``d'_k < D_k``) the approach is
+  not increased, ``n_k·Δc ≥ min(n_k·Δ, 0)`` (zones are ignored with ``hard_only``).  With one
   obstacle both hold as computed.  When one fails, ``s`` is replaced by the closest shift that
   satisfies them all (an exact projection: a 3-variable QP, solved by daqp); if none does (a
   narrow wedge), by the closest one that is out of every obstacle; if none is (a gap narrower
   than the point's sphere), the most violated obstacles are pushed out of in turn, at most
   :data:`MAX_SAFETY_PUSHES` times.  These steps do not change ``state`` or ``eta``;
-  :attr:`Correction.pushes` reports the bounds they made active.  The linear model is exact
-  for half-spaces and first-order for curved surfaces.
+  :attr:`Correction.pushes` reports the bounds they made active.  The linear model is exact for
+  half-spaces and first-order for curved surfaces.
 
 Distances, normals and displacements are in metres, world axes (LOCAL_WORLD_ALIGNED).
 """

@@ -247,7 +247,8 @@ class HierarchySolver:
     fallback : bool
         When every solver of ``qp_solver`` fails on a level, solve it with the exact fallbacks
         (daqp and quadprog through qpsolvers, then a primal active-set method; the level's
-        status is then ``"solved_fallback"``); with False the failure raises
+        status is then ``"solved_fallback"``, and as the very last resort proxsuite's
+        unpolished answer, status ``"unverified"``); with False the failure raises
         :class:`~smoothik.errors.SolverError`.
     rank_tol : float
         A singular value :math:`\\sigma` of :math:`\\sqrt{W_k} A_k Z` counts towards the rank of
@@ -501,10 +502,12 @@ class HierarchySolver:
 
         ``base`` is the excursion of ``x`` beyond the bounds (:meth:`_Limits.excess`).  Returns
         ``(x + Z V y, iterations, status, excess)`` with status ``"solved"`` (a solver of
-        ``qp_solver``) or ``"solved_fallback"`` (an exact dual active-set method, daqp or
-        quadprog through qpsolvers, or the primal active-set method, after they failed) and
-        ``excess`` that of the new ``x``.  Raises :class:`SolverError` when none reaches a
-        point within the bounds that satisfies the optimality conditions.
+        ``qp_solver``), ``"solved_fallback"`` (an exact dual active-set method, daqp or
+        quadprog through qpsolvers, the primal active-set method, or daqp on slightly widened
+        bounds, after they failed) or ``"unverified"`` (proxsuite's unpolished answer within
+        the bounds, when every checked method failed and ``fallback`` is on), and ``excess``
+        that of the new ``x``.  Raises :class:`SolverError` when nothing reaches a point within
+        the bounds.
         """
         r = zv.shape[1]
         # A candidate may not leave the bounds by more than x_prev already does (a previous
@@ -580,7 +583,7 @@ class HierarchySolver:
                 x_try, ex = candidate(y_w)
                 if ex <= tol_fb:
                     return x_try, total_it, "solved_fallback", ex
-        if raw is not None:
+        if raw is not None and self.fallback:
             # Nothing checked succeeded: proxsuite's answer (within the bounds) is all there
             # is; its status says that it was not verified.
             x_try, ex = candidate(raw)

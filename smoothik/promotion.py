@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from smoothik.correction import OverlapRule, correct
-from smoothik.errors import UnknownName
+from smoothik.errors import InvalidInput, UnknownName
 from smoothik.geometry import Obstacle, ObstacleBatch
 from smoothik.observers import (
     Observer,
@@ -157,9 +157,13 @@ def find_promotions(
     """
     if not len(oset) or not len(obstacles):
         return []
+    moved = obstacle_motion is not None and bool(np.any(obstacle_motion))
+    if moved and start_distances is None:
+        # Without them the start distances would be to the obstacles where they end.
+        raise InvalidInput("start_distances", None, "the (N, K) distances to the obstacles "
+                           "where they were, whenever obstacle_motion is given")
     zones = obstacles.zones
     d_end = motion.end_distances
-    moved = obstacle_motion is not None and bool(np.any(obstacle_motion))
     rel = motion.displacement - obstacle_motion[None, :, :] if moved else motion.displacement  # type: ignore[index]
     d_start = start_distances if (moved and start_distances is not None) else state.distances
     # Cheap vectorised screen: an observer can only be promoted if it ends inside some

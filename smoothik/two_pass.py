@@ -354,6 +354,8 @@ class IK:
             start_distances = observe(oset, kin, before).distances
         guarded = avoid and self.guard
         rows = approach_rows(oset, kin, state, batch) if guarded else None
+        if rows is not None:
+            rows = replace(rows, limits=_held_at_start(rows.limits, lower, upper))
         limits = rows.limits if rows is not None else None
         try:
             first = self.solver.solve(stack.blocks, lower, upper, self.damping, limits)
@@ -504,6 +506,8 @@ class IK:
         if guard is not None:  # the correction may not push an observer in either
             oset, batch = guard
             limits = approach_limits(oset, kin_next, observe(oset, kin_next, batch), batch)
+            if limits is not None:
+                limits = _held_at_start(limits, lower, upper)
         delta = self.solver.solve([(A, miss)], lower, upper, self.damping, limits).x
         return self.robot.integrate(q_next, delta)
 
@@ -541,6 +545,21 @@ class IK:
         if errors and max(errors.values()) < tol:
             converged = True
         return SolveResult(q, tuple(trajectory), errors, len(trajectory) - 1, converged, last)
+
+
+def _held_at_start(limits: LinearInequalities, lower: np.ndarray,
+                   upper: np.ndarray) -> LinearInequalities:
+    """The guard rows relaxed, where needed, to hold at the solver's start point ``Δq₀`` (0
+    clipped into the bounds).  ``Δq₀ ≠ 0`` only where the bounds force a move (a joint brought
+    back within its limits): a row it violates may not get worse than ``Δq₀`` makes it."""
+    start = np.minimum(np.maximum(0.0, lower), upper)
+    if not start.any():
+        return limits
+    at_start = limits.matrix @ start
+    if (at_start >= limits.lower).all() and (at_start <= limits.upper).all():
+        return limits
+    return LinearInequalities(limits.matrix, np.minimum(limits.lower, at_start),
+                              np.maximum(limits.upper, at_start))
 
 
 def _applied(solution: HierarchySolution, blocks: Sequence[LevelBlocks],

@@ -292,3 +292,66 @@ def test_unwritable_outputs_fail_before_the_run(argv, capsys, monkeypatch):
     assert cli.main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "does not exist" in err[0] and err[0].startswith("smoothik: error:")
+
+
+def test_recover_next_to_an_obstacle_keeps_the_guard_solvable(chain15):
+    """The forced move back within the limits violated a guard row at the solver's start point
+    (an observer 2 mm from a sphere, driven straight at it): the step raised InvalidInput.  The
+    row may not get worse than the forced move makes it, and the step is solved."""
+    hi = float(chain15.upper_limits[2])
+    q = np.zeros(15)
+    q[2] = hi + 0.35
+    observers = chain_observers()
+    back = q.copy()
+    back[2] -= 0.1
+
+    def centres(config: np.ndarray) -> np.ndarray:
+        kin = chain15.compute_kinematics(config)
+        return np.array([kin.point_position(o.frame, o.shape.center) for o in observers])
+
+    start, moved = centres(q), centres(back)
+    i = int(np.argmax(np.linalg.norm(moved - start, axis=1)))
+    u = (moved[i] - start[i]) / np.linalg.norm(moved[i] - start[i])
+    ball = sik.Sphere(start[i] + u * (observers[i].shape.radius + 0.002 + 0.1), 0.1, zone=0.05)
+    levels = [sik.Level([sik.PositionTask("tip", [0.5, 0.5, 0.0], max_step=0.02)])]
+    ik = sik.IK(chain15, max_joint_step=0.1, outside_limits="recover")
+    result = ik.step(q, levels, [ball], observers)
+    assert result.ok and result.outside_limits == ("joint_3",)
+    assert result.dq[2] == pytest.approx(-0.1, abs=1e-12)  # the joint comes back at the bound
+
+
+def test_daqp_claiming_infeasibility_is_retried_on_any_machine(monkeypatch):
+    """Whatever this machine's rounding: a first daqp answer "infeasible" (exit -1) is retried
+    with proximal regularisation, and the retried answer is checked and used."""
+    import daqp
+
+    from smoothik import hierarchy
+
+    real = daqp.solve
+    calls: list[dict] = []
+
+    def first_infeasible(*args, **kwargs):
+        calls.append(kwargs)
+        if len(calls) == 1:
+            y, fval, _, info = real(*args, **kwargs)
+            return y, fval, -1, info
+        return real(*args, **kwargs)
+
+    h, g = np.array([2.0, 1e-8]), np.array([-4.0, 0.0])
+    c, lo, up = np.eye(2), np.array([-1.0, -1.0]), np.array([1.0, 1.0])
+    monkeypatch.setattr(hierarchy.daqp, "solve", first_infeasible)
+    y, _, status, _ = hierarchy._daqp_level(h, g, c, lo, up, 300)
+    assert status == "DAQP_SOLVED" and len(calls) == 2 and calls[1]["eps_prox"] > 0
+    np.testing.assert_allclose(y, [1.0, 0.0], atol=1e-9)
+
+
+def test_moving_obstacles_need_their_start_distances(chain15):
+    observers = chain_observers()
+    oset = ObserverSet.from_observers(chain15, observers)
+    kin = chain15.compute_kinematics(np.full(15, 0.1))
+    batch = ObstacleBatch([sik.Sphere([0.6, 0.45, 0.0], 0.15, zone=0.1)])
+    state = observe(oset, kin, batch)
+    motion = observer_motion(oset, kin, state, batch, np.full(15, 0.01), "jacobian")
+    with pytest.raises(sik.errors.InvalidInput, match="start_distances"):
+        find_promotions(oset, kin, state, motion, batch, linear, False,
+                        obstacle_motion=np.array([[0.0, -0.01, 0.0]]))
