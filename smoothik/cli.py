@@ -107,7 +107,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _add_bench_parser(sub: argparse._SubParsersAction) -> None:
     bench = sub.add_parser("bench", help="time the benchmark cases (see benchmarks/README.md)")
     bench.add_argument("cases", nargs="*", metavar="CASE",
-                       help="pick-a-book, talos-4-levels, talos-vs-pink, scaling (default: all)")
+                       help="pick-a-book, talos-4-levels, talos-vs-pink, moving-targets, scaling "
+                       "(default: all)")
     bench.add_argument("--repeat", type=int, default=5, help="timed runs per case (default 5)")
     bench.add_argument("--steps", type=int, default=None,
                        help="updates per run (default: each case's own)")

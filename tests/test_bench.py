@@ -40,7 +40,16 @@ def _json(case: str, opts: BenchOptions = TINY) -> list[dict]:
 
 
 def test_cases_listed() -> None:
-    assert case_names() == ["pick-a-book", "talos-4-levels", "talos-vs-pink", "scaling"]
+    assert case_names() == ["pick-a-book", "talos-4-levels", "talos-vs-pink", "moving-targets",
+                            "scaling"]
+
+
+def test_moving_targets_case() -> None:
+    (o,) = _json("moving-targets")
+    _check_common(o, "moving-targets", 38)
+    assert set(o["ways_us"]) == {"fixed", "retargeted", "moved", "rebuilt"}
+    assert _positive(o["retargeted_over_fixed"]) and _positive(o["moved_over_rebuilt"])
+    assert o["same_answers"] is True
 
 
 def test_pick_a_book_every_mode() -> None:

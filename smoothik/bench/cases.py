@@ -8,6 +8,8 @@
 ``talos-vs-pink``  the same run against the same tasks as one weighted problem in pink
                    (daqp and proxqp); ``pink_ratio = smoothik / pink`` and the task errors
                    both reach
+``moving-targets`` Talos with its targets moved every update by ``with_target`` against the
+                   same targets left fixed (:mod:`smoothik.bench.moving`)
 ``scaling``        chain sweeps: observers 1 → 64, obstacles 1 → 32, levels 1 → 8, DoF
                    6 → 60; least-squares slopes and how well a line fits
 =================  ==========================================================================
@@ -258,6 +260,29 @@ def run_talos_vs_pink(opts: BenchOptions, progress: Progress) -> list[CaseResult
     return [_base("talos-vs-pink", runner, stats, fields, targets)]
 
 
+# -- moving targets --------------------------------------------------------------------------
+
+
+def run_moving(opts: BenchOptions, progress: Progress) -> list[CaseResult]:
+    """Talos' loop: targets fixed, retargeted in place, moved, rebuilt (see
+    :mod:`smoothik.bench.moving`)."""
+    from smoothik.bench.moving import MOVING_STEPS, WAYS, run_moving_targets
+
+    steps = opts.steps_or(MOVING_STEPS)
+    out = run_moving_targets(steps, opts.repeat, opts.warmup, progress)
+    stats = out["stats"]
+    robot = out["robot"]
+    fields = {
+        "steps": steps,
+        "ways_us": {way: stats[way].to_json() for way in WAYS},
+        "retargeted_over_fixed": out["retargeted_over_fixed"],
+        "moved_over_rebuilt": out["moved_over_rebuilt"],
+        "same_answers": out["same_answers"],
+    }
+    return [CaseResult("moving-targets", robot.name, robot.nv, 4, 0, 0, "none",
+                       stats["moved"], fields)]
+
+
 # -- scaling --------------------------------------------------------------------------------------
 
 SCALING_STEPS = 30
@@ -472,6 +497,8 @@ CASES: dict[str, BenchCase] = {
                   "proxqp)", run_talos_vs_pink,
                   lambda o: runs_needed(1 + (len(PINK_SOLVERS) if pink_available() else 0),
                                         o.repeat, o.warmup)),
+        BenchCase("moving-targets", "Talos, targets moved by with_target every update vs "
+                  "fixed, and vs levels rebuilt", run_moving, _units(4)),
         BenchCase("scaling", "chain sweeps: observers, obstacles, levels, DoF",
                   run_scaling, _scaling_units),
     )

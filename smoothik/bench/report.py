@@ -87,6 +87,11 @@ def _comparison(r: CaseResult) -> str:
             return f.get("skipped", "pink not run")
         return ", ".join(f"pink {s} {f['pink_us'][s]['median']:.0f} µs → ratio {ratio:.2f}"
                          for s, ratio in f["pink_ratio"].items())
+    if r.case == "moving-targets":
+        w = f["ways_us"]
+        return (f"fixed {w['fixed']['median']:.0f} µs, retargeted {w['retargeted']['median']:.0f}"
+                f" µs → {f['retargeted_over_fixed']:.3f}×; moved vs rebuilt "
+                f"{f['moved_over_rebuilt']:.3f}×; same answers: {f['same_answers']}")
     if r.case == "scaling":
         s = f["slopes_us"]
         return (f"{s['per_pair_observers_sweep']:.2f} / {s['per_pair_obstacles_sweep']:.2f} µs"

@@ -8,9 +8,10 @@ the fraction ``gain`` of the error:  ``J Δq = −gain · e``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
@@ -18,6 +19,8 @@ from smoothik.errors import InvalidInput, ShapeMismatch
 
 if TYPE_CHECKING:
     from smoothik.robot import Kinematics
+
+_T = TypeVar("_T", bound="Task")
 
 
 def as_vector(value: Any, name: str, size: int | None = None) -> np.ndarray:
@@ -28,7 +31,9 @@ def as_vector(value: Any, name: str, size: int | None = None) -> np.ndarray:
         raise InvalidInput(name, value, "a numeric vector") from None
     if size is not None and arr.shape != (size,):
         raise InvalidInput(name, value, f"a vector of {size} numbers")
-    if not np.all(np.isfinite(arr)):
+    # The dot product is finite for finite values (bar an overflow, which the exact check
+    # below clears): one cheap test on the path of a target moved at every update.
+    if not math.isfinite(float(arr @ arr)) and not np.all(np.isfinite(arr)):
         raise InvalidInput(name, value, "finite values (no NaN or inf)")
     arr.setflags(write=False)
     return arr
@@ -40,9 +45,18 @@ def as_rotation(value: Any, name: str) -> np.ndarray:
         R = np.array(value, dtype=float)
     except (TypeError, ValueError):
         raise InvalidInput(name, value, "a 3×3 rotation matrix") from None
-    if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+    if R.shape != (3, 3):
         raise InvalidInput(name, value, "a finite 3×3 rotation matrix")
-    if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+    # On nine Python floats: a target rotation may be moved at every update, and numpy's
+    # per-call overhead on a 3×3 is ten times this.  Any NaN or inf fails the ``<=`` tests.
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    gram_error = max(abs(a * a + d * d + g * g - 1.0), abs(b * b + e * e + h * h - 1.0),
+                     abs(c * c + f * f + i * i - 1.0), abs(a * b + d * e + g * h),
+                     abs(a * c + d * f + g * i), abs(b * c + e * f + h * i))
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    if not (gram_error <= 1e-6 and det > 0.0):
+        if not np.all(np.isfinite(R)):
+            raise InvalidInput(name, value, "a finite 3×3 rotation matrix")
         raise InvalidInput(name, value, "an orthonormal matrix with determinant +1")
     R.setflags(write=False)
     return R
@@ -118,6 +132,19 @@ class Task:
     def effector(self, kin: Kinematics) -> Effector | None:
         """The position effector carried by this task, if any (see :class:`Effector`)."""
         return None
+
+    def _retargeted(self: _T, **fields: Any) -> _T:
+        """A shallow copy with ``fields`` replaced by already validated values.
+
+        :meth:`with_target` of the subclasses goes through here instead of
+        ``dataclasses.replace``: only the new target is validated, the name, weight, gain and
+        step bounds are carried over as they are (they were checked when the task was built),
+        so moving a target every update costs one validation of a few numbers.
+        """
+        new = object.__new__(type(self))
+        new.__dict__.update(self.__dict__)
+        new.__dict__.update(fields)  # frozen: set as dataclasses' own __init__ does
+        return new
 
     # -- derived -------------------------------------------------------------------------------
     def compute_rows(self, kin: Kinematics) -> TaskRows:

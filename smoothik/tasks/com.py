@@ -42,6 +42,19 @@ class CoMTask(Task):
     def default_name(self) -> str:
         return "centre of mass" if self.axes == "xyz" else f"centre of mass ({self.axes})"
 
+    def with_target(self, target: Any) -> CoMTask:
+        """The same task (name, axes, weight, gain, ``max_step``) with another target.
+
+        Args:
+            target: the new world position of the centre of mass [m], 3 numbers (those off
+                the task's ``axes`` are ignored).
+
+        Returns:
+            A new :class:`CoMTask`; raises :class:`~smoothik.errors.InvalidInput` for a target
+            that is not 3 finite numbers.
+        """
+        return self._retargeted(target=as_vector(target, "target", 3))
+
     def compute_error(self, kin: Kinematics) -> np.ndarray:
         idx = _AXES[self.axes]
         return kin.com[list(idx)] - self.target[list(idx)]

@@ -30,6 +30,15 @@ def _check_step(value: float, name: str) -> None:
         raise InvalidInput(name, value, "a positive number")
 
 
+def _as_placement(value: object) -> pin.SE3:
+    """A private copy of a validated ``pinocchio.SE3`` (SE3 objects are mutable)."""
+    if not isinstance(value, pin.SE3):
+        raise InvalidInput("target", value, "a pinocchio.SE3 placement")
+    as_vector(value.translation, "target.translation", 3)
+    as_rotation(value.rotation, "target.rotation")
+    return value.copy()
+
+
 def _rotation_error_and_jacobian(
     R: np.ndarray, R_target: np.ndarray, J_angular: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -66,10 +75,16 @@ class PositionTask(Task):
         return f"{self.frame} position"
 
     def with_target(self, target: Any) -> PositionTask:
-        """A copy with another target (tasks are immutable)."""
-        from dataclasses import replace
+        """The same task (name, weight, gain, ``max_step``, point) with another target.
 
-        return replace(self, target=target, name=self.name)
+        Args:
+            target: the new world position [m], 3 numbers.
+
+        Returns:
+            A new :class:`PositionTask` (tasks are immutable); raises
+            :class:`~smoothik.errors.InvalidInput` for a target that is not 3 finite numbers.
+        """
+        return self._retargeted(target=as_vector(target, "target", 3))
 
     def compute_error(self, kin: Kinematics) -> np.ndarray:
         fid = kin.robot.frame_id(self.frame)
@@ -110,6 +125,19 @@ class OrientationTask(Task):
     def default_name(self) -> str:
         return f"{self.frame} orientation"
 
+    def with_target(self, target_rotation: Any) -> OrientationTask:
+        """The same task (name, weight, gain, ``max_step``) with another target rotation.
+
+        Args:
+            target_rotation: the new world orientation, a 3×3 rotation matrix.
+
+        Returns:
+            A new :class:`OrientationTask`; raises :class:`~smoothik.errors.InvalidInput` for a
+            matrix that is not a rotation (orthonormal to 1e-6, determinant +1).
+        """
+        return self._retargeted(
+            target_rotation=as_rotation(target_rotation, "target_rotation"))
+
     def compute_error(self, kin: Kinematics) -> np.ndarray:
         R = kin.frame_placement(kin.robot.frame_id(self.frame)).rotation
         return pin.log3(R @ self.target_rotation.T)
@@ -140,10 +168,7 @@ class FrameTask(Task):
 
     def __post_init__(self) -> None:
         _check_frame(self.frame)
-        if not isinstance(self.target, pin.SE3):
-            raise InvalidInput("target", self.target, "a pinocchio.SE3 placement")
-        as_vector(self.target.translation, "target.translation", 3)
-        as_rotation(self.target.rotation, "target.rotation")
+        object.__setattr__(self, "target", _as_placement(self.target))
         _check_step(self.max_step, "max_step")
         _check_step(self.max_rotation_step, "max_rotation_step")
         super().__post_init__()
@@ -151,6 +176,19 @@ class FrameTask(Task):
 
     def default_name(self) -> str:
         return f"{self.frame} pose"
+
+    def with_target(self, target: pin.SE3) -> FrameTask:
+        """The same task (name, weight, gain, step bounds) with another target pose.
+
+        Args:
+            target: the new world placement of the frame (a ``pinocchio.SE3``; copied, so
+                changing it afterwards does not move the task's target).
+
+        Returns:
+            A new :class:`FrameTask`; raises :class:`~smoothik.errors.InvalidInput` for
+            anything but an SE3 with a finite translation and a rotation matrix.
+        """
+        return self._retargeted(target=_as_placement(target))
 
     def compute_error(self, kin: Kinematics) -> np.ndarray:
         oMf = kin.frame_placement(kin.robot.frame_id(self.frame))

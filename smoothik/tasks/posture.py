@@ -44,6 +44,19 @@ class PostureTask(Task):
     def default_name(self) -> str:
         return "posture"
 
+    def with_target(self, q_ref: Any) -> PostureTask:
+        """The same task (name, weight, gain, ``max_step``) with another reference.
+
+        Args:
+            q_ref: the new reference configuration (size nq; checked against the robot at the
+                next update, as when the task is built).
+
+        Returns:
+            A new :class:`PostureTask`; raises :class:`~smoothik.errors.InvalidInput` for
+            non-finite values.
+        """
+        return self._retargeted(q_ref=as_vector(q_ref, "q_ref"))
+
     def _check(self, kin: Kinematics) -> None:
         if self.q_ref.shape != (kin.robot.nq,):
             raise InvalidInput("q_ref", self.q_ref, f"a vector of size nq={kin.robot.nq}")
@@ -86,6 +99,19 @@ class JointTask(Task):
 
     def default_name(self) -> str:
         return "joints " + ",".join(self.joints)
+
+    def with_target(self, values: Any) -> JointTask:
+        """The same task (joints, name, weight, gain, ``max_step``) with other joint values.
+
+        Args:
+            values: the new values of the task's joints [rad or m], one per joint.
+
+        Returns:
+            A new :class:`JointTask`; raises :class:`~smoothik.errors.InvalidInput` for a wrong
+            count or non-finite values.
+        """
+        return self._retargeted(
+            values=as_vector(values, "values", len(self.joints)))
 
     def _indices(self, robot: Robot) -> tuple[list[int], list[int]]:
         iq, iv = [], []
