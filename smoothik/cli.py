@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import textwrap
 from collections.abc import Sequence
 
 from smoothik.errors import SmoothIKError
@@ -56,7 +57,18 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _print_summary(summary: dict, description: str) -> None:
+def _figure(value: float, unit: str) -> str:
+    """An error norm with its unit: metres in m, mm or µm, radians as they are."""
+    if unit == "m":
+        if value >= 1.0:
+            return f"{value:.3f} m"
+        return f"{value * 1e3:.1f} mm" if value >= 1e-3 else f"{value * 1e6:.2f} µm"
+    if unit == "rad":
+        return f"{value:.4g} rad"
+    return f"{value:.3g} (norm of its {unit.replace(', ', ' and ')})"
+
+
+def _print_summary(summary: dict, description: str, note: str = "") -> None:
     print(f"{summary['scene']}: {description}")
     print(
         f"  robot {summary['robot']} (nv = {summary['nv']}), mode {summary['mode']}, "
@@ -66,20 +78,33 @@ def _print_summary(summary: dict, description: str) -> None:
     print(f"  update time: median {upd['median']:.3f} ms, p95 {upd['p95']:.3f} ms")
     clearance = summary["min_clearance_m"]
     if clearance is not None:
-        verdict = "penetrated an obstacle" if clearance < -1e-3 else "stayed out of the obstacles"
-        print(
-            f"  smallest observer clearance {clearance * 1e3:+.1f} mm: the body {verdict}; "
-            f"up to {summary['promoted_max']} observers promoted in one update"
-        )
+        inside = summary.get("penetrations", [])
+        verdict = "went into an obstacle" if inside else "stayed out of the obstacles"
+        n = summary["promoted_max"]
+        promoted = ("no avoidance (mode none)" if summary["mode"] == "none"
+                    else "no observer promoted" if n == 0
+                    else f"at most {n} observer{'s' if n > 1 else ''} promoted in one update")
+        print(f"  smallest observer clearance {clearance * 1e3:+.1f} mm: the body {verdict}; "
+              f"{promoted}")
+        for p in inside[:5]:
+            print(f"    observer '{p['observer']}' went {p['depth_m'] * 1e3:.1f} mm into the "
+                  f"{p['obstacle']}")
+        if len(inside) > 5:
+            print(f"    ... and {len(inside) - 5} more observer–obstacle pairs")
+    units = summary.get("final_error_units", {})
     print("  final task errors:")
     for name, err in summary["final_errors"].items():
-        print(f"    {name:<28s} {err:.4g}")
+        print(f"    {name:<28s} {_figure(err, units.get(name, 'm or rad'))}")
     goal = summary.get("goal_task")
     if goal and goal in summary["final_errors"]:
         err = summary["final_errors"][goal]
-        verdict = (f"reached (within {err * 1e3:.1f} mm)" if err < 5e-3
+        reached = err < 5e-3
+        verdict = (f"reached (within {err * 1e3:.1f} mm)" if reached
                    else f"not reached: stopped {err:.3f} m short")
         print(f"  goal '{goal}': {verdict}")
+        if not reached and note and summary["mode"] != "none":
+            for line in textwrap.wrap(note, width=92):
+                print(f"  {line}")
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -95,7 +120,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        _print_summary(summary, scene.description)
+        _print_summary(summary, scene.description, run.setup.unreached_note)
     if args.plot or args.record or args.view:
         from smoothik.viz.outputs import show_run
 

@@ -37,7 +37,7 @@ def test_chain_sphere_hard_does_not_penetrate_but_grazes(chain_sphere_runs):
 
 def test_chain_sphere_progressive_reaches_with_clearance(chain_sphere_runs):
     prog, hard = chain_sphere_runs["progressive"], chain_sphere_runs["hard"]
-    assert prog.final_errors["tip"] < 5e-3
+    assert prog.final_errors["tip position"] < 5e-3
     assert prog.min_clearance >= 0.3 * ZONE_M
     assert prog.min_clearance >= 3 * max(hard.min_clearance, 1e-4)
 
@@ -48,7 +48,7 @@ def test_chain_moving_sphere_pushes_the_chain_aside_and_it_comes_back(mode, moti
     run = run_scene("chain-moving-sphere", mode=mode, observer_motion=motion)
     assert run.min_clearance > -1e-3
     assert run.extra["max_tip_deviation_m"] > 0.01  # the chain was really pushed
-    assert run.final_errors["tip"] < 5e-3
+    assert run.final_errors["tip position"] < 5e-3
 
 
 def test_chain_moving_sphere_none_penetrates():

@@ -33,7 +33,7 @@ def test_timeline_shapes_and_clearance_agree_with_the_run(chain_runs):
     np.testing.assert_allclose(tl.clearance.min(axis=1), run.clearance, atol=1e-12)
     assert tl.zones == (0.2,)
     # Level 1 has one task: its level error is that task's error.
-    np.testing.assert_allclose(tl.level_errors[:, 0], [e["tip"] for e in run.errors])
+    np.testing.assert_allclose(tl.level_errors[:, 0], [e["tip position"] for e in run.errors])
 
 
 def test_promotions_shown_are_the_runs(chain_runs):

@@ -35,6 +35,9 @@ class SceneSetup:
         ik_options: keyword arguments for :class:`~smoothik.IK` (step bounds, damping, ...).
         metrics: extra figures computed from the run (name → function of the run).
         goal_task: name of the task whose final error says whether the goal was reached.
+        obstacle_names: a name per obstacle for the reports (default: its kind and index).
+        unreached_note: printed when the goal is not reached with avoidance on: why (the
+            expected outcome of the scene) and what to run to see the contrary.
     """
 
     robot: Robot
@@ -45,6 +48,20 @@ class SceneSetup:
     ik_options: dict[str, Any] = field(default_factory=dict)
     metrics: dict[str, Callable[[SceneRun], float]] = field(default_factory=dict)
     goal_task: str = ""
+    obstacle_names: Sequence[str] = ()
+    unreached_note: str = ""
+
+    def obstacle_name(self, k: int) -> str:
+        """The name of obstacle ``k`` in reports."""
+        if k < len(self.obstacle_names):
+            return self.obstacle_names[k]
+        obstacles = self.obstacles(0)
+        kind = type(obstacles[k]).__name__.lower() if k < len(obstacles) else "obstacle"
+        return f"{kind} {k}"
+
+
+#: A penetration deeper than this is reported, observer and obstacle named [m].
+REPORTED_PENETRATION_M = 1e-3
 
 
 @dataclass(frozen=True)
@@ -72,6 +89,8 @@ class SceneRun:
         promoted_observers: per update, the indices (in ``setup.observers``) of the promoted
             observers.
         level_residuals: per update, the user levels' residuals.
+        pair_clearance: (N, K) smallest distance of each observer to each obstacle over the
+            run [m] (negative: it went that deep inside).
     """
 
     scene: str
@@ -89,6 +108,17 @@ class SceneRun:
     setup: SceneSetup
     extra: dict[str, float] = field(default_factory=dict)
     promoted_observers: list[tuple[int, ...]] = field(default_factory=list)
+    pair_clearance: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+
+    def penetrations(self, depth: float = REPORTED_PENETRATION_M) -> list[dict[str, Any]]:
+        """Every observer–obstacle pair that went deeper than ``depth`` [m] inside, deepest
+        first: ``{"observer", "obstacle", "depth_m"}`` (depth positive, metres)."""
+        out = []
+        for i, k in zip(*np.nonzero(self.pair_clearance < -depth), strict=True):
+            out.append({"observer": self.setup.observers[i].name,
+                        "obstacle": self.setup.obstacle_name(int(k)),
+                        "depth_m": float(-self.pair_clearance[i, k])})
+        return sorted(out, key=lambda p: -p["depth_m"])
 
     @property
     def final_errors(self) -> dict[str, float]:
@@ -97,6 +127,13 @@ class SceneRun:
     @property
     def min_clearance(self) -> float:
         return float(np.min(self.clearance)) if self.clearance.size else float("inf")
+
+    def error_units(self) -> dict[str, str]:
+        """Task name → unit of its error norm (``"m"``, ``"rad"``, or ``"m, rad"`` for a pose:
+        the norm of its metres and radians together)."""
+        q = self.trajectory[-1]
+        return {task.name: task.error_unit for level in self.setup.levels(self.steps, q)
+                for task in level.tasks}
 
     def summary(self) -> dict[str, Any]:
         """The JSON object of ``smoothik run --json``."""
@@ -113,6 +150,9 @@ class SceneRun:
             "min_clearance_m": _finite_or_none(self.min_clearance),
             "promoted_max": int(self.promoted.max(initial=0)),
             "goal_task": self.setup.goal_task,
+            "final_error_units": {name: unit for name, unit in self.error_units().items()
+                                  if name in self.final_errors},
+            "penetrations": self.penetrations(),
         }
         out.update({k: float(v) for k, v in self.extra.items()})
         return out
@@ -178,8 +218,9 @@ def run_scene(
     oset = ObserverSet.from_observers(robot, setup.observers)
     q = setup.q0.copy()
     trajectory = [q]
-    clearance = [observe(oset, robot.compute_kinematics(q),
-                         ObstacleBatch(setup.obstacles(0))).min_clearance()]
+    state = observe(oset, robot.compute_kinematics(q), ObstacleBatch(setup.obstacles(0)))
+    clearance = [state.min_clearance()]
+    pair_clearance = state.distances.copy()
     errors = []
     update_s = []
     promoted = []
@@ -201,8 +242,9 @@ def run_scene(
         residuals.append(result.user_residuals)
         q = result.q
         trajectory.append(q)
-        clearance.append(observe(oset, robot.compute_kinematics(q),
-                                 ObstacleBatch(obstacles)).min_clearance())
+        state = observe(oset, robot.compute_kinematics(q), ObstacleBatch(obstacles))
+        clearance.append(state.min_clearance())
+        pair_clearance = np.minimum(pair_clearance, state.distances)
     errors.append(task_errors(setup.levels(steps, q), robot.compute_kinematics(q)))
     run = SceneRun(
         scene.name,
@@ -219,6 +261,7 @@ def run_scene(
         residuals,
         setup,
         promoted_observers=promoted_ids,
+        pair_clearance=pair_clearance,
     )
     run.extra = {k: fn(run) for k, fn in setup.metrics.items()}
     return run

@@ -38,8 +38,13 @@ def chain_observers(n: int = N_JOINTS, radius: float = OBSERVER_RADIUS_M) -> lis
     return obs
 
 
+#: Name of the tip's task: PositionTask's own default name, so the JSON and a user's Python
+#: (``PositionTask("tip", ...)``) call it the same.
+TIP_TASK = "tip position"
+
+
 def _tip_metric(run: SceneRun) -> float:
-    return run.final_errors["tip"]
+    return run.final_errors[TIP_TASK]
 
 
 #: Initial bend of every joint [rad]: a gentle arc, away from the straight chain's singularity
@@ -60,12 +65,13 @@ def chain_sphere_setup(goal: tuple[float, float, float] = (0.15, 0.30, 0.0),
     q0 = np.full(robot.nq, bend)
     obstacle = Sphere(centre, radius, zone=zone)
     levels = [
-        Level([PositionTask("tip", goal, name="tip", gain=0.5, max_step=0.02)], name="reach"),
+        Level([PositionTask("tip", goal, gain=0.5, max_step=0.02)], name="reach"),
         Level([PostureTask(np.zeros(robot.nq), gain=0.05, name="posture")], name="posture"),
     ]
     return SceneSetup(robot=robot, q0=q0, levels=lambda i, q: levels,
                       obstacles=lambda i: (obstacle,), observers=chain_observers(),
-                      ik_options={"max_joint_step": CHAIN_MAX_JOINT_STEP_RAD}, goal_task="tip",
+                      ik_options={"max_joint_step": CHAIN_MAX_JOINT_STEP_RAD},
+                      goal_task=TIP_TASK, obstacle_names=("sphere",),
                       metrics={"tip_error_m": _tip_metric})
 
 
@@ -114,18 +120,19 @@ def chain_moving_sphere_setup(radius: float = 0.12, zone: float = ZONE_M,
     end = np.array([0.6, 0.9, 0.0])
     path = moving(Sphere(start, radius, zone=zone), sweep_path(start, turn, end))
     levels = [
-        Level([PositionTask("tip", tip0, name="tip", gain=0.5, max_step=0.02)], name="hold tip"),
+        Level([PositionTask("tip", tip0, gain=0.5, max_step=0.02)], name="hold tip"),
         Level([PostureTask(q0, gain=0.05, name="posture")], name="posture"),
     ]
     return SceneSetup(robot=robot, q0=q0, levels=lambda i, q: levels,
                       obstacles=lambda i: (path.at(i),), observers=chain_observers(),
                       ik_options={"max_joint_step": CHAIN_MAX_JOINT_STEP_RAD},
-                      goal_task="tip", metrics={"tip_error_m": _tip_metric,
+                      goal_task=TIP_TASK, obstacle_names=("moving sphere",),
+                      metrics={"tip_error_m": _tip_metric,
                                                 "max_tip_deviation_m": _max_tip_error})
 
 
 def _max_tip_error(run: SceneRun) -> float:
-    return max(e["tip"] for e in run.errors)
+    return max(e[TIP_TASK] for e in run.errors)
 
 
 register(Scene("chain-moving-sphere", "A sphere sweeps through the chain while its tip is held "

@@ -47,6 +47,16 @@ def _feet_drift(run: SceneRun) -> float:
     return max(max(e["left foot"], e["right foot"]) for e in run.errors)
 
 
+#: Why pick-a-book ends short of the book with avoidance on, and how to see the contrary.
+PICK_A_BOOK_NOTE = (
+    "This is the paper's expected outcome (§4.3): the wall (observers promoted above every "
+    "level), the feet and the balance rank above the reach, and a person with back and heels "
+    "on a wall cannot pick a book from the floor: bending forward needs the hips to go back, "
+    "into the wall. To see the contrary, run `smoothik run pick-a-book --mode none`: the hand "
+    "gets to the book and the body goes through the wall."
+)
+
+
 def pick_a_book_setup(book: tuple[float, float, float] = BOOK_POSITION,
                       wall_gap: float = WALL_GAP_M, zone: float = WALL_ZONE_M) -> SceneSetup:
     """The human22 model, heels ``wall_gap`` metres in front of a wall, reaching ``book``."""
@@ -73,7 +83,8 @@ def pick_a_book_setup(book: tuple[float, float, float] = BOOK_POSITION,
                       # Promoted observers ask only their normal motion: asking pass 1's
                       # tangential motion too, above the feet, made the feet slide 3-4 mm.
                       ik_options={"max_joint_step": 0.05, "promoted_rows": "normal"},
-                      goal_task="reach book",
+                      goal_task="reach book", obstacle_names=("wall",),
+                      unreached_note=PICK_A_BOOK_NOTE,
                       metrics={"hand_to_book_m": _hand_to_book, "feet_drift_m": _feet_drift})
 
 
@@ -89,7 +100,9 @@ __all__ = ["BOOK_POSITION", "back_observers", "human22_observers", "pick_a_book_
 
 def _whole_body_reach(robot_name: str, q0: np.ndarray | None, feet: tuple[str, str], hand: str,
                       hand_target: np.ndarray, observers: list[Observer],
-                      obstacles: tuple, max_joint_step: float = 0.05) -> SceneSetup:
+                      obstacles: tuple, max_joint_step: float = 0.05,
+                      obstacle_names: tuple[str, ...] = (),
+                      unreached_note: str = "") -> SceneSetup:
     """Feet fixed (1), CoM over the feet (2), ``hand`` to ``hand_target`` (3), posture (4),
     with observers on arms and torso and the given obstacles."""
     robot = load_robot(robot_name)
@@ -112,7 +125,8 @@ def _whole_body_reach(robot_name: str, q0: np.ndarray | None, feet: tuple[str, s
                       # pin pass 1's tangential motion above the feet (measured on G1: feet
                       # 2-17 cm off during the run with them, 1.7 µm without).
                       ik_options={"max_joint_step": max_joint_step, "promoted_rows": "normal"},
-                      goal_task="reach",
+                      goal_task="reach", obstacle_names=obstacle_names,
+                      unreached_note=unreached_note,
                       metrics={"feet_drift_m": _feet_drift})
 
 
@@ -129,7 +143,12 @@ def talos_wall_reach_setup() -> SceneSetup:
     )
     return _whole_body_reach("talos", None, ("left_sole_link", "right_sole_link"),
                              "gripper_right_base_link", np.array([0.75, -0.30, 1.00]),
-                             talos_observers(), obstacles)
+                             talos_observers(), obstacles,
+                             obstacle_names=("wall", "ball", "pole", "table"),
+                             unreached_note=(
+                                 "Expected: the target is 0.15 m behind the wall; it is pushed "
+                                 "onto the wall's surface and the hand stops at the wall's zone. "
+                                 "`--mode none` puts the hand through the wall."))
 
 
 def talos_observers() -> list[Observer]:
@@ -191,7 +210,7 @@ def g1_obstacles_setup() -> SceneSetup:
     observers.append(Observer("torso_link", Sphere([0.0, 0.0, 0.2], 0.12), name="torso"))
     return _whole_body_reach("g1", q0, ("left_ankle_roll_link", "right_ankle_roll_link"),
                              "right_wrist_yaw_link", np.array([0.42, -0.15, 0.62]), observers,
-                             obstacles)
+                             obstacles, obstacle_names=("table", "ball", "pole"))
 
 
 register(Scene("talos-wall-reach", "Talos reaches for a point behind a wall, past a ball and a "

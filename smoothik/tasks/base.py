@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
 import numpy as np
 
@@ -98,8 +98,11 @@ class Task:
         weight: weight of the task's rows within their level (scalar or one per row, > 0).
         gain: fraction of the error asked per update, in (0, 1].
         name: label used in results; defaults to a description of the task.
+        error_unit: unit of the task's error norm, for reports (class attribute: ``"m"``,
+            ``"rad"``, or ``"m, rad"`` for a pose, whose error mixes both).
     """
 
+    error_unit: ClassVar[str] = "m or rad"
     weight: float | Sequence[float] = field(default=1.0, kw_only=True)
     gain: float = field(default=1.0, kw_only=True)
     name: str = field(default="", kw_only=True)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -26,6 +26,7 @@ class CoMTask(Task):
     unselected ones are ignored.
     """
 
+    error_unit: ClassVar[str] = "m"
     target: Any
     axes: str = "xyz"
     max_step: float = field(default=0.05, kw_only=True)

@@ -8,7 +8,7 @@ orientation).  Jacobians are built from LOCAL_WORLD_ALIGNED frame Jacobians.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 import pinocchio as pin
@@ -58,6 +58,7 @@ class PositionTask(Task):
     asked displacement against obstacles (DESIGN §4.2).
     """
 
+    error_unit: ClassVar[str] = "m"
     frame: str
     target: Any
     local_point: Any = (0.0, 0.0, 0.0)
@@ -109,6 +110,7 @@ class OrientationTask(Task):
     ``max_step`` radians per update.
     """
 
+    error_unit: ClassVar[str] = "rad"
     frame: str
     target_rotation: Any
     max_step: float = field(default=0.3, kw_only=True)
@@ -161,6 +163,7 @@ class FrameTask(Task):
     ``weight`` may be one number or six (e.g. to weigh orientation less than position).
     """
 
+    error_unit: ClassVar[str] = "m, rad"
     frame: str
     target: pin.SE3
     max_step: float = field(default=0.05, kw_only=True)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 import pinocchio as pin
@@ -32,6 +32,7 @@ class PostureTask(Task):
     redundancy.
     """
 
+    error_unit: ClassVar[str] = "rad"
     q_ref: Any
     max_step: float = field(default=0.2, kw_only=True)
 
@@ -82,6 +83,7 @@ class JointTask(Task):
     ``max_step``.
     """
 
+    error_unit: ClassVar[str] = "rad"
     joints: Sequence[str]
     values: Any
     max_step: float = field(default=0.2, kw_only=True)
