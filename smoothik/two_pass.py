@@ -142,6 +142,9 @@ class SolveResult:
         iterations: number of updates done.
         converged: True when the step became smaller than ``tol`` (or every task error did).
         last: the last :class:`StepResult`.
+        clearance: smallest observer–obstacle distance at each configuration of
+            ``trajectory`` [m] (``inf`` without observers or obstacles): the clearance history
+            of the run, without stepping it again.
     """
 
     q: np.ndarray
@@ -150,6 +153,12 @@ class SolveResult:
     iterations: int
     converged: bool
     last: StepResult | None
+    clearance: tuple[float, ...] = ()
+
+    @property
+    def min_clearance(self) -> float:
+        """Smallest observer–obstacle distance over the whole run [m] (inf if none)."""
+        return min(self.clearance, default=float("inf"))
 
     def unmet(self, tol: float = 1e-4) -> tuple[str, ...]:
         """Names of the tasks whose final error norm exceeds ``tol`` [m or rad], in stack order.
@@ -482,10 +491,12 @@ class IK:
         levels = validate_levels(levels)
         q = self.robot.validate_q(q).copy()
         trajectory = [q]
+        clearance: list[float] = []
         last = None
         converged = False
         for _ in range(max_iterations):
             last = self.step(q, levels, obstacles, observers)
+            clearance.append(last.min_clearance)  # at the configuration it started from
             q = last.q
             trajectory.append(q)
             if not last.ok:
@@ -496,7 +507,11 @@ class IK:
         errors = task_errors(levels, self.robot.compute_kinematics(q))
         if errors and max(errors.values()) < tol:
             converged = True
-        return SolveResult(q, tuple(trajectory), errors, len(trajectory) - 1, converged, last)
+        oset, batch = self._observers(tuple(observers)), self._obstacles(obstacles)
+        clearance.append(observe_at(oset, self.robot, q, batch).min_clearance()
+                         if len(oset) and len(batch) else float("inf"))
+        return SolveResult(q, tuple(trajectory), errors, len(trajectory) - 1, converged, last,
+                           tuple(clearance))
 
 
 def _second_order_limits(limits: LinearInequalities, state: ObserverState, batch: ObstacleBatch,
