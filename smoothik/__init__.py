@@ -31,6 +31,17 @@ from smoothik.two_pass import IK, MODES, SolveResult, StepResult
 
 __version__ = "0.1.0"
 
+
+def __getattr__(name: str) -> object:
+    # ``sik.viz`` on first use: the viewer's module (and meshcat, when it draws) is imported
+    # only by those who ask for it.
+    if name == "viz":
+        import importlib
+
+        return importlib.import_module("smoothik.viz")
+    raise AttributeError(f"module 'smoothik' has no attribute {name!r}")
+
+
 __all__ = [
     "IK",
     "MODES",

@@ -97,3 +97,27 @@ def test_live_viewer_prints_its_url_and_serves_the_scene(chromium):
             proc.kill()
             raise
     assert code == 0
+
+
+def test_page_saved_by_a_loops_viewer_loads_offline_and_draws(tmp_path, chromium):
+    import smoothik as sik
+
+    robot = sik.load_robot("ur5")
+    ik = sik.IK(robot, mode="progressive", max_joint_step=0.05)
+    kin = robot.compute_kinematics(robot.q0)
+    start = kin.frame_placement(robot.frame_id("tool0")).translation.copy()
+    ball = sik.Sphere(start + [0.15, 0.0, 0.0], 0.05, zone=0.05)
+    observers = [sik.Observer("tool0", sik.Sphere([0, 0, 0], 0.04))]
+    viewer = sik.viz.Viewer(robot, live=False, title="ur5 loop")
+    q = robot.q0.copy()
+    steps = 20
+    for t in range(steps):
+        target = sik.PositionTask("tool0", start + [0.3 * t / steps, 0.0, 0.0], max_step=0.02)
+        result = ik.step(q, [sik.Level(target)], [ball], observers)
+        q = result.q
+        viewer.show(q, obstacles=[ball], observers=observers, targets=[target], step=result)
+    path = viewer.save(tmp_path / "loop.html")
+    report = check_page(path, script=seek_script(steps - 1, DEFAULT_FPS))
+    assert report.errors == ()
+    assert report.remote_requests() == ()
+    assert not image_stats(report.screenshot).blank

@@ -5,7 +5,10 @@
   ``smoothik run SCENE --record FILE.html``;
 * :func:`view`: the same scene in a live meshcat server on this machine, whose URL is
   printed — ``smoothik run SCENE --view``;
-* :func:`notebook_view`: the recorded animation inline in a Jupyter notebook.
+* :func:`notebook_view`: the recorded animation inline in a Jupyter notebook;
+* :class:`Viewer`: the same drawing for any loop — ``viewer.show(q, ...)`` updates a live
+  scene, ``viewer.save("run.html")`` writes the frames shown as the page ``--record`` writes
+  (the functions above go through it).
 
 The robot is drawn from its URDF's visual geometry (Pinocchio's ``MeshcatVisualizer``), every
 obstacle with its smooth zone as a translucent shell, the observers coloured by their state at
@@ -18,14 +21,14 @@ from __future__ import annotations
 
 import contextlib
 import os
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 from smoothik.scenes.base import SceneRun
-from smoothik.timeline import Timeline, timeline
-from smoothik.viz.scene import DEFAULT_FPS, Framing, require_meshcat
+from smoothik.timeline import Timeline
+from smoothik.viz.scene import DEFAULT_FPS, Framing
+from smoothik.viz.viewer import Viewer
 
 
 def scene_html(run: SceneRun, *, tl: Timeline | None = None, fps: float = DEFAULT_FPS,
@@ -39,20 +42,11 @@ def scene_html(run: SceneRun, *, tl: Timeline | None = None, fps: float = DEFAUL
         fr: framing (centre, camera) of the scene; default :func:`~smoothik.viz.scene.framing`.
         legend: add a small legend (scene, mode, observer colours) over the 3-D view.
     """
-    require_meshcat()
-    import meshcat
+    from smoothik.viz.scene import framing
 
-    from smoothik.viz.offline import OfflineWindow
-    from smoothik.viz.scene import draw_run, legend_html
-
-    tl = timeline(run) if tl is None else tl
-    vis = meshcat.Visualizer(window=OfflineWindow())
-    draw_run(vis, run, tl, fps=fps, fr=fr)
-    html = vis.static_html()
-    if legend:
-        head, sep, tail = html.rpartition("</body>")
-        html = head + legend_html(run, tl) + sep + tail
-    return html
+    viewer = Viewer.replay(run, tl=tl, fps=fps)
+    return viewer.html(fr=framing(run) if fr is None else fr, legend=legend,
+                       title=f"<b>{run.scene}</b>, mode {run.mode}, {run.steps} updates")
 
 
 def record(run: SceneRun, path: str | os.PathLike[str], **options: Any) -> Path:
@@ -64,12 +58,6 @@ def record(run: SceneRun, path: str | os.PathLike[str], **options: Any) -> Path:
     return out
 
 
-@contextlib.contextmanager
-def _stdout_to_stderr() -> Any:
-    with contextlib.redirect_stdout(sys.stderr):
-        yield
-
-
 def view(run: SceneRun, *, tl: Timeline | None = None, fps: float = DEFAULT_FPS,
          block: bool = True, zmq_url: str | None = None) -> Any:
     """Show ``run`` in a live meshcat viewer and return the ``meshcat.Visualizer``.
@@ -77,17 +65,10 @@ def view(run: SceneRun, *, tl: Timeline | None = None, fps: float = DEFAULT_FPS,
     Starts ``meshcat-server`` on this machine (ports from 6000 for ZeroMQ and 7000 for the web
     page) unless ``zmq_url`` names a running one; the page plays the run when it opens (replay
     it with meshcat's *Animations* controls).  Its address is ``visualizer.url()``.  With
-    ``block`` the call waits until Ctrl-C; the server stops when this process exits.
+    ``block`` the call waits until Ctrl-C; the server stops when this process exits.  The
+    drawing is :class:`Viewer`'s (:meth:`Viewer.replay`).
     """
-    require_meshcat()
-    import meshcat
-
-    from smoothik.viz.scene import draw_run
-
-    tl = timeline(run) if tl is None else tl
-    with _stdout_to_stderr():  # meshcat prints its banner on stdout
-        vis = meshcat.Visualizer(zmq_url=zmq_url)
-    draw_run(vis, run, tl, fps=fps)
+    vis = Viewer.replay(run, tl=tl, live=True, zmq_url=zmq_url, fps=fps).visualizer
     if block:
         print(f"viewer: {vis.url()} (Ctrl-C to stop)", flush=True)
         wait_for_interrupt()
@@ -123,19 +104,20 @@ def wait_for_interrupt() -> None:
             time.sleep(1.0)
 
 
-def notebook_view(run: SceneRun, *, height: int = 420, **options: Any) -> Any:
+def notebook_view(run: SceneRun | Viewer, *, height: int = 420, **options: Any) -> Any:
     """The recorded animation inline in a notebook (an ``IPython.display.HTML`` iframe whose
-    page is :func:`scene_html`: it needs no server, and stays in the saved notebook)."""
+    page is :func:`scene_html` of a run, or :meth:`Viewer.html` of a viewer: it needs no
+    server, and stays in the saved notebook)."""
     from html import escape
 
     from IPython.display import HTML
 
-    page = scene_html(run, **options)
+    page = run.html(**options) if isinstance(run, Viewer) else scene_html(run, **options)
     return HTML(
         f'<div style="width:100%;height:{height}px"><iframe srcdoc="{escape(page, quote=True)}" '
         'style="width:100%;height:100%;border:none"></iframe></div>'
     )
 
 
-__all__ = ["DEFAULT_FPS", "close_viewer", "notebook_view", "record", "scene_html", "view",
+__all__ = ["DEFAULT_FPS", "Viewer", "close_viewer", "notebook_view", "record", "scene_html", "view",
            "wait_for_interrupt"]

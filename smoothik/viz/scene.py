@@ -20,7 +20,7 @@ origin, where meshcat's camera orbits.
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,10 +30,19 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from smoothik.errors import MissingExtra
-from smoothik.geometry import Capsule, Cylinder, HalfSpace, ObserverShape, Obstacle, Sphere
+from smoothik.geometry import (
+    Capsule,
+    Cylinder,
+    HalfSpace,
+    ObserverShape,
+    Obstacle,
+    Sphere,
+    _vec3,
+)
+from smoothik.observers import Observer
 from smoothik.robot import Robot
 from smoothik.scenes.base import SceneRun
-from smoothik.tasks import CoMTask, FrameTask, PositionTask
+from smoothik.tasks import CoMTask, FrameTask, Level, PositionTask, Task
 from smoothik.timeline import OBSERVER_STATES, Timeline
 
 #: Observer colour per state (0xRRGGBB), in the order of :data:`OBSERVER_STATES`.
@@ -87,10 +96,17 @@ def framing(run: SceneRun, camera_direction: Sequence[float] | None = None,
     robot, from the right side, a little to the front and above otherwise) at ``distance``
     metres (default: 1.1 × the extent, at least 1 m), mirrored out of any half-space.
     """
-    robot = run.setup.robot
-    stride = max(1, len(run.trajectory) // 40)
+    return framing_of(run.setup.robot, run.trajectory, run.setup.obstacles(0),
+                      camera_direction, distance)
+
+
+def framing_of(robot: Robot, trajectory: Sequence[np.ndarray], obstacles: Sequence[Obstacle],
+               camera_direction: Sequence[float] | None = None,
+               distance: float | None = None) -> Framing:
+    """:func:`framing` of the configurations ``trajectory`` among ``obstacles``."""
+    stride = max(1, len(trajectory) // 40)
     points: list[np.ndarray] = []
-    for q in run.trajectory[::stride] + [run.trajectory[-1]]:
+    for q in list(trajectory[::stride]) + [trajectory[-1]]:
         kin = robot.compute_kinematics(q, with_com=False)
         points.extend(kin.data.oMf[i].translation.copy() for i in range(robot.model.nframes))
     pts = np.array(points)
@@ -103,7 +119,7 @@ def framing(run: SceneRun, camera_direction: Sequence[float] | None = None,
     direction = np.asarray(camera_direction, dtype=float)
     direction /= np.linalg.norm(direction)
     dist = max(1.1 * extent, 1.0) if distance is None else float(distance)
-    for o in run.setup.obstacles(0):
+    for o in obstacles:
         # A camera inside a half-space (a wall) would see only the wall: mirror it out.
         if isinstance(o, HalfSpace) and float(o.normal @ (centre + dist * direction)) < o.offset:
             direction = direction - 2.0 * float(direction @ o.normal) * np.asarray(o.normal)
@@ -276,31 +292,44 @@ def _draw_obstacles(root: Any, obstacles: Sequence[Obstacle], centre: np.ndarray
             node[name].set_transform(pose)
 
 
-def _draw_observers(root: Any, run: SceneRun, tl: Timeline) -> None:
-    for i, obs in enumerate(run.setup.observers):
+def _draw_observers(root: Any, observers: Sequence[Observer], states: np.ndarray) -> None:
+    for i, obs in enumerate(observers):
         geom, pose = _shape_geometry(obs.shape)
         for state in OBSERVER_STATES:
             node = root[f"observers/{i}/{state}"]
             node.set_object(geom, _material(STATE_COLOURS[state]))
             node.set_transform(pose)
-            node.set_property("visible", OBSERVER_STATES[tl.states[0, i]] == state)
+            node.set_property("visible", OBSERVER_STATES[states[i]] == state)
 
 
 def _targets(run: SceneRun, t: int) -> list[tuple[str, np.ndarray]]:
     """(kind, world pose 4 × 4) of every task target at configuration ``t``."""
-    q = run.trajectory[t]
-    out = []
-    for level in run.setup.levels(t, q):
-        for task in level.tasks:
-            if isinstance(task, PositionTask):
-                out.append(("point", _translation(task.target)))
-            elif isinstance(task, FrameTask):
-                out.append(("frame", task.target.homogeneous))
-            elif isinstance(task, CoMTask):
-                p = np.array(task.target, dtype=float)
-                if task.axes == "xy":
-                    p[2] = 0.0  # the CoM is kept over this point of the ground
-                out.append(("ground" if task.axes == "xy" else "point", _translation(p)))
+    return target_poses(run.setup.levels(t, run.trajectory[t]))
+
+
+def target_poses(targets: Iterable[Any]) -> list[tuple[str, np.ndarray]]:
+    """(kind, world pose 4 × 4) of each target: levels and tasks give their position, frame
+    and centre-of-mass targets (``"point"``, ``"frame"``, ``"ground"`` for a CoM kept over a
+    point of the ground); a ``pinocchio.SE3`` is a frame, 3 numbers a point [m]."""
+    out: list[tuple[str, np.ndarray]] = []
+    for item in targets:
+        if isinstance(item, Level):
+            out.extend(target_poses(item.tasks))
+        elif isinstance(item, PositionTask):
+            out.append(("point", _translation(item.target)))
+        elif isinstance(item, FrameTask):
+            out.append(("frame", item.target.homogeneous))
+        elif isinstance(item, CoMTask):
+            p = np.array(item.target, dtype=float)
+            if item.axes == "xy":
+                p[2] = 0.0  # the CoM is kept over this point of the ground
+            out.append(("ground" if item.axes == "xy" else "point", _translation(p)))
+        elif isinstance(item, Task):
+            continue  # joint-space tasks have nothing to draw
+        elif isinstance(item, pin.SE3):
+            out.append(("frame", item.homogeneous))
+        else:
+            out.append(("point", _translation(_vec3(item, "targets"))))
     return out
 
 
@@ -332,6 +361,96 @@ def _set_view(vis: Any, fr: Framing) -> None:
     vis["/Cameras/default/rotated/<object>"].set_property("position", [x, z, -y])
 
 
+@dataclass(frozen=True)
+class Frame:
+    """What one shown configuration looks like.
+
+    Attributes:
+        q: the configuration.
+        obstacles: the obstacles at that moment.
+        states: (N,) observer state codes, indices into :data:`OBSERVER_STATES`.
+        targets: (kind, world pose 4 × 4) of each target (see :func:`target_poses`).
+        clearance: smallest observer–obstacle distance [m] (``inf`` when none).
+    """
+
+    q: np.ndarray
+    obstacles: tuple[Obstacle, ...]
+    states: np.ndarray
+    targets: tuple[tuple[str, np.ndarray], ...]
+    clearance: float
+
+
+def run_frames(run: SceneRun, tl: Timeline) -> list[Frame]:
+    """The frames of a scene run: its configurations with the timeline's observer states."""
+    clearance = (tl.clearance.min(axis=1) if tl.clearance.shape[1]
+                 else np.full(len(run.trajectory), np.inf))
+    return [Frame(q, tl.obstacles[t], tl.states[t], tuple(_targets(run, t)),
+                  float(clearance[t])) for t, q in enumerate(run.trajectory)]
+
+
+def draw_scene(root: Any, robot: Robot, observers: Sequence[Observer], frame: Frame,
+               fr: Framing) -> _RobotDrawing:
+    """Draw the robot at ``frame.q``, the obstacles, observers and targets of ``frame`` under
+    ``root``, shifted by the framing; returns the robot's drawing (to move it later)."""
+    root.set_transform(_translation(-fr.centre))
+    drawing = _RobotDrawing(root, robot)
+    drawing.display(frame.q)
+    _draw_obstacles(root, frame.obstacles, fr.centre, max(1.2, fr.extent))
+    _draw_observers(root, observers, frame.states)
+    _draw_targets(root, frame.targets)
+    return drawing
+
+
+def moving_obstacles(frames: Sequence[Frame]) -> list[int]:
+    """Indices of the obstacles of the first frame that move in some later frame."""
+    ref0 = [_obstacle_reference(o) for o in frames[0].obstacles]
+    return [j for j in range(len(ref0))
+            if any(len(f.obstacles) == len(ref0)
+                   and not np.allclose(_obstacle_reference(f.obstacles[j]), ref0[j])
+                   for f in frames)]
+
+
+def obstacle_shift(frames: Sequence[Frame], t: int, j: int) -> np.ndarray:
+    """How far obstacle ``j`` moved from the first frame to frame ``t`` [m]."""
+    return (_obstacle_reference(frames[t].obstacles[j])
+            - _obstacle_reference(frames[0].obstacles[j]))
+
+
+def draw_frames(vis: Any, robot: Robot, observers: Sequence[Observer], frames: Sequence[Frame],
+                *, fps: float = DEFAULT_FPS, fr: Framing | None = None,
+                play: bool = True) -> None:
+    """Draw the first of ``frames`` in the meshcat visualizer ``vis`` and load an animation
+    over all of them (``fps`` frames per second): robot, observers' placements and colours,
+    moving obstacles, moving targets."""
+    import meshcat.animation as ma
+
+    fr = framing_of(robot, [f.q for f in frames], frames[0].obstacles) if fr is None else fr
+    root = vis["smoothik"]
+    _set_view(vis, fr)
+    drawing = draw_scene(root, robot, observers, frames[0], fr)
+    frame_ids = [robot.frame_id(o.frame) for o in observers]
+    moving = moving_obstacles(frames)
+    targets0 = frames[0].targets
+    anim = ma.Animation(default_framerate=fps)
+    last = len(frames) - 1
+    for t, f in enumerate(frames):
+        with anim.at_frame(root, t) as key:
+            drawing.key(key, f.q)
+            kin = robot.compute_kinematics(f.q, with_com=False)
+            for i, fid in enumerate(frame_ids):
+                key[f"observers/{i}"].set_transform(kin.data.oMf[fid].homogeneous)
+                if t in (0, last) or f.states[i] != frames[t - 1].states[i]:
+                    for state in OBSERVER_STATES:
+                        key[f"observers/{i}/{state}"].set_property(
+                            "visible", "boolean", OBSERVER_STATES[f.states[i]] == state)
+            for j in moving:
+                key[f"obstacles/{j}"].set_transform(_translation(obstacle_shift(frames, t, j)))
+            for k, (_, pose) in enumerate(f.targets[: len(targets0)]):
+                if t in (0, last) or not np.allclose(pose, targets0[k][1]):
+                    key[f"targets/{k}"].set_transform(pose)
+    vis.set_animation(anim, play=play, repetitions=1)
+
+
 def draw_run(vis: Any, run: SceneRun, tl: Timeline, *, fps: float = DEFAULT_FPS,
              fr: Framing | None = None, play: bool = True) -> None:
     """Draw ``run`` in the meshcat visualizer ``vis`` and load its animation.
@@ -344,50 +463,20 @@ def draw_run(vis: Any, run: SceneRun, tl: Timeline, *, fps: float = DEFAULT_FPS,
         fr: framing of the scene (default: :func:`framing` of the run).
         play: start playing the animation when the page opens.
     """
-    import meshcat.animation as ma
-
-    fr = framing(run) if fr is None else fr
-    root = vis["smoothik"]
-    root.set_transform(_translation(-fr.centre))
-    _set_view(vis, fr)
-    robot = _RobotDrawing(root, run.setup.robot)
-    robot.display(run.trajectory[0])
-    side = max(1.2, fr.extent)
-    _draw_obstacles(root, tl.obstacles[0], fr.centre, side)
-    _draw_observers(root, run, tl)
-    targets0 = _targets(run, 0)
-    _draw_targets(root, targets0)
-
-    oset_frames = [run.setup.robot.frame_id(o.frame) for o in run.setup.observers]
-    ref0 = [_obstacle_reference(o) for o in tl.obstacles[0]]
-    moving = [j for j in range(len(ref0))
-              if any(len(f) == len(ref0) and not np.allclose(_obstacle_reference(f[j]), ref0[j])
-                     for f in tl.obstacles)]
-    anim = ma.Animation(default_framerate=fps)
-    last = len(run.trajectory) - 1
-    for t, q in enumerate(run.trajectory):
-        with anim.at_frame(root, t) as frame:
-            robot.key(frame, q)
-            kin = run.setup.robot.compute_kinematics(q, with_com=False)
-            for i, fid in enumerate(oset_frames):
-                frame[f"observers/{i}"].set_transform(kin.data.oMf[fid].homogeneous)
-                changed = t in (0, last) or tl.states[t, i] != tl.states[t - 1, i]
-                if changed:
-                    for state in OBSERVER_STATES:
-                        frame[f"observers/{i}/{state}"].set_property(
-                            "visible", "boolean", OBSERVER_STATES[tl.states[t, i]] == state)
-            for j in moving:
-                shift = _obstacle_reference(tl.obstacles[t][j]) - ref0[j]
-                frame[f"obstacles/{j}"].set_transform(_translation(shift))
-            targets = _targets(run, t) if t else targets0
-            for k, (_, pose) in enumerate(targets[: len(targets0)]):
-                if t in (0, last) or not np.allclose(pose, targets0[k][1]):
-                    frame[f"targets/{k}"].set_transform(pose)
-    vis.set_animation(anim, play=play, repetitions=1)
+    draw_frames(vis, run.setup.robot, run.setup.observers, run_frames(run, tl), fps=fps,
+                fr=framing(run) if fr is None else fr, play=play)
 
 
 def legend_html(run: SceneRun, tl: Timeline) -> str:
     """A small HTML legend (scene, mode, colours of the observer states) for the page."""
+    return legend_box(f"<b>{run.scene}</b>, mode {run.mode}, {run.steps} updates",
+                      run.min_clearance, tl.zones, bool(run.setup.observers))
+
+
+def legend_box(title: str, min_clearance: float, zones: Sequence[float],
+               observers: bool) -> str:
+    """The legend's HTML: ``title`` (HTML), the smallest clearance [m], the colours of the
+    observer states (when there are ``observers``) and the zone thicknesses [m]."""
     items = "".join(
         f'<span style="display:inline-block;width:0.9em;height:0.9em;margin:0 0.3em 0 0.8em;'
         f'background:#{STATE_COLOURS[s]:06x};border-radius:50%"></span>{STATE_LABELS[s]}'
@@ -395,15 +484,15 @@ def legend_html(run: SceneRun, tl: Timeline) -> str:
     )
     zone = (f'<span style="display:inline-block;width:0.9em;height:0.9em;margin:0 0.3em 0 0.8em;'
             f'background:#{ZONE_COLOUR:06x};opacity:0.5"></span>smooth zone '
-            f'(D = {", ".join(f"{d:.2f}" for d in tl.zones)} m)') if tl.zones else ""
-    clearance = (f"min clearance {run.min_clearance * 1e3:+.1f} mm"
-                 if np.isfinite(run.min_clearance) else "no obstacle")
+            f'(D = {", ".join(f"{d:.2f}" for d in zones)} m)') if zones else ""
+    clearance = (f"min clearance {min_clearance * 1e3:+.1f} mm"
+                 if np.isfinite(min_clearance) else "no obstacle")
     return (
         '<div id="smoothik-legend" style="position:fixed;left:8px;bottom:8px;padding:6px 10px;'
         'background:rgba(255,255,255,0.85);font:13px sans-serif;border-radius:4px;'
         'pointer-events:none">'
-        f"<b>{run.scene}</b>, mode {run.mode}, {run.steps} updates, {clearance}"
-        + (f"<br>observers:{items}{zone}" if run.setup.observers else "") + "</div>"
+        f"{title}, {clearance}"
+        + (f"<br>observers:{items}{zone}" if observers else "") + "</div>"
     )
 
 

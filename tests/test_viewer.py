@@ -1,0 +1,123 @@
+"""``sik.viz.Viewer`` in a user's own loop: frames recorded, observer states, saved page, live
+server (extra viz; no browser: tests/test_viz_browser.py opens the pages)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from vizdeps import need
+
+import smoothik as sik
+from smoothik.errors import InvalidInput
+from smoothik.scenes import run_scene
+from smoothik.timeline import HARD, OBSERVER_STATES, PROMOTED, timeline
+
+pytestmark = pytest.mark.viz
+
+
+@pytest.fixture(scope="module")
+def meshcat():
+    return need("meshcat")
+
+
+def _loop(chain15, viewer, steps=40, mode="progressive"):
+    ik = sik.IK(chain15, mode=mode, max_joint_step=0.05)
+    tip = sik.PositionTask("tip", [0.15, 0.30, 0.0], gain=0.5, max_step=0.02)
+    posture = sik.Level(sik.PostureTask(np.zeros(chain15.nq), gain=0.05))
+    ball = sik.Sphere([0.42, 0.636, 0.0], radius=0.15, zone=0.20)
+    observers = [sik.Observer(f"link_{k}", sik.Sphere([0.05, 0, 0], 0.04)) for k in range(1, 16)]
+    q = np.full(chain15.nq, 0.08)
+    results = []
+    for t in range(steps):
+        tip = tip.with_target([0.15, 0.30 + 0.001 * t, 0.0])
+        result = ik.step(q, [sik.Level(tip), posture], [ball], observers)
+        q = result.q
+        viewer.show(q, obstacles=[ball], observers=observers, targets=[tip], step=result)
+        results.append(result)
+    return results, observers, ball
+
+
+def test_show_records_one_frame_per_call_with_the_observer_states(meshcat, chain15):
+    viewer = sik.viz.Viewer(chain15, live=False)
+    results, observers, ball = _loop(chain15, viewer)
+    assert len(viewer.frames) == 40
+    for frame, result in zip(viewer.frames, results, strict=True):
+        np.testing.assert_array_equal(frame.q, result.q)
+        promoted = {id(p.observer) for p in result.promoted}
+        for i, obs in enumerate(observers):
+            if OBSERVER_STATES[frame.states[i]] == "hard":
+                continue
+            assert (frame.states[i] == PROMOTED) == (id(obs) in promoted)
+        (kind, pose), = frame.targets
+        assert kind == "point"
+    # The moving target is recorded where it was asked at each frame.
+    np.testing.assert_allclose(viewer.frames[-1].targets[0][1][:3, 3], [0.15, 0.339, 0.0])
+    assert any(PROMOTED in f.states for f in viewer.frames)
+
+
+def test_states_of_a_scene_run_shown_frame_by_frame_are_the_timelines(meshcat):
+    run = run_scene("chain-sphere", mode="none", steps=120)  # penetrates: hard states
+    tl = timeline(run)
+    viewer = sik.viz.Viewer(run.setup.robot, live=False)
+    for t, q in enumerate(run.trajectory):
+        viewer.show(q, obstacles=run.setup.obstacles(t), observers=run.setup.observers)
+    states = np.array([f.states for f in viewer.frames])
+    np.testing.assert_array_equal(states, tl.states)
+    assert (states == HARD).any()
+    np.testing.assert_allclose([f.clearance for f in viewer.frames], run.clearance, atol=1e-12)
+
+
+def test_saved_page_is_the_self_contained_page_of_record(meshcat, chain15, tmp_path):
+    viewer = sik.viz.Viewer(chain15, live=False, title="my loop")
+    _loop(chain15, viewer, steps=10)
+    path = viewer.save(tmp_path / "run.html")
+    html = path.read_text()
+    assert "new MeshCat.Viewer" in html and 'id="smoothik-legend"' in html
+    assert "<b>my loop</b>, 10 frames" in html
+    lowered = html.lower()
+    assert "<script src" not in lowered and "<link" not in lowered
+    commands = html.split("new MeshCat.Viewer", 1)[1]
+    assert commands.count("fetch(") == commands.count('fetch("data:')
+
+
+def test_scene_html_goes_through_the_viewer(meshcat):
+    from smoothik.viz import Viewer, scene_html
+
+    run = run_scene("chain-sphere", steps=5)
+    viewer = Viewer.replay(run)
+    assert len(viewer.frames) == 6
+    title = f"<b>{run.scene}</b>, mode {run.mode}, {run.steps} updates"
+    from smoothik.viz.scene import framing
+
+    a, b = scene_html(run), viewer.html(fr=framing(run), title=title)
+    # meshcat gives every object a fresh uuid: the same page, up to those (same length).
+    assert len(a) == len(b)
+    legend = a[a.index('<div id="smoothik-legend"'):]
+    assert legend == b[b.index('<div id="smoothik-legend"'):] and title in legend
+
+
+def test_bad_inputs_are_refused(meshcat, chain15):
+    viewer = sik.viz.Viewer(chain15, live=False)
+    with pytest.raises(InvalidInput, match="frames"):
+        viewer.html()
+    obs = [sik.Observer("link_1", sik.Sphere([0, 0, 0], 0.05))]
+    viewer.show(chain15.q0, observers=obs)
+    with pytest.raises(InvalidInput, match="observers"):
+        viewer.show(chain15.q0, observers=[sik.Observer("link_2", sik.Sphere([0, 0, 0], 0.05))])
+    with pytest.raises(InvalidInput, match="obstacles"):
+        viewer.show(chain15.q0, observers=obs, obstacles=[sik.Sphere([1, 1, 0], 0.1)])
+    with pytest.raises(InvalidInput, match="q"):
+        viewer.show(np.zeros(3), observers=obs)
+    with pytest.raises(InvalidInput, match="live"):
+        viewer.play()
+
+
+def test_live_viewer_updates_and_stops_its_server(meshcat, chain15):
+    with sik.viz.Viewer(chain15) as viewer:
+        server = viewer.visualizer.window.server_proc
+        assert server is not None and server.poll() is None
+        assert viewer.url is not None and viewer.url.startswith("http://127.0.0.1:")
+        _loop(chain15, viewer, steps=5)
+        assert len(viewer.frames) == 5
+        viewer.play()  # the frames shown, as one animation
+    assert server.poll() is not None  # stopped on leaving the block
