@@ -9,6 +9,8 @@ times the two; no timing is asserted here).
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -57,7 +59,7 @@ def test_with_target_keeps_the_task_and_replaces_the_target(k, chain15):
         assert getattr(moved, name) == getattr(task, name)
     np.testing.assert_array_equal(moved.weight, task.weight)
     # The same task as one built with the new target: the same rows at any configuration.
-    built = type(task)(**{**{f: getattr(task, f) for f in task.__dataclass_fields__},
+    built = type(task)(**{**{f.name: getattr(task, f.name) for f in dataclasses.fields(task)},
                           field: new_target})
     kin = chain15.compute_kinematics(np.full(chain15.nq, 0.1))
     a, b = moved.compute_rows(kin), built.compute_rows(kin)
