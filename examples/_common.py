@@ -8,6 +8,8 @@ only keeps ``--steps``, ``--view`` and ``--record`` the same in all of them.
 from __future__ import annotations
 
 import argparse
+import signal
+import sys
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -47,6 +49,9 @@ class Show:
         if args.view or args.record:
             self.viewer = sik.viz.Viewer(robot, live=args.view, title=title, fps=fps)
             if args.view:
+                # A plain `kill` ends the script through sys.exit, so the viewer still stops
+                # the meshcat server it started (Viewer closes at exit).
+                signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
                 print(f"viewer: {self.viewer.url} (open it now; the loop starts in 3 s)",
                       flush=True)
                 time.sleep(3.0)

@@ -23,6 +23,7 @@ inside a smooth zone, red inside an obstacle (deeper than
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import os
 import sys
@@ -104,6 +105,9 @@ class Viewer:
 
             with _stdout_to_stderr():
                 self._vis = meshcat.Visualizer(zmq_url=zmq_url)
+            # A loop that ends without close() (an exception, sys.exit) must not leave the
+            # server it started holding its ports.
+            atexit.register(self.close)
 
     # -- live ----------------------------------------------------------------------------------
     @property
