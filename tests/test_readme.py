@@ -24,3 +24,15 @@ def test_readme_has_exactly_the_two_setup_commands():
     text = README.read_text()
     assert 'pip install -e . && smoothik run' in text
     assert 'pip install -e ".[test]" && pytest' in text
+
+
+def test_docs_home_loop_runs_and_follows_its_target():
+    import numpy as np
+
+    text = (README.parent / "docs" / "index.md").read_text()
+    code = text.split("```python", 1)[1].split("```", 1)[0]
+    scope: dict = {}
+    exec(compile(code, "docs/index.md", "exec"), scope)  # noqa: S102 - our own docs
+    tool, robot, q = scope["tool"], scope["robot"], scope["q"]
+    error = np.linalg.norm(tool.compute_error(robot.compute_kinematics(q)))
+    assert error < 0.01  # the moving target is followed within 1 cm
