@@ -42,6 +42,8 @@ plugins:
         python:
           paths: [.]
           options:
+            extensions:
+              - docs/griffe_roles.py:SphinxRolesAsCode
             docstring_style: google
             show_source: false
             show_root_heading: true
