@@ -181,7 +181,7 @@ class Viewer:
             self._frame_ids = [self.robot.frame_id(o.frame) for o in observers]
         if self._vis is None:
             return
-        if first:
+        if self._drawing is None:  # the first frame drawn live (also after a replay)
             fr = framing_of(self.robot, [frame.q], frame.obstacles)
             from smoothik.viz.scene import _set_view
 
