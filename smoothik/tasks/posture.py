@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 import pinocchio as pin
@@ -32,6 +32,7 @@ class PostureTask(Task):
     redundancy.
     """
 
+    error_unit: ClassVar[str] = "rad"
     q_ref: Any
     max_step: float = field(default=0.2, kw_only=True)
 
@@ -43,6 +44,19 @@ class PostureTask(Task):
 
     def default_name(self) -> str:
         return "posture"
+
+    def with_target(self, q_ref: Any) -> PostureTask:
+        """The same task (name, weight, gain, ``max_step``) with another reference.
+
+        Args:
+            q_ref: the new reference configuration (size nq; checked against the robot at the
+                next update, as when the task is built).
+
+        Returns:
+            A new :class:`PostureTask`; raises :class:`~smoothik.errors.InvalidInput` for
+            non-finite values.
+        """
+        return self._retargeted(q_ref=as_vector(q_ref, "q_ref"))
 
     def _check(self, kin: Kinematics) -> None:
         if self.q_ref.shape != (kin.robot.nq,):
@@ -69,6 +83,7 @@ class JointTask(Task):
     ``max_step``.
     """
 
+    error_unit: ClassVar[str] = "rad"
     joints: Sequence[str]
     values: Any
     max_step: float = field(default=0.2, kw_only=True)
@@ -86,6 +101,19 @@ class JointTask(Task):
 
     def default_name(self) -> str:
         return "joints " + ",".join(self.joints)
+
+    def with_target(self, values: Any) -> JointTask:
+        """The same task (joints, name, weight, gain, ``max_step``) with other joint values.
+
+        Args:
+            values: the new values of the task's joints [rad or m], one per joint.
+
+        Returns:
+            A new :class:`JointTask`; raises :class:`~smoothik.errors.InvalidInput` for a wrong
+            count or non-finite values.
+        """
+        return self._retargeted(
+            values=as_vector(values, "values", len(self.joints)))
 
     def _indices(self, robot: Robot) -> tuple[list[int], list[int]]:
         iq, iv = [], []
