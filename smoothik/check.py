@@ -490,6 +490,14 @@ def run_scene_checks(scene: RandomScene, mode: str, updates: int,
     return incidents
 
 
+def scene_counts(scene: RandomScene, mode: str, updates: int) -> tuple[ModeCounts, list[Incident]]:
+    """One scene in one mode: its counts alone and its failed checks (what the parallel sweep,
+    :mod:`smoothik.sweep`, computes per scene and adds up as :func:`run_check` does)."""
+    tally = _Tally(mode)
+    found = run_scene_checks(scene, mode, updates, tally)
+    return tally.freeze(), found
+
+
 def run_check(scenes: int, seed: int = 0, *, updates: int = DEFAULT_UPDATES, first: int = 0,
               modes: Sequence[str] = MODES,
               progress: Callable[[int, float], None] | None = None) -> CheckReport:
@@ -546,12 +554,26 @@ def add_check_parser(sub: Any) -> None:
     check.add_argument("--json", action="store_true", help="print one JSON object")
     check.add_argument("--progress", action="store_true",
                        help="print the scenes done and the rate on stderr")
+    # Scale-out (smoothik.sweep): same report, counters identical to the serial run.
+    check.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="run the scenes on N local worker processes")
+    check.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                       help="run the scenes on Ray: a local cluster (loopback, no dashboard) "
+                       "or the cluster at ADDRESS (extra ray); --workers sets the actors")
+    check.add_argument("--out", default=None, metavar="FILE.jsonl",
+                       help="stream each scene's result to FILE as it finishes; a rerun with "
+                       "the same arguments computes only the scenes missing from it")
 
 
 def main_check(args: Any) -> int:
     """``smoothik check``: exit code 0 without failure, 1 with failed checks."""
     import json
     import sys
+
+    if any(getattr(args, k, None) is not None for k in ("workers", "ray", "out")):
+        from smoothik.sweep import main_sweep
+
+        return main_sweep(args)
 
     def progress(done: int, elapsed: float) -> None:
         if done % max(1, args.scenes // 100) == 0 or done == args.scenes:
@@ -580,4 +602,5 @@ __all__ = [
     "random_scene",
     "run_check",
     "run_scene_checks",
+    "scene_counts",
 ]

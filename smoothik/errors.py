@@ -12,8 +12,25 @@ from collections.abc import Iterable, Sequence
 from typing import Any
 
 
+def _rebuild_error(cls: type[SmoothIKError], args: tuple[Any, ...],
+                   state: dict[str, Any]) -> SmoothIKError:
+    """Unpickle an error without calling its ``__init__`` (see :meth:`SmoothIKError.__reduce__`)."""
+    error = cls.__new__(cls)
+    error.args = args
+    error.__dict__.update(state)
+    return error
+
+
 class SmoothIKError(Exception):
-    """Base class of every error raised by smoothik."""
+    """Base class of every error raised by smoothik.
+
+    Every subclass pickles (errors cross process boundaries in :mod:`smoothik.batch` and
+    :mod:`smoothik.parallel`): the default reduction of an exception calls ``cls(*args)``
+    with the formatted message alone, which the subclasses' signatures do not accept.
+    """
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (_rebuild_error, (type(self), self.args, dict(self.__dict__)))
 
 
 class InvalidInput(SmoothIKError, ValueError):
@@ -135,3 +152,62 @@ class MissingExtra(SmoothIKError, ImportError):
             f"{feature} needs {module}, which is not installed; install the '{extra}' extra: "
             f"pip install -e \".[{extra}]\" (from the clone)"
         )
+
+
+class WorkerLost(SmoothIKError):
+    """A worker process died (killed, out of memory, crashed) each time it ran the same item.
+
+    A worker lost once is replaced and its item rerun (:func:`smoothik.parallel.dispatch`);
+    this error is raised (sweep) or returned for that item (batch) only after
+    ``attempts`` losses in a row on it.
+
+    Attributes:
+        item: what the worker was running (scene index, problem index).
+        attempts: how many times it was tried.
+        reason: what the backend said about the last loss.
+    """
+
+    def __init__(self, item: Any, attempts: int, reason: str) -> None:
+        self.item = item
+        self.attempts = attempts
+        self.reason = reason
+        super().__init__(f"the worker running {item!r} died {attempts} times (last: {reason})")
+
+
+class ProblemError(SmoothIKError):
+    """A problem of :func:`smoothik.batch.solve_many` raised an exception that is not a
+    :class:`SmoothIKError` (those are returned as they are).
+
+    Attributes:
+        index: the problem's position in the batch.
+        error_type: the class name of the original exception.
+        message: its message.
+        traceback: the formatted traceback, from the process that ran the problem.
+    """
+
+    def __init__(self, index: int, error_type: str, message: str, traceback: str = "") -> None:
+        self.index = index
+        self.error_type = error_type
+        self.message = message
+        self.traceback = traceback
+        super().__init__(f"problem {index} raised {error_type}: {message}")
+
+
+class SweepFileMismatch(SmoothIKError):
+    """A results file of ``smoothik check --out`` cannot be resumed by this run: it was
+    written with other arguments, or it is not such a file.
+
+    Attributes:
+        path: the file.
+        reason: what differs (or what is wrong with it).
+    """
+
+    def __init__(self, path: str, reason: str) -> None:
+        self.path = path
+        self.reason = reason
+        super().__init__(f"cannot resume {path}: {reason}")
+
+
+class RayError(SmoothIKError):
+    """Ray did not start as asked (e.g. a local cluster that is not on the loopback interface:
+    :class:`smoothik.parallel.RayPool` then shuts it down)."""
