@@ -29,6 +29,8 @@ from smoothik.tasks import (
 )
 from smoothik.two_pass import IK, MODES, SolveResult, StepResult
 
+from smoothik import batch  # noqa: E402, I001  (after the names it uses: sik.batch.solve_many)
+
 __version__ = "0.1.0"
 
 __all__ = [
@@ -55,6 +57,7 @@ __all__ = [
     "Sphere",
     "StepResult",
     "Task",
+    "batch",
     "correct_displacement",
     "errors",
     "load_robot",

@@ -11,17 +11,24 @@ from hypothesis import settings
 from smoothik import Robot, load_robot
 
 REQUIRE_VIZ = os.environ.get("SMOOTHIK_REQUIRE_VIZ") == "1"
+REQUIRE_RAY = os.environ.get("SMOOTHIK_REQUIRE_RAY") == "1"
+# Marker → whether its CI step demands that its tests really run.
+_REQUIRED = {"viz": ("SMOOTHIK_REQUIRE_VIZ", REQUIRE_VIZ), "ray": ("SMOOTHIK_REQUIRE_RAY", REQUIRE_RAY)}
 
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_makereport(item, call):
-    """With SMOOTHIK_REQUIRE_VIZ=1 (CI's viz step) a skipped viz test is a failure."""
+    """With SMOOTHIK_REQUIRE_VIZ=1 (CI's viz step) a skipped viz test is a failure; with
+    SMOOTHIK_REQUIRE_RAY=1 (CI's ray step) a skipped ray test is."""
     outcome = yield
     report = outcome.get_result()
-    if (REQUIRE_VIZ and report.skipped and not hasattr(report, "wasxfail")
-            and item.get_closest_marker("viz") is not None):
-        report.outcome = "failed"
-        report.longrepr = f"skipped although SMOOTHIK_REQUIRE_VIZ=1: {report.longrepr}"
+    if not report.skipped or hasattr(report, "wasxfail"):
+        return
+    for marker, (variable, required) in _REQUIRED.items():
+        if required and item.get_closest_marker(marker) is not None:
+            report.outcome = "failed"
+            report.longrepr = f"skipped although {variable}=1: {report.longrepr}"
+            return
 
 
 # The same examples on every run: CI results are reproducible (a failure found by exploring
