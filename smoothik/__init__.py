@@ -10,7 +10,7 @@ Quick start::
     result = ik.step(robot.q0, levels, obstacles=[sik.Sphere([0.8, 0.2, 0], 0.15, zone=0.1)])
 """
 
-from smoothik import errors, viscosity
+from smoothik import batch, errors, viscosity
 from smoothik.correction import correct_displacement
 from smoothik.geometry import Capsule, Cylinder, HalfSpace, MovingObstacle, Sphere, moving
 from smoothik.hierarchy import HierarchySolution, HierarchySolver, solve_hierarchy
@@ -28,8 +28,6 @@ from smoothik.tasks import (
     Task,
 )
 from smoothik.two_pass import IK, MODES, SolveResult, StepResult
-
-from smoothik import batch  # noqa: E402, I001  (after the names it uses: sik.batch.solve_many)
 
 __version__ = "0.1.0"
 

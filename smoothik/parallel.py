@@ -20,6 +20,7 @@ Ray is started with ``include_dashboard=False``, usage statistics off and every 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import multiprocessing
 import os
 import sys
@@ -327,10 +328,8 @@ class RayPool(_PoolBase):
         return out
 
     def restart(self, slot: int) -> None:
-        try:
+        with contextlib.suppress(Exception):  # already dead is the normal case here
             self._ray.kill(self._actors[slot], no_restart=True)
-        except Exception:  # noqa: BLE001, S110 - already dead is the normal case here
-            pass
         self._actors[slot] = self._new_actor()
         self._pids[slot] = self._ray.get(self._actors[slot].ready.remote())
 
@@ -342,10 +341,8 @@ class RayPool(_PoolBase):
 
     def close(self) -> None:
         for actor in self._actors:
-            try:
+            with contextlib.suppress(Exception):  # closing: a dead actor is fine
                 self._ray.kill(actor, no_restart=True)
-            except Exception:  # noqa: BLE001, S110 - closing: a dead actor is fine
-                pass
         self._actors = []
         if self._owns:
             self._ray.shutdown()

@@ -13,7 +13,8 @@ from smoothik import Robot, load_robot
 REQUIRE_VIZ = os.environ.get("SMOOTHIK_REQUIRE_VIZ") == "1"
 REQUIRE_RAY = os.environ.get("SMOOTHIK_REQUIRE_RAY") == "1"
 # Marker → whether its CI step demands that its tests really run.
-_REQUIRED = {"viz": ("SMOOTHIK_REQUIRE_VIZ", REQUIRE_VIZ), "ray": ("SMOOTHIK_REQUIRE_RAY", REQUIRE_RAY)}
+_REQUIRED = {"viz": ("SMOOTHIK_REQUIRE_VIZ", REQUIRE_VIZ),
+             "ray": ("SMOOTHIK_REQUIRE_RAY", REQUIRE_RAY)}
 
 
 @pytest.hookimpl(hookwrapper=True)

@@ -18,10 +18,11 @@ from typing import Any
 
 import numpy as np
 import pytest
+from scaleout import SCENES, SEED, UPDATES, batch_problems, without_times
 
 import smoothik as sik
 from smoothik.batch import Problem, robot_loads, same_outcome, solve_many
-from smoothik.check import random_scene, run_check
+from smoothik.check import run_check
 from smoothik.cli import main
 from smoothik.errors import (
     FrameNotFound,
@@ -37,17 +38,6 @@ from smoothik.parallel import ProcessPool, SerialPool, dispatch
 from smoothik.sweep import run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
-SEED, SCENES, UPDATES = 2027, 20, 10
-
-
-def without_times(obj: Any) -> Any:
-    """A report's JSON without its wall times (the only fields that may differ)."""
-    if isinstance(obj, dict):
-        return {k: without_times(v) for k, v in obj.items()
-                if k not in ("seconds", "seconds_per_scene")}
-    if isinstance(obj, list):
-        return [without_times(v) for v in obj]
-    return obj
 
 
 @pytest.fixture(scope="module")
@@ -60,32 +50,6 @@ def serial_report() -> dict[str, Any]:
 def pool() -> Any:
     with ProcessPool(2) as p:
         yield p
-
-
-def batch_problems(n: int = 100) -> list[Problem]:
-    """n problems from random scenes (three robots, all modes) and a few broken ones.
-
-    daqp first: proxsuite's dense solver is not bit-reproducible from run to run (fresh QP
-    objects given the same arrays return x differing in the last bits, measured on about
-    half the level QPs of a Talos update), and about 1 in 100 of these problems then ends
-    1e-11..1e-9 m apart, in one process as in two; daqp's answers repeat exactly.
-    """
-    problems = []
-    for i in range(n):
-        s = random_scene(SEED, i)
-        problems.append(Problem(s.robot, s.levels, s.q0, s.obstacles, s.observers,
-                                dict(s.ik_options, mode=sik.MODES[i % 3],
-                                     qp_solver=("daqp", "proxsuite")),
-                                max_iterations=6))
-    if n < 42:
-        return problems
-    good = problems[0]
-    problems[7] = Problem(good.robot, (sik.Level([sik.PositionTask("no_such_frame",
-                                                                   [0, 0, 0])]),))
-    problems[13] = Problem(good.robot, good.levels, np.zeros(3))
-    problems[29] = Problem("r2d2", good.levels)
-    problems[41] = Problem(good.robot, good.levels, ik_options={"no_such_option": 1})
-    return problems
 
 
 # -- the sweep ----------------------------------------------------------------------------------
@@ -219,7 +183,8 @@ def test_dispatch_gives_up_an_item_that_always_kills_its_worker() -> None:
 def test_tasks_obstacles_observers_and_errors_pickle(talos: sik.Robot) -> None:
     pose = talos.compute_kinematics(talos.q0).frame_placement(talos.frame_id("left_sole_link"))
     things = [
-        sik.PositionTask("tip", [0.1, 0.2, 0.0], max_step=0.02), sik.FrameTask("left_sole_link", pose),
+        sik.PositionTask("tip", [0.1, 0.2, 0.0], max_step=0.02),
+        sik.FrameTask("left_sole_link", pose),
         sik.OrientationTask("base", np.eye(3)), sik.CoMTask([0, 0, 0.8], axes="xy"),
         sik.PostureTask(np.zeros(15)), sik.JointTask(["joint_1"], [0.3]),
         sik.Sphere([1, 0, 0], 0.1, zone=0.05), sik.Capsule([0, 0, 0], [0, 0, 1], 0.1),

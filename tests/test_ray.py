@@ -1,0 +1,83 @@
+"""The Ray backend: a local cluster (loopback only, no dashboard) gives the serial sweep's
+counters and the serial batch's results, also when an actor is killed; the cluster is shut
+down at the end.  Skipped without the ``ray`` extra, failed instead when
+SMOOTHIK_REQUIRE_RAY=1 (CI's ray step)."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import signal
+from typing import Any
+
+import pytest
+from scaleout import SCENES, SEED, UPDATES, batch_problems, without_times
+
+from smoothik.batch import robot_loads, same_outcome, solve_many
+from smoothik.check import run_check
+from smoothik.sweep import run_sweep
+
+pytestmark = [
+    pytest.mark.ray,
+    pytest.mark.skipif(importlib.util.find_spec("ray") is None,
+                       reason="needs the ray extra (pip install -e \".[ray]\")"),
+]
+
+
+@pytest.fixture(scope="module")
+def ray_pool() -> Any:
+    """One local cluster of two actors for the module, shut down after it."""
+    from smoothik.parallel import RayPool
+
+    pool = RayPool(2)
+    try:
+        yield pool
+    finally:
+        pool.close()
+        import ray
+
+        assert not ray.is_initialized()  # the cluster it started is gone
+
+
+def test_local_cluster_is_loopback_only_without_dashboard(ray_pool: Any) -> None:
+    import ray
+
+    assert ray_pool.address.startswith("127.0.0.1:"), ray_pool.address
+    context = ray.get_runtime_context()
+    assert context.gcs_address.startswith("127.0.0.1:")
+    assert ray_pool.size == 2 and len(set(ray_pool.pids())) == 2
+    assert os.getpid() not in ray_pool.pids()
+    assert ray_pool.startup_seconds > 0
+    nodes = ray.nodes()
+    assert len(nodes) == 1 and nodes[0]["NodeManagerAddress"] == "127.0.0.1"
+
+
+def test_ray_sweep_gives_the_serial_counters(ray_pool: Any) -> None:
+    serial = run_check(SCENES, SEED, updates=UPDATES).as_dict()
+    run = run_sweep(SCENES, SEED, updates=UPDATES, pool=ray_pool)
+    assert run.backend == "ray" and run.computed == tuple(range(SCENES)) and not run.losses
+    assert without_times(run.report.as_dict()) == without_times(serial)
+
+
+def test_ray_batch_is_identical_to_serial(ray_pool: Any) -> None:
+    problems = batch_problems()
+    serial = solve_many(problems)
+    on_ray = solve_many(problems, pool=ray_pool)
+    assert all(same_outcome(a, b) for a, b in zip(serial, on_ray, strict=True))
+    for loads in ray_pool.call_each(robot_loads):
+        assert loads and set(loads.values()) == {1}
+
+
+def test_a_killed_ray_actor_loses_no_scene(ray_pool: Any) -> None:
+    serial = run_check(12, SEED + 1, updates=UPDATES).as_dict()
+    killed: list[int] = []
+
+    def progress(done: int, total: int) -> None:
+        if done == 3 and not killed:
+            killed.append(ray_pool.pids()[0])
+            os.kill(killed[0], signal.SIGKILL)
+
+    run = run_sweep(12, SEED + 1, updates=UPDATES, pool=ray_pool, progress=progress)
+    assert killed and run.losses and run.losses[0].pid == killed[0]
+    assert killed[0] not in ray_pool.pids()
+    assert without_times(run.report.as_dict()) == without_times(serial)
