@@ -40,7 +40,8 @@ def _json(case: str, opts: BenchOptions = TINY) -> list[dict]:
 
 
 def test_cases_listed() -> None:
-    assert case_names() == ["pick-a-book", "talos-4-levels", "talos-vs-pink", "scaling"]
+    assert case_names() == ["pick-a-book", "talos-4-levels", "talos-vs-pink", "scaling",
+                            "sweep-throughput"]
 
 
 def test_pick_a_book_every_mode() -> None:
@@ -133,3 +134,20 @@ def test_floor_records_the_level_qps_of_either_backend(order: tuple[str, str]) -
     times = floor()
     assert times.shape == (40,) and (times > 0).all()
     assert (floor.qp_s[[bool(u) for u in record.qps]] > 0).all()
+
+
+def test_sweep_throughput_case(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The scale-out case on 4 scenes of 2 updates, Ray left out here (tests/test_ray.py runs
+    it with Ray): every configuration gives the serial counters; figures are positive."""
+    from smoothik.bench import throughput
+
+    monkeypatch.setattr(throughput, "THROUGHPUT_SCENES", 4)
+    monkeypatch.setattr(throughput, "ray_available", lambda: False)
+    (obj,) = _json("sweep-throughput", BenchOptions(repeat=1, steps=2, warmup=0))
+    _check_common(obj, "sweep-throughput", 0)
+    assert obj["identical_counters"] is True
+    assert set(obj["scenes_per_s"]) == {"serial", "process-1", "process-2"}
+    assert all(_positive(v) for v in obj["scenes_per_s"].values())
+    assert set(obj["startup_s"]) == {"process-1", "process-2"}
+    assert obj["ray"].startswith("skipped")
+    assert [t["unit"] for t in obj["targets"]] == ["×"]

@@ -6,6 +6,7 @@ SMOOTHIK_REQUIRE_RAY=1 (CI's ray step)."""
 from __future__ import annotations
 
 import importlib.util
+import json
 import os
 import signal
 from typing import Any
@@ -14,6 +15,7 @@ import pytest
 from scaleout import SCENES, SEED, UPDATES, batch_problems, without_times
 
 from smoothik.batch import robot_loads, same_outcome, solve_many
+from smoothik.bench import BenchOptions, results_json, run_bench, throughput
 from smoothik.check import run_check
 from smoothik.sweep import run_sweep
 
@@ -22,6 +24,22 @@ pytestmark = [
     pytest.mark.skipif(importlib.util.find_spec("ray") is None,
                        reason="needs the ray extra (pip install -e \".[ray]\")"),
 ]
+
+
+def test_bench_case_runs_ray_too(monkeypatch: pytest.MonkeyPatch) -> None:
+    """`smoothik bench sweep-throughput` with Ray (its own clusters of 1 and 2 actors: run
+    before or after the module's cluster, never beside it)."""
+    import ray
+
+    if ray.is_initialized():
+        pytest.fail("a Ray cluster is still up: this test needs the machine to itself")
+    monkeypatch.setattr(throughput, "THROUGHPUT_SCENES", 3)
+    (obj,) = json.loads(results_json(run_bench(["sweep-throughput"],
+                                               BenchOptions(repeat=1, steps=2, warmup=0))))
+    assert obj["identical_counters"] is True and obj["ray"] == "run"
+    assert {"ray-1", "ray-2"} <= set(obj["scenes_per_s"]) and obj["startup_s"]["ray-2"] > 0
+    assert len(obj["targets"]) == 2
+    assert not ray.is_initialized()
 
 
 @pytest.fixture(scope="module")
@@ -81,3 +99,4 @@ def test_a_killed_ray_actor_loses_no_scene(ray_pool: Any) -> None:
     assert killed and run.losses and run.losses[0].pid == killed[0]
     assert killed[0] not in ray_pool.pids()
     assert without_times(run.report.as_dict()) == without_times(serial)
+

@@ -12,6 +12,9 @@
                    6 → 60; least-squares slopes and how well a line fits
 =================  ==========================================================================
 
+``sweep-throughput`` (:mod:`smoothik.bench.throughput`): scenes per second of ``smoothik
+check`` on 1–2 processes and 1–2 Ray actors against serial, and their start-up costs.
+
 Every case interleaves its runs in one process (:func:`smoothik.bench.measure.interleave`).
 Targets are measured and reported, never asserted.
 """
@@ -457,6 +460,18 @@ def run_scaling(opts: BenchOptions, progress: Progress) -> list[CaseResult]:
                        base, fields, tuple(targets))]
 
 
+def _run_throughput(opts: BenchOptions, progress: Progress) -> list[CaseResult]:
+    from smoothik.bench.throughput import run_throughput  # imports this module
+
+    return run_throughput(opts, progress)
+
+
+def _throughput_units(opts: BenchOptions) -> int:
+    from smoothik.bench.throughput import throughput_units
+
+    return throughput_units(opts)
+
+
 def _units(n_runners: int) -> Callable[[BenchOptions], int]:
     return lambda opts: runs_needed(n_runners, opts.repeat, opts.warmup)
 
@@ -474,6 +489,9 @@ CASES: dict[str, BenchCase] = {
                                         o.repeat, o.warmup)),
         BenchCase("scaling", "chain sweeps: observers, obstacles, levels, DoF",
                   run_scaling, _scaling_units),
+        BenchCase("sweep-throughput", "smoothik check scenes per second: serial, 1-2 "
+                  "processes, 1-2 Ray actors; start-up costs", _run_throughput,
+                  _throughput_units),
     )
 }
 

@@ -91,6 +91,11 @@ def _comparison(r: CaseResult) -> str:
         s = f["slopes_us"]
         return (f"{s['per_pair_observers_sweep']:.2f} / {s['per_pair_obstacles_sweep']:.2f} µs"
                 f" per pair, {s['per_level']:.0f} µs per level, {s['per_dof']:.1f} µs per DoF")
+    if r.case == "sweep-throughput":
+        rates = ", ".join(f"{k} ×{v:.2f}" for k, v in f["speedup_vs_serial"].items())
+        starts = ", ".join(f"{k} {v:.1f} s" for k, v in f["startup_s"].items())
+        return (f"serial {f['scenes_per_s']['serial']:.2f} scenes/s; {rates}; start-up "
+                f"{starts}; counters identical: {f['identical_counters']}")
     if "stages_us" in f:
         st = f["stages_us"]
         keys = [k for k in ("pass1", "observers", "pass2", "integrate") if k in st]
