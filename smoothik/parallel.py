@@ -26,7 +26,7 @@ import os
 import sys
 import time
 from collections import Counter, deque
-from collections.abc import Callable, Hashable, Iterable, Sequence
+from collections.abc import Callable, Hashable, Iterable, Iterator, Sequence
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from typing import Any, Protocol, TextIO
@@ -37,6 +37,29 @@ from smoothik.errors import InvalidInput, MissingExtra, RayError, UnknownName, W
 BACKENDS = ("serial", "process", "ray")
 #: Times an item is tried before its worker's deaths are taken as the item's fault.
 DEFAULT_MAX_ATTEMPTS = 3
+
+
+#: Thread pools of the numerical libraries in a worker: one thread each, since a pool runs one
+#: worker per core (BLAS threads of two workers on two cores only contend, and OpenBLAS's
+#: spin-wait burns the other worker's time).  Set in the environment the workers start with.
+WORKER_THREADS_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
+                      "MKL_NUM_THREADS": "1"}
+
+
+@contextlib.contextmanager
+def _worker_environment() -> Iterator[None]:
+    """``os.environ`` with :data:`WORKER_THREADS_ENV` while workers are started (they copy
+    it), restored afterwards (this process's libraries are loaded already: unaffected)."""
+    saved = {k: os.environ.get(k) for k in WORKER_THREADS_ENV}
+    os.environ.update(WORKER_THREADS_ENV)
+    try:
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
 
 
 def _worker_ready() -> int:
@@ -165,8 +188,10 @@ class ProcessPool(_PoolBase):
         self._pids: list[int] = []
         try:
             self._executors = [self._executor() for _ in range(self.size)]
-            # Start every worker at once (each imports the solver stack, about a second).
-            ready = [ex.submit(_worker_ready) for ex in self._executors]
+            # Start every worker at once (each imports the solver stack, about a second); the
+            # first submit spawns an executor's process.
+            with _worker_environment():
+                ready = [ex.submit(_worker_ready) for ex in self._executors]
             self._pids = [f.result() for f in ready]
         except BaseException:
             self.close()
@@ -199,7 +224,9 @@ class ProcessPool(_PoolBase):
     def restart(self, slot: int) -> None:
         self._executors[slot].shutdown(wait=False, cancel_futures=True)
         self._executors[slot] = self._executor()
-        self._pids[slot] = self._executors[slot].submit(_worker_ready).result()
+        with _worker_environment():
+            ready = self._executors[slot].submit(_worker_ready)
+        self._pids[slot] = ready.result()
 
     def pids(self) -> list[int]:
         return list(self._pids)
@@ -283,8 +310,9 @@ class RayPool(_PoolBase):
             pass
         elif address is None:
             size = _workers(workers, os.cpu_count() or 1)
-            context = ray.init(num_cpus=size, include_dashboard=False, log_to_driver=False,
-                               configure_logging=False)
+            with _worker_environment():  # the cluster's processes start with it
+                context = ray.init(num_cpus=size, include_dashboard=False,
+                                   log_to_driver=False, configure_logging=False)
             self._owns = True
             node_ip = str(context.address_info.get("node_ip_address", ""))
             if not node_ip.startswith("127."):

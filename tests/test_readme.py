@@ -24,3 +24,17 @@ def test_readme_has_exactly_the_two_setup_commands():
     text = README.read_text()
     assert 'pip install -e . && smoothik run' in text
     assert 'pip install -e ".[test]" && pytest' in text
+
+
+def test_readme_batch_example_runs() -> None:
+    """The README's batch example (the second Python block) on 2 worker processes."""
+    text = README.read_text()
+    code = text.split("```python")[2].split("```", 1)[0]
+    assert "solve_many" in code
+    namespace: dict = {"__name__": "readme_batch"}  # not __main__: call main() here
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        exec(compile(code, str(README), "exec"), namespace)  # noqa: S102 - our own README
+        namespace["main"]()
+    errors = [float(e) for e in re.findall(r"([0-9.]+) mm", out.getvalue())]
+    assert len(errors) == 4 and max(errors) < 1.0  # every target reached
