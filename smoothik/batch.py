@@ -19,6 +19,10 @@ names it, and keeps it for the others.  A problem that raises does not stop the 
 entry is the error — a :class:`~smoothik.errors.SmoothIKError` as raised, any other exception
 as a :class:`~smoothik.errors.ProblemError`, a worker that died on it every time as a
 :class:`~smoothik.errors.WorkerLost`.
+
+Worker processes are *spawned* (fresh interpreters, see :class:`smoothik.parallel.ProcessPool`):
+they re-import the main script, so a script that calls ``solve_many(..., backend="process")``
+keeps its work under ``if __name__ == "__main__":``, as with :mod:`multiprocessing`.
 """
 
 from __future__ import annotations

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from smoothik.check import (
+    DEFAULT_UPDATES,
     MAX_INCIDENTS,
     ROBOTS,
     CheckReport,
@@ -223,7 +224,7 @@ class SweepRun:
     workers: int
 
 
-def run_sweep(scenes: int, seed: int = 0, *, updates: int = 50, first: int = 0,
+def run_sweep(scenes: int, seed: int = 0, *, updates: int = DEFAULT_UPDATES, first: int = 0,
               modes: Sequence[str] = MODES, backend: str = "process", workers: int | None = None,
               address: str | None = None, pool: Any = None, out: str | os.PathLike[str] |
               None = None, progress: Callable[[int, int], None] | None = None,
