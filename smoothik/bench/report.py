@@ -94,8 +94,9 @@ def _comparison(r: CaseResult) -> str:
     if r.case == "sweep-throughput":
         rates = ", ".join(f"{k} ×{v:.2f}" for k, v in f["speedup_vs_serial"].items())
         starts = ", ".join(f"{k} {v:.1f} s" for k, v in f["startup_s"].items())
+        used = ", ".join(f"{k} {v:.2f}" for k, v in f["cores_used"].items())
         return (f"serial {f['scenes_per_s']['serial']:.2f} scenes/s; {rates}; start-up "
-                f"{starts}; counters identical: {f['identical_counters']}")
+                f"{starts}; cores used {used}; counters identical: {f['identical_counters']}")
     if "stages_us" in f:
         st = f["stages_us"]
         keys = [k for k in ("pass1", "observers", "pass2", "integrate") if k in st]

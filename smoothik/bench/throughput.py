@@ -7,9 +7,11 @@ with the ``ray`` extra, on 1 and 2 actors of a local Ray cluster.  Pools are sta
 ``startup_s``) and warmed up (every worker loads its robots) before the timed runs; the serial
 and process runs are interleaved repeat by repeat, the Ray runs follow on their own cluster
 (one cluster per actor count: a local cluster has as many CPUs as actors).  Each figure is the
-median over ``repeat`` runs.  Every run's counters are compared with the serial run's
-(``identical_counters``).  The target (2 workers ≥ 1.7 × serial throughput) is reported, not
-asserted: it needs two idle cores.
+median over ``repeat`` runs; ``cores_used`` is the CPU time of the processes that ran the
+scenes over the wall time (below the worker count when other work shares the cores, which
+then caps the speed-up whatever the workers do).  Every run's counters are compared with the
+serial run's (``identical_counters``).  The target (2 workers ≥ 1.7 × serial throughput)
+is reported, not asserted: it needs two idle cores.
 """
 
 from __future__ import annotations
@@ -61,21 +63,27 @@ def run_throughput(opts: BenchOptions, progress: Progress) -> list[CaseResult]:
     updates = opts.steps_or(THROUGHPUT_UPDATES)
     scenes = THROUGHPUT_SCENES
     times: dict[str, list[float]] = {}
+    # CPU seconds of the process(es) that ran the scenes per wall second: how many cores a run
+    # really got (on a machine shared with other work, fewer than its workers).
+    cores: dict[str, list[float]] = {}
     startup: dict[str, float] = {}
     reference: Any = None
     identical = True
 
     def timed(label: str, pool: Any, warm: bool) -> None:
         nonlocal reference, identical
+        c0 = sum(pool.call_each(time.process_time))
         t0 = time.perf_counter()
         run = run_sweep(scenes, THROUGHPUT_SEED, updates=updates, pool=pool)
         elapsed = time.perf_counter() - t0
+        cpu = sum(pool.call_each(time.process_time)) - c0
         counters = _counters(run.report)
         if reference is None:
             reference = counters
         identical = identical and counters == reference
         if not warm:
             times.setdefault(label, []).append(elapsed)
+            cores.setdefault(label, []).append(cpu / elapsed)
         progress.advance(label)
 
     pools: dict[str, Any] = {"serial": SerialPool()}
@@ -112,6 +120,7 @@ def run_throughput(opts: BenchOptions, progress: Progress) -> list[CaseResult]:
         "scenes": scenes, "updates_per_scene": updates, "seed": THROUGHPUT_SEED,
         "scenes_per_s": per_second, "speedup_vs_serial": speedup, "median_s": median,
         "startup_s": startup, "identical_counters": identical,
+        "cores_used": {k: float(np.median(v)) for k, v in cores.items()},
         "ray": "run" if ray_available() else "skipped: the ray extra is not installed",
     }
     # Target.met is "measured ≤ limit": a time ratio, 2 workers' time over serial's.
