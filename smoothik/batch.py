@@ -14,7 +14,13 @@ path), the start configuration, the levels, obstacles and observers, the options
 
 Results come back in input order and are the same whichever backend solved them (each problem
 gets a fresh :class:`~smoothik.IK`, so nothing carries over from one problem to the next; only
-the step timings differ).  Each worker loads a robot once, the first time one of its problems
+the step timings differ) — bit for bit as far as the QP solvers repeat themselves: proxsuite,
+the default first solver of a bounded level, does not quite (fresh QP objects given the same
+arrays were measured to return answers differing in the last bits, and about 1 in 100
+ten-update Talos problems then ended 1e-11..1e-9 apart, also between two serial runs);
+``ik_options={"qp_solver": ("daqp", "proxsuite")}`` repeats exactly.
+
+Each worker loads a robot once, the first time one of its problems
 names it, and keeps it for the others.  A problem that raises does not stop the batch: its
 entry is the error — a :class:`~smoothik.errors.SmoothIKError` as raised, any other exception
 as a :class:`~smoothik.errors.ProblemError`, a worker that died on it every time as a
