@@ -149,7 +149,7 @@ def test_sweep_throughput_case(monkeypatch: pytest.MonkeyPatch) -> None:
     assert set(obj["scenes_per_s"]) == {"serial", "process-1", "process-2"}
     assert all(_positive(v) for v in obj["scenes_per_s"].values())
     assert set(obj["startup_s"]) == {"process-1", "process-2"}
-    assert set(obj["cores_used"]) == set(obj["scenes_per_s"])
+    assert set(obj["cores_used"]) == set(obj["scenes_per_cpu_s"]) == set(obj["scenes_per_s"])
     assert all(_positive(v) for v in obj["cores_used"].values())
     assert obj["ray"].startswith("skipped")
     assert [t["unit"] for t in obj["targets"]] == ["×"]

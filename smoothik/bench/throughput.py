@@ -121,6 +121,9 @@ def run_throughput(opts: BenchOptions, progress: Progress) -> list[CaseResult]:
         "scenes_per_s": per_second, "speedup_vs_serial": speedup, "median_s": median,
         "startup_s": startup, "identical_counters": identical,
         "cores_used": {k: float(np.median(v)) for k, v in cores.items()},
+        # Scenes per CPU second: what the workers do with the cores they get (≈ serial's when
+        # the parallel machinery costs nothing; then N idle cores give N × serial).
+        "scenes_per_cpu_s": {k: per_second[k] / float(np.median(cores[k])) for k in per_second},
         "ray": "run" if ray_available() else "skipped: the ray extra is not installed",
     }
     # Target.met is "measured ≤ limit": a time ratio, 2 workers' time over serial's.
