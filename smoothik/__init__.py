@@ -10,7 +10,7 @@ Quick start::
     result = ik.step(robot.q0, levels, obstacles=[sik.Sphere([0.8, 0.2, 0], 0.15, zone=0.1)])
 """
 
-from smoothik import errors, viscosity
+from smoothik import batch, errors, viscosity
 from smoothik.correction import correct_displacement
 from smoothik.geometry import Capsule, Cylinder, HalfSpace, MovingObstacle, Sphere, moving
 from smoothik.hierarchy import HierarchySolution, HierarchySolver, solve_hierarchy
@@ -66,6 +66,7 @@ __all__ = [
     "Sphere",
     "StepResult",
     "Task",
+    "batch",
     "correct_displacement",
     "errors",
     "load_robot",

@@ -36,3 +36,17 @@ def test_docs_home_loop_runs_and_follows_its_target():
     tool, robot, q = scope["tool"], scope["robot"], scope["q"]
     error = np.linalg.norm(tool.compute_error(robot.compute_kinematics(q)))
     assert error < 0.01  # the moving target is followed within 1 cm
+
+
+def test_readme_batch_example_runs() -> None:
+    """The README's batch example (the second Python block) on 2 worker processes."""
+    text = README.read_text()
+    (code,) = [block.split("```", 1)[0] for block in text.split("```python")[1:]
+               if "solve_many" in block.split("```", 1)[0]]
+    namespace: dict = {"__name__": "readme_batch"}  # not __main__: call main() here
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        exec(compile(code, str(README), "exec"), namespace)  # noqa: S102 - our own README
+        namespace["main"]()
+    errors = [float(e) for e in re.findall(r"([0-9.]+) mm", out.getvalue())]
+    assert len(errors) == 4 and max(errors) < 1.0  # every target reached
