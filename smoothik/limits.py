@@ -92,6 +92,11 @@ class JointLimits:
         upper[self.idx_v] = np.maximum(np.minimum(hi, cap), -cap)
         return lower, upper
 
+    def outside_v(self, q: np.ndarray) -> np.ndarray:
+        """Velocity indices of the joints of ``q`` beyond their limits."""
+        qi = q[self.idx_q]
+        return self.idx_v[(qi < self.lower_q) | (qi > self.upper_q)]
+
     def outside(self, q: np.ndarray, tol: float = 0.0) -> list[tuple[str, float, float, float]]:
         """``(name, value, lower, upper)`` of every joint of ``q`` beyond its limits by more
         than ``tol`` [rad or m]."""

@@ -503,14 +503,11 @@ class IK:
             return q_next
         A = np.vstack([t.compute_jacobian(kin_next) for t in tasks])
         lower, upper = self.limits.bounds(q_next)
-        # The update's step bound holds for Δq + δ as a whole: δ gets what Δq left of it.
-        # Where nothing is left in the direction the limits ask (a joint still outside its
-        # limits, already moving back at the step bound), δ is 0.
-        step = self.limits.max_step
-        lower, upper = np.maximum(lower, -step - dq), np.minimum(upper, step - dq)
-        empty = lower > upper
-        if empty.any():
-            lower[empty] = upper[empty] = 0.0
+        # A joint still outside its limits at q' is being brought back at the step bound
+        # already (outside_limits="recover"): the correction may not move it by another step.
+        outside = self.limits.outside_v(q_next)
+        if outside.size:
+            lower[outside] = upper[outside] = 0.0
         limits = None
         if guard is not None:  # the correction may not push an observer in either
             oset, batch = guard
