@@ -338,3 +338,26 @@ def test_the_no_copy_path_gives_what_the_validated_path_gives() -> None:
     assert calls == [True, False]
     assert np.array_equal(fast.x, slow.x) and fast.status == slow.status
     assert np.array_equal(fast.residuals, slow.residuals) and fast.ranks == slow.ranks
+
+
+def test_bench_cores_measures_both_cores_in_one_run() -> None:
+    import json
+
+    from smoothik.bench import BenchOptions, results_json, run_bench
+
+    opts = BenchOptions(repeat=1, steps=2, warmup=0, cores=("python", "compiled"))
+    rows = json.loads(results_json(run_bench(["cores"], opts)))
+    by = {(r["case"], r["core"]): r for r in rows}
+    cases = ("cores:pick-a-book", "cores:talos-4-levels", "cores:talos-table-wall")
+    assert set(by) == {(c, core) for c in cases for core in ("python", "compiled")}
+    for (_case, core_name), row in by.items():
+        assert row["update_us"]["median"] > 0 and {"pass1", "total"} <= set(row["stages_us"])
+        assert row["targets"] and all(t["measured"] > 0 for t in row["targets"])
+        assert ("speedup_vs_python" in row) == (core_name == "compiled")
+    talos = by["cores:talos-4-levels", "compiled"]
+    assert talos["floor_ratio"] > 0 and talos["floor"]["qp_solves_per_update"] >= 0
+    # The same task errors from either core (the same steps to rounding).
+    errs = {c: by["cores:talos-4-levels", c]["task_errors"]["smoothik"]["final"]
+            for c in ("python", "compiled")}
+    for name, value in errs["python"].items():
+        assert abs(errs["compiled"][name] - value) <= 1e-9
