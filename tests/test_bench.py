@@ -40,7 +40,8 @@ def _json(case: str, opts: BenchOptions = TINY) -> list[dict]:
 
 
 def test_cases_listed() -> None:
-    assert case_names() == ["pick-a-book", "talos-4-levels", "talos-vs-pink", "scaling"]
+    assert case_names() == ["pick-a-book", "talos-4-levels", "talos-vs-pink", "scaling",
+                            "cores"]
 
 
 def test_pick_a_book_every_mode() -> None:
