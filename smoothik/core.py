@@ -118,6 +118,7 @@ def solve_fast(
     if inequalities is not None and len(inequalities.lower):
         g_mat, g_lo, g_hi = inequalities.matrix, inequalities.lower, inequalities.upper
     limits: list[Any] = []
+    hows: dict[int, str] = {}
 
     def fallback(k: int, x: np.ndarray, base: float, zv: np.ndarray, h: np.ndarray,
                  g: np.ndarray) -> tuple[np.ndarray, int, float]:
@@ -130,25 +131,34 @@ def solve_fast(
                                      & (hi - lo > hy._FIXED_WIDTH))
             ineq = inequalities if g_mat is not None else None
             limits.append(hy._Limits(lo, hi, rows_in, ineq))
-        x_new, n_it, _how, ex = solver._solve_qp(k, x, base, zv, h, g, limits[0])
+        x_new, n_it, hows[k], ex = solver._solve_qp(k, x, base, zv, h, g, limits[0])
         return x_new, n_it, ex
 
     out = _ext.solve_levels(levels, lower, upper, damping, g_mat, g_lo, g_hi, solver.rank_tol,
                             solver.eps_abs, solver.max_iter, fallback)
     if out is None:
         return None
-    return _solution(solver, out)
+    return _solution(solver, out, hows)
 
 
-def _solution(solver: HierarchySolver, out: tuple[Any, ...]) -> HierarchySolution:
+def _solution(solver: HierarchySolver, out: tuple[Any, ...],
+              hows: dict[int, str]) -> HierarchySolution:
+    """The HierarchySolution of the extension's tuple; ``hows`` are the statuses the Python
+    chain gave the levels handed to it."""
     from smoothik import hierarchy as hy
 
     x, residuals, status, iters, ranks, times, n_fb = out
     solver.n_core_fallbacks += n_fb
     x.setflags(write=False)
     residuals.setflags(write=False)
+    names = [_STATUS[s] for s in status]
+    for k, how in hows.items():
+        # Handed back: "solved_fallback"; a status of the Python chain's own that says more
+        # (an answer it could not verify, say) is kept as it is.
+        if how not in ("solved", "solved_fallback"):
+            names[k] = how
     return hy.HierarchySolution(
-        x=x, residuals=residuals, status=tuple(_STATUS[s] for s in status),
+        x=x, residuals=residuals, status=tuple(names),
         iterations=tuple(iters), solve_time_s=tuple(times), ranks=tuple(ranks))
 
 
@@ -191,6 +201,7 @@ def solve_compiled(
         np.full(st.starts[k + 1] - st.starts[k], sw) if isinstance(sw, float) else sw
         for k, sw in enumerate(st.sqrt_w)])
     limits: list[Any] = []
+    hows: dict[int, str] = {}
 
     def fallback(k: int, x: np.ndarray, base: float, zv: np.ndarray, h: np.ndarray,
                  g: np.ndarray) -> tuple[np.ndarray, int, float]:
@@ -199,9 +210,9 @@ def solve_compiled(
             rows_in = np.flatnonzero((np.isfinite(lo) | np.isfinite(hi))  # type: ignore[arg-type]
                                      & (width > hy._FIXED_WIDTH))  # type: ignore[operator]
             limits.append(hy._Limits(lo, hi, rows_in, ineq))  # type: ignore[arg-type]
-        x_new, n_it, _how, ex = solver._solve_qp(k, x, base, zv, h, g, limits[0])
+        x_new, n_it, hows[k], ex = solver._solve_qp(k, x, base, zv, h, g, limits[0])
         return x_new, n_it, ex
 
     return _solution(solver, _ext.solve_hierarchy(
         st.a, st.b, sqrt_w, st.starts, bounded, lo_a, hi_a, g_mat, g_lo, g_hi, lam,
-        solver.rank_tol, solver.eps_abs, solver.max_iter, fallback, force_fallback))
+        solver.rank_tol, solver.eps_abs, solver.max_iter, fallback, force_fallback), hows)

@@ -233,6 +233,23 @@ def test_a_solver_error_of_the_fallback_is_raised_not_swallowed(
     assert info.value.level == 0
 
 
+def test_a_status_of_the_python_chain_that_says_more_is_kept(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A level handed back reads "solved_fallback", unless the Python chain's own status says
+    more (e.g. an answer it could not verify): that one is kept."""
+    levels, lower, upper = _bounded_stack(7)
+    solver = HierarchySolver(core="compiled")
+    real = solver._solve_qp
+
+    def unverified(*args: Any) -> Any:
+        x_new, n_it, _how, ex = real(*args)
+        return x_new, n_it, "unverified", ex
+
+    monkeypatch.setattr(solver, "_solve_qp", unverified)
+    got = _solve_forced_fallback(solver, levels, lower, upper)
+    assert "unverified" in got.status and "solved_fallback" not in got.status
+
+
 def test_a_compiled_answer_failing_its_check_goes_to_the_fallback() -> None:
     # One iteration cannot finish these levels: the compiled solver stops, the Python chain
     # (whose iteration limit is the same but whose fallbacks are not limited) solves them.
