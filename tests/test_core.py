@@ -378,3 +378,25 @@ def test_bench_cores_measures_both_cores_in_one_run() -> None:
             for c in ("python", "compiled")}
     for name, value in errs["python"].items():
         assert abs(errs["compiled"][name] - value) <= 1e-9
+
+
+def test_degenerate_vertices_where_daqp_reports_infeasibility() -> None:
+    """Bounded levels whose bounds are active at the start and whose rows are nearly dependent
+    (daqp reports infeasibility on three of these, proxsuite and its polish solve them): the
+    compiled answers match the Python reference's."""
+    rng = np.random.default_rng(21)
+    n = 10
+    levels: list[tuple[Any, ...]] = [
+        (rng.standard_normal((3, n)), 2.0 * rng.standard_normal(3)),
+        (rng.standard_normal((2, n)), 2.0 * rng.standard_normal(2), 2.0),
+        (np.eye(n), rng.standard_normal(n)),
+    ]
+    lower, upper = -0.3 * np.ones(n), 0.3 * np.ones(n)
+    for _ in range(16):
+        levels = [(lv[0], lv[1] + 0.05 * rng.standard_normal(lv[1].shape), *lv[2:])
+                  for lv in levels]
+        ref = HierarchySolver(core="python").solve(levels, lower, upper)
+        got = HierarchySolver(core="compiled").solve(levels, lower, upper)
+        assert _same_statuses(ref.status, got.status)
+        np.testing.assert_allclose(got.x, ref.x, atol=1e-9)
+        np.testing.assert_allclose(got.residuals, ref.residuals, atol=1e-9)

@@ -20,6 +20,11 @@ constexpr double kPrimalTol = 1e-12;
 // A constraint whose direction in the free space is below this fraction of its size is taken as
 // dependent on the active ones (then only the multipliers move).
 constexpr double kDependentTol = 1e-12;
+// A constraint that cannot be added (dependent on the active ones, no multiplier to give way)
+// while it is violated by no more than this (1 + |b|) is left aside: at the degenerate vertices
+// of these level QPs (rows active at y = 0, nearly dependent) such violations are rounding, the
+// caller pulled the bounds in by 2 eps_abs = 2e-9 and checks the answer on the true bounds.
+constexpr double kSkipTol = 1e-10;
 
 struct Givens {
   double c, s;
@@ -65,6 +70,7 @@ QPResult dual_qp(const Vec& h, const Vec& g, const Mat& C, const Vec& l, const V
   act.reserve(r);
   mult.reserve(r);
   std::vector<char> row_active(m, 0);
+  std::vector<char> skipped(2 * m, 0);  // constraints left aside (see kSkipTol)
   Vec row_norm = C.rowwise().norm();
   Vec n(r), d(r), z(r), rv(r);
 
@@ -76,7 +82,7 @@ QPResult dual_qp(const Vec& h, const Vec& g, const Mat& C, const Vec& l, const V
     for (Eigen::Index i = 0; i < m; ++i) {
       if (row_active[i] || row_norm[i] == 0.0) continue;
       const double cy = C.row(i).dot(y);
-      if (std::isfinite(l[i])) {
+      if (std::isfinite(l[i]) && !skipped[2 * i]) {
         const double s = cy - l[i];
         if (s < -kPrimalTol * (1.0 + std::abs(l[i])) && s / row_norm[i] < worst) {
           worst = s / row_norm[i];
@@ -84,7 +90,7 @@ QPResult dual_qp(const Vec& h, const Vec& g, const Mat& C, const Vec& l, const V
           b_p = l[i];
         }
       }
-      if (std::isfinite(u[i])) {
+      if (std::isfinite(u[i]) && !skipped[2 * i + 1]) {
         const double s = u[i] - cy;
         if (s < -kPrimalTol * (1.0 + std::abs(u[i])) && s / row_norm[i] < worst) {
           worst = s / row_norm[i];
@@ -134,6 +140,12 @@ QPResult dual_qp(const Vec& h, const Vec& g, const Mat& C, const Vec& l, const V
       }
       const double t = std::min(t1, t2);
       if (!std::isfinite(t)) {
+        // Only before any step for p (mult_p == 0): later, the multipliers already account
+        // for p and leaving it would break stationarity.
+        if (mult_p == 0.0 && n.dot(y) - b_p >= -kSkipTol * (1.0 + std::abs(b_p))) {
+          skipped[p] = 1;  // rounding at a degenerate vertex: leave it aside
+          break;
+        }
         res.status = QPStatus::infeasible;
         res.iterations = it;
         return res;
