@@ -8,7 +8,9 @@ smoothik) whose answer is accepted only when it passes the optimality check of t
 reference (:func:`smoothik.hierarchy._kkt_ok`) and stays within the bounds.  A level whose
 compiled answer fails that check is handed to the Python chain
 (:meth:`HierarchySolver._solve_qp`: proxsuite, daqp, the exact fallbacks, else
-:class:`~smoothik.errors.SolverError`); its status is then ``"solved_fallback"``.
+:class:`~smoothik.errors.SolverError`); its status is then ``"solved_fallback"`` (or the
+chain's own status when that says more than solved).  Arguments that are already what the
+validation would make of them go to the extension without copies (:func:`solve_fast`).
 
 ``core="python"`` is the reference implementation, unchanged.
 
