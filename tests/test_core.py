@@ -400,3 +400,16 @@ def test_degenerate_vertices_where_daqp_reports_infeasibility() -> None:
         assert _same_statuses(ref.status, got.status)
         np.testing.assert_allclose(got.x, ref.x, atol=1e-9)
         np.testing.assert_allclose(got.residuals, ref.residuals, atol=1e-9)
+
+
+def test_cli_bench_core_flag_chooses_the_cores(capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from smoothik.cli import main
+
+    code = main(["bench", "cores", "--core", "compiled", "--repeat", "1", "--steps", "1",
+                 "--json"])
+    assert code == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert rows and {r["core"] for r in rows} == {"compiled"}
+    assert all("speedup_vs_python" not in r for r in rows)
