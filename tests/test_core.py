@@ -35,7 +35,17 @@ SCENE_DQ_TOL = 1e-7
 RES_TOL = 1e-9
 BOUND_TOL = 1e-9
 
-pytestmark = pytest.mark.skipif(not core.available(), reason="smoothik._core is not built")
+# The tests that need the extension; the installation tests below run without it too.
+# SMOOTHIK_REQUIRE_CORE=1 (CI) turns the skip into a failure: the build must have made it.
+needs_core = pytest.mark.skipif(
+    not core.available() and os.environ.get("SMOOTHIK_REQUIRE_CORE") != "1",
+    reason="smoothik._core is not built")
+
+
+def test_the_compiled_core_is_built() -> None:
+    if os.environ.get("SMOOTHIK_REQUIRE_CORE") != "1" and not core.available():
+        pytest.skip("smoothik._core is not built (SMOOTHIK_REQUIRE_CORE=1 makes this a failure)")
+    assert core.available(), "smoothik._core did not build or import"
 
 
 def _same_statuses(python: tuple[str, ...], compiled: tuple[str, ...]) -> bool:
@@ -88,6 +98,7 @@ def _record_scene(name: str, steps: int, mode: str) -> list[tuple[Any, ...]]:
     return problems
 
 
+@needs_core
 @pytest.mark.parametrize("name", scene_names())
 def test_both_cores_solve_every_scene_problem_alike(name: str) -> None:
     scene = get_scene(name)
@@ -99,6 +110,7 @@ def test_both_cores_solve_every_scene_problem_alike(name: str) -> None:
         _compare(problem, SCENE_DQ_TOL, relative=False)
 
 
+@needs_core
 @pytest.mark.parametrize("name", ["pick-a-book", "chain-sphere"])
 def test_compiled_runs_keep_joint_limits_and_clearance(name: str) -> None:
     steps = 30
@@ -161,12 +173,14 @@ def stacks(draw: st.DrawFn) -> tuple[Any, ...]:
     return levels, lower, upper, damping, ineq, 1e-9
 
 
+@needs_core
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(problem=stacks())
 def test_both_cores_agree_on_random_rank_deficient_bounded_stacks(problem: tuple[Any, ...]) -> None:
     _compare(problem, 1e-9, relative=True)
 
 
+@needs_core
 @settings(max_examples=100, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), r=st.integers(1, 30), m=st.integers(1, 40))
 def test_dual_qp_matches_daqp(seed: int, r: int, m: int) -> None:
@@ -207,6 +221,7 @@ def _solve_forced_fallback(solver: HierarchySolver, levels: Any, lower: Any,
     return core.solve_compiled(solver, stack, lo, hi, width, 1e-8, None, force_fallback=True)
 
 
+@needs_core
 def test_a_level_the_compiled_core_hands_back_is_solved_by_the_python_chain() -> None:
     levels, lower, upper = _bounded_stack(3)
     ref = HierarchySolver(core="python", qp_solver=EXACT_FIRST).solve(levels, lower, upper)
@@ -219,6 +234,7 @@ def test_a_level_the_compiled_core_hands_back_is_solved_by_the_python_chain() ->
     np.testing.assert_allclose(got.residuals, ref.residuals, atol=1e-9)
 
 
+@needs_core
 def test_a_solver_error_of_the_fallback_is_raised_not_swallowed(
         monkeypatch: pytest.MonkeyPatch) -> None:
     levels, lower, upper = _bounded_stack(4)
@@ -233,6 +249,7 @@ def test_a_solver_error_of_the_fallback_is_raised_not_swallowed(
     assert info.value.level == 0
 
 
+@needs_core
 def test_a_status_of_the_python_chain_that_says_more_is_kept(
         monkeypatch: pytest.MonkeyPatch) -> None:
     """A level handed back reads "solved_fallback", unless the Python chain's own status says
@@ -250,6 +267,7 @@ def test_a_status_of_the_python_chain_that_says_more_is_kept(
     assert "unverified" in got.status and "solved_fallback" not in got.status
 
 
+@needs_core
 def test_a_compiled_answer_failing_its_check_goes_to_the_fallback() -> None:
     # One iteration cannot finish these levels: the compiled solver stops, the Python chain
     # (whose iteration limit is the same but whose fallbacks are not limited) solves them.
@@ -261,6 +279,7 @@ def test_a_compiled_answer_failing_its_check_goes_to_the_fallback() -> None:
     np.testing.assert_allclose(got.x, ref.x, atol=1e-8)
 
 
+@needs_core
 @pytest.mark.parametrize("core_name", core.CORES)
 def test_both_cores_reject_the_same_bad_inputs(core_name: str) -> None:
     solver = HierarchySolver(core=core_name)
@@ -327,6 +346,7 @@ def test_the_build_without_a_compiler_configures_a_pure_python_install(tmp_path:
     assert "no C++ compiler found" in out.stderr
 
 
+@needs_core
 def test_the_no_copy_path_gives_what_the_validated_path_gives() -> None:
     """Arrays as the validation makes them go to the extension without copies; the same problem
     given as lists and Fortran-ordered arrays (validated and stacked in Python) must give the
@@ -357,6 +377,7 @@ def test_the_no_copy_path_gives_what_the_validated_path_gives() -> None:
     assert np.array_equal(fast.residuals, slow.residuals) and fast.ranks == slow.ranks
 
 
+@needs_core
 def test_bench_cores_measures_both_cores_in_one_run() -> None:
     import json
 
@@ -380,6 +401,7 @@ def test_bench_cores_measures_both_cores_in_one_run() -> None:
         assert abs(errs["compiled"][name] - value) <= 1e-9
 
 
+@needs_core
 def test_degenerate_vertices_where_daqp_reports_infeasibility() -> None:
     """Bounded levels whose bounds are active at the start and whose rows are nearly dependent
     (daqp reports infeasibility on three of these, proxsuite and its polish solve them): the
@@ -402,6 +424,7 @@ def test_degenerate_vertices_where_daqp_reports_infeasibility() -> None:
         np.testing.assert_allclose(got.residuals, ref.residuals, atol=1e-9)
 
 
+@needs_core
 def test_cli_bench_core_flag_chooses_the_cores(capsys: pytest.CaptureFixture[str]) -> None:
     import json
 
