@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 
 import smoothik as sik
 from smoothik import core, hierarchy
-from smoothik.errors import InvalidInput, ShapeMismatch, SolverError, UnknownName
+from smoothik.errors import InvalidInput, SolverError, UnknownName
 from smoothik.hierarchy import HierarchySolver, LinearInequalities
 from smoothik.scenes import get_scene, run_scene, scene_names
 
@@ -279,19 +279,38 @@ def test_a_compiled_answer_failing_its_check_goes_to_the_fallback() -> None:
     np.testing.assert_allclose(got.x, ref.x, atol=1e-8)
 
 
-@needs_core
-@pytest.mark.parametrize("core_name", core.CORES)
-def test_both_cores_reject_the_same_bad_inputs(core_name: str) -> None:
-    solver = HierarchySolver(core=core_name)
+def _bad_inputs() -> list[tuple[Any, ...]]:
     a, b = np.eye(3), np.ones(3)
-    with pytest.raises(ShapeMismatch):
-        solver.solve([(a, np.ones(2))])
-    with pytest.raises(InvalidInput):
-        solver.solve([(a, b)], np.ones(3), np.zeros(3))
-    with pytest.raises(InvalidInput):
-        solver.solve([(a, b)], damping=-1.0)
-    with pytest.raises(InvalidInput, match="start point"):
-        solver.solve([(a, b)], inequalities=LinearInequalities.at_least(np.eye(3), np.ones(3)))
+    nan_a = a.copy()
+    nan_a[1, 2] = np.nan
+    return [
+        ([(a, np.ones(2))], None, None, 1e-8, None),
+        ([(a, b)], np.ones(3), np.zeros(3), 1e-8, None),
+        ([(a, b)], None, None, -1.0, None),
+        ([(a, b)], None, None, 1e-8, LinearInequalities.at_least(np.eye(3), np.ones(3))),
+        ([(a, b), (np.zeros((0, 3)), np.zeros(0), -1.0)], None, None, 1e-8, None),
+        ([(a, b, np.array([1.0, 0.0, 1.0]))], None, None, 1e-8, None),
+        ([(nan_a, b)], None, None, 1e-8, None),
+        ([(a, b)], np.array([0.0, np.nan, 0.0]), None, 1e-8, None),
+        ([(a, b)], None, np.full(2, 1.0), 1e-8, None),
+        ([(a, b), (np.eye(4), np.ones(4))], None, None, 1e-8, None),
+        ([], None, None, 1e-8, None),
+        ([(a, b)], -np.ones(3), np.ones(3), 1e-8, LinearInequalities.at_least(np.ones((1, 4)),
+                                                                             np.zeros(1))),
+    ]
+
+
+@needs_core
+@pytest.mark.parametrize("case", range(len(_bad_inputs())))
+def test_both_cores_reject_the_same_bad_inputs(case: int) -> None:
+    """The same exception, with the same message, from either core."""
+    levels, lower, upper, damping, ineq = _bad_inputs()[case]
+    errors = []
+    for core_name in core.CORES:
+        with pytest.raises(InvalidInput) as info:
+            HierarchySolver(core=core_name).solve(levels, lower, upper, damping, ineq)
+        errors.append((type(info.value), str(info.value)))
+    assert errors[0] == errors[1]
 
 
 def test_unknown_core_names_are_rejected() -> None:

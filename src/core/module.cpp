@@ -120,10 +120,11 @@ nb::object solve_levels(nb::handle levels, nb::handle lower, nb::handle upper, d
   Vec b(total), sqrt_w(total);
   for (Py_ssize_t k = 0; k < n_levels; ++k) {
     const Eigen::Index m = starts[k + 1] - starts[k];
+    // The weights of a level without rows are validated too (the Python validation does).
+    if (!read_weight(w_list[k], m, sqrt_w, starts[k])) return nb::none();
     if (!m) continue;
     a.middleRows(starts[k], m) = Eigen::Map<const RMat>(a_list[k].data(), m, n);
     b.segment(starts[k], m) = Eigen::Map<const Vec>(b_list[k].data(), m);
-    if (!read_weight(w_list[k], m, sqrt_w, starts[k])) return nb::none();
   }
   if (!a.allFinite() || !b.allFinite()) return nb::none();
   const bool has_ineq = !g_mat_h.is_none();
