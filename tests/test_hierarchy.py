@@ -851,8 +851,10 @@ def test_qp_solver_orders_agree(seed: int) -> None:
     """daqp first (the default), proxsuite first (the design card's order) and proxsuite alone
     solve the same strictly convex level QPs: the same x to solver tolerance."""
     levels, lower, upper, ineq = _random_bounded(seed)
-    answers = [HierarchySolver(qp_solver=order).solve(levels, lower, upper, 1e-6, ineq)
+    answers = [HierarchySolver(qp_solver=order, core="python").solve(levels, lower, upper,
+                                                                     1e-6, ineq)
                for order in (("daqp", "proxsuite"), PROXSUITE_FIRST, ("proxsuite",), ("daqp",))]
+    answers.append(HierarchySolver(core="compiled").solve(levels, lower, upper, 1e-6, ineq))
     for sol in answers[1:]:
         np.testing.assert_allclose(sol.x, answers[0].x, atol=1e-8)
         np.testing.assert_allclose(sol.residuals, answers[0].residuals, atol=1e-8)
@@ -865,13 +867,14 @@ def test_daqp_first_builds_no_proxsuite_object_and_reuse_changes_nothing() -> No
     rng = np.random.default_rng(24)
     levels, lower, upper = _bounded_problem(rng)
     assert HierarchySolver().qp_solver == ("proxsuite", "daqp")  # the design card's order
-    solver = HierarchySolver(qp_solver=("daqp", "proxsuite"))
+    solver = HierarchySolver(qp_solver=("daqp", "proxsuite"), core="python")
     for _ in range(10):
         levels = [
             (lv[0], lv[1] + 0.05 * rng.standard_normal(lv[1].shape), *lv[2:]) for lv in levels
         ]
         reused = solver.solve(levels, lower, upper)
-        fresh = HierarchySolver(qp_solver=("daqp", "proxsuite")).solve(levels, lower, upper)
+        fresh = HierarchySolver(qp_solver=("daqp", "proxsuite"), core="python").solve(
+            levels, lower, upper)
         assert reused.status == fresh.status and reused.status.count("solved") >= 2
         np.testing.assert_array_equal(reused.x, fresh.x)  # daqp keeps no state
     assert solver.n_qp_built == 0  # daqp solved every level of these problems

@@ -385,8 +385,9 @@ OBSTACLES_FAIL = [
 ]
 
 
+@pytest.mark.parametrize("core", ["python", "compiled"])
 @pytest.mark.parametrize("qp_solver", [("proxsuite", "daqp"), ("daqp", "proxsuite")])
-def test_sweep_scene_89_hard_update_is_solved(qp_solver: tuple[str, str]) -> None:
+def test_sweep_scene_89_hard_update_is_solved(qp_solver: tuple[str, str], core: str) -> None:
     """Regression: the sweep found it with ``qp_solver=("daqp", "proxsuite")``; solved by the
     solver as it is now, in both orders."""
     from smoothik.scenes.humanoids import human22_observers
@@ -401,7 +402,7 @@ def test_sweep_scene_89_hard_update_is_solved(qp_solver: tuple[str, str]) -> Non
                                           max_step=0.02)]),
               sik.Level([sik.PostureTask(robot.q0, gain=0.05)])]
     ik = sik.IK(robot, mode="hard", max_joint_step=0.09517414777432223,
-                observer_motion="exact", promoted_rows="normal", qp_solver=qp_solver)
+                observer_motion="exact", promoted_rows="normal", qp_solver=qp_solver, core=core)
     result = ik.step(np.array(Q_FAIL), levels, OBSTACLES_FAIL, human22_observers())
     assert result.ok
 
