@@ -79,6 +79,22 @@ void level_svd(const Mat& m_mat, Mat& u, Vec& s, Mat& v) {
     s = small.singularValues();
     v.leftCols(m) = v.leftCols(m) * small.matrixV();
   } else {
+    // Tall and well conditioned (a posture level, say): the eigenvectors of M'M are V and
+    // s = sqrt(eig), U = M V / s, several times cheaper than a Jacobi SVD.  Only when every
+    // singular value is above 1e-4 s_max: the squares lose the accuracy of the small ones
+    // (eps s_max^2), so a level whose rank is in question goes to the Jacobi SVD below,
+    // and the rank decision (s > rank_tol max(1, s_max), rank_tol ~1e-9) is the same.
+    Eigen::SelfAdjointEigenSolver<Mat> eig(m_mat.transpose() * m_mat);
+    if (eig.info() == Eigen::Success) {
+      const Vec& lam = eig.eigenvalues();  // ascending
+      const double lam_max = lam[r - 1];
+      if (lam_max > 0.0 && lam[0] > 1e-8 * lam_max) {
+        s = lam.reverse().cwiseSqrt();
+        v = eig.eigenvectors().rowwise().reverse();
+        u = (m_mat * v) * s.cwiseInverse().asDiagonal();
+        return;
+      }
+    }
     // Tall: Jacobi on M (after its own QR preconditioner); r x r V is thin and full alike.
     Eigen::JacobiSVD<Mat> svd(m_mat, Eigen::ComputeThinU | Eigen::ComputeFullV);
     u = svd.matrixU();
