@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 
 import smoothik as sik
 from smoothik import core, hierarchy
-from smoothik.errors import InvalidInput, ShapeMismatch, SolverError, UnknownName
+from smoothik.errors import InvalidInput, SolverError, UnknownName
 from smoothik.hierarchy import HierarchySolver, LinearInequalities
 from smoothik.scenes import get_scene, run_scene, scene_names
 
@@ -35,7 +35,17 @@ SCENE_DQ_TOL = 1e-7
 RES_TOL = 1e-9
 BOUND_TOL = 1e-9
 
-pytestmark = pytest.mark.skipif(not core.available(), reason="smoothik._core is not built")
+# The tests that need the extension; the installation tests below run without it too.
+# SMOOTHIK_REQUIRE_CORE=1 (CI) turns the skip into a failure: the build must have made it.
+needs_core = pytest.mark.skipif(
+    not core.available() and os.environ.get("SMOOTHIK_REQUIRE_CORE") != "1",
+    reason="smoothik._core is not built")
+
+
+def test_the_compiled_core_is_built() -> None:
+    if os.environ.get("SMOOTHIK_REQUIRE_CORE") != "1" and not core.available():
+        pytest.skip("smoothik._core is not built (SMOOTHIK_REQUIRE_CORE=1 makes this a failure)")
+    assert core.available(), "smoothik._core did not build or import"
 
 
 def _same_statuses(python: tuple[str, ...], compiled: tuple[str, ...]) -> bool:
@@ -88,6 +98,7 @@ def _record_scene(name: str, steps: int, mode: str) -> list[tuple[Any, ...]]:
     return problems
 
 
+@needs_core
 @pytest.mark.parametrize("name", scene_names())
 def test_both_cores_solve_every_scene_problem_alike(name: str) -> None:
     scene = get_scene(name)
@@ -99,6 +110,7 @@ def test_both_cores_solve_every_scene_problem_alike(name: str) -> None:
         _compare(problem, SCENE_DQ_TOL, relative=False)
 
 
+@needs_core
 @pytest.mark.parametrize("name", ["pick-a-book", "chain-sphere"])
 def test_compiled_runs_keep_joint_limits_and_clearance(name: str) -> None:
     steps = 30
@@ -161,12 +173,14 @@ def stacks(draw: st.DrawFn) -> tuple[Any, ...]:
     return levels, lower, upper, damping, ineq, 1e-9
 
 
+@needs_core
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(problem=stacks())
 def test_both_cores_agree_on_random_rank_deficient_bounded_stacks(problem: tuple[Any, ...]) -> None:
     _compare(problem, 1e-9, relative=True)
 
 
+@needs_core
 @settings(max_examples=100, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), r=st.integers(1, 30), m=st.integers(1, 40))
 def test_dual_qp_matches_daqp(seed: int, r: int, m: int) -> None:
@@ -207,6 +221,7 @@ def _solve_forced_fallback(solver: HierarchySolver, levels: Any, lower: Any,
     return core.solve_compiled(solver, stack, lo, hi, width, 1e-8, None, force_fallback=True)
 
 
+@needs_core
 def test_a_level_the_compiled_core_hands_back_is_solved_by_the_python_chain() -> None:
     levels, lower, upper = _bounded_stack(3)
     ref = HierarchySolver(core="python", qp_solver=EXACT_FIRST).solve(levels, lower, upper)
@@ -219,6 +234,7 @@ def test_a_level_the_compiled_core_hands_back_is_solved_by_the_python_chain() ->
     np.testing.assert_allclose(got.residuals, ref.residuals, atol=1e-9)
 
 
+@needs_core
 def test_a_solver_error_of_the_fallback_is_raised_not_swallowed(
         monkeypatch: pytest.MonkeyPatch) -> None:
     levels, lower, upper = _bounded_stack(4)
@@ -233,6 +249,25 @@ def test_a_solver_error_of_the_fallback_is_raised_not_swallowed(
     assert info.value.level == 0
 
 
+@needs_core
+def test_a_status_of_the_python_chain_that_says_more_is_kept(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A level handed back reads "solved_fallback", unless the Python chain's own status says
+    more (e.g. an answer it could not verify): that one is kept."""
+    levels, lower, upper = _bounded_stack(7)
+    solver = HierarchySolver(core="compiled")
+    real = solver._solve_qp
+
+    def unverified(*args: Any) -> Any:
+        x_new, n_it, _how, ex = real(*args)
+        return x_new, n_it, "unverified", ex
+
+    monkeypatch.setattr(solver, "_solve_qp", unverified)
+    got = _solve_forced_fallback(solver, levels, lower, upper)
+    assert "unverified" in got.status and "solved_fallback" not in got.status
+
+
+@needs_core
 def test_a_compiled_answer_failing_its_check_goes_to_the_fallback() -> None:
     # One iteration cannot finish these levels: the compiled solver stops, the Python chain
     # (whose iteration limit is the same but whose fallbacks are not limited) solves them.
@@ -244,18 +279,38 @@ def test_a_compiled_answer_failing_its_check_goes_to_the_fallback() -> None:
     np.testing.assert_allclose(got.x, ref.x, atol=1e-8)
 
 
-@pytest.mark.parametrize("core_name", core.CORES)
-def test_both_cores_reject_the_same_bad_inputs(core_name: str) -> None:
-    solver = HierarchySolver(core=core_name)
+def _bad_inputs() -> list[tuple[Any, ...]]:
     a, b = np.eye(3), np.ones(3)
-    with pytest.raises(ShapeMismatch):
-        solver.solve([(a, np.ones(2))])
-    with pytest.raises(InvalidInput):
-        solver.solve([(a, b)], np.ones(3), np.zeros(3))
-    with pytest.raises(InvalidInput):
-        solver.solve([(a, b)], damping=-1.0)
-    with pytest.raises(InvalidInput, match="start point"):
-        solver.solve([(a, b)], inequalities=LinearInequalities.at_least(np.eye(3), np.ones(3)))
+    nan_a = a.copy()
+    nan_a[1, 2] = np.nan
+    return [
+        ([(a, np.ones(2))], None, None, 1e-8, None),
+        ([(a, b)], np.ones(3), np.zeros(3), 1e-8, None),
+        ([(a, b)], None, None, -1.0, None),
+        ([(a, b)], None, None, 1e-8, LinearInequalities.at_least(np.eye(3), np.ones(3))),
+        ([(a, b), (np.zeros((0, 3)), np.zeros(0), -1.0)], None, None, 1e-8, None),
+        ([(a, b, np.array([1.0, 0.0, 1.0]))], None, None, 1e-8, None),
+        ([(nan_a, b)], None, None, 1e-8, None),
+        ([(a, b)], np.array([0.0, np.nan, 0.0]), None, 1e-8, None),
+        ([(a, b)], None, np.full(2, 1.0), 1e-8, None),
+        ([(a, b), (np.eye(4), np.ones(4))], None, None, 1e-8, None),
+        ([], None, None, 1e-8, None),
+        ([(a, b)], -np.ones(3), np.ones(3), 1e-8, LinearInequalities.at_least(np.ones((1, 4)),
+                                                                             np.zeros(1))),
+    ]
+
+
+@needs_core
+@pytest.mark.parametrize("case", range(len(_bad_inputs())))
+def test_both_cores_reject_the_same_bad_inputs(case: int) -> None:
+    """The same exception, with the same message, from either core."""
+    levels, lower, upper, damping, ineq = _bad_inputs()[case]
+    errors = []
+    for core_name in core.CORES:
+        with pytest.raises(InvalidInput) as info:
+            HierarchySolver(core=core_name).solve(levels, lower, upper, damping, ineq)
+        errors.append((type(info.value), str(info.value)))
+    assert errors[0] == errors[1]
 
 
 def test_unknown_core_names_are_rejected() -> None:
@@ -310,6 +365,7 @@ def test_the_build_without_a_compiler_configures_a_pure_python_install(tmp_path:
     assert "no C++ compiler found" in out.stderr
 
 
+@needs_core
 def test_the_no_copy_path_gives_what_the_validated_path_gives() -> None:
     """Arrays as the validation makes them go to the extension without copies; the same problem
     given as lists and Fortran-ordered arrays (validated and stacked in Python) must give the
@@ -338,3 +394,64 @@ def test_the_no_copy_path_gives_what_the_validated_path_gives() -> None:
     assert calls == [True, False]
     assert np.array_equal(fast.x, slow.x) and fast.status == slow.status
     assert np.array_equal(fast.residuals, slow.residuals) and fast.ranks == slow.ranks
+
+
+@needs_core
+def test_bench_cores_measures_both_cores_in_one_run() -> None:
+    import json
+
+    from smoothik.bench import BenchOptions, results_json, run_bench
+
+    opts = BenchOptions(repeat=1, steps=2, warmup=0, cores=("python", "compiled"))
+    rows = json.loads(results_json(run_bench(["cores"], opts)))
+    by = {(r["case"], r["core"]): r for r in rows}
+    cases = ("cores:pick-a-book", "cores:talos-4-levels", "cores:talos-table-wall")
+    assert set(by) == {(c, core) for c in cases for core in ("python", "compiled")}
+    for (_case, core_name), row in by.items():
+        assert row["update_us"]["median"] > 0 and {"pass1", "total"} <= set(row["stages_us"])
+        assert row["targets"] and all(t["measured"] > 0 for t in row["targets"])
+        assert ("speedup_vs_python" in row) == (core_name == "compiled")
+    talos = by["cores:talos-4-levels", "compiled"]
+    assert talos["floor_ratio"] > 0 and talos["floor"]["qp_solves_per_update"] >= 0
+    # The same task errors from either core (the same steps to rounding).
+    errs = {c: by["cores:talos-4-levels", c]["task_errors"]["smoothik"]["final"]
+            for c in ("python", "compiled")}
+    for name, value in errs["python"].items():
+        assert abs(errs["compiled"][name] - value) <= 1e-9
+
+
+@needs_core
+def test_degenerate_vertices_where_daqp_reports_infeasibility() -> None:
+    """Bounded levels whose bounds are active at the start and whose rows are nearly dependent
+    (daqp reports infeasibility on three of these, proxsuite and its polish solve them): the
+    compiled answers match the Python reference's."""
+    rng = np.random.default_rng(21)
+    n = 10
+    levels: list[tuple[Any, ...]] = [
+        (rng.standard_normal((3, n)), 2.0 * rng.standard_normal(3)),
+        (rng.standard_normal((2, n)), 2.0 * rng.standard_normal(2), 2.0),
+        (np.eye(n), rng.standard_normal(n)),
+    ]
+    lower, upper = -0.3 * np.ones(n), 0.3 * np.ones(n)
+    for _ in range(16):
+        levels = [(lv[0], lv[1] + 0.05 * rng.standard_normal(lv[1].shape), *lv[2:])
+                  for lv in levels]
+        ref = HierarchySolver(core="python").solve(levels, lower, upper)
+        got = HierarchySolver(core="compiled").solve(levels, lower, upper)
+        assert _same_statuses(ref.status, got.status)
+        np.testing.assert_allclose(got.x, ref.x, atol=1e-9)
+        np.testing.assert_allclose(got.residuals, ref.residuals, atol=1e-9)
+
+
+@needs_core
+def test_cli_bench_core_flag_chooses_the_cores(capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from smoothik.cli import main
+
+    code = main(["bench", "cores", "--core", "compiled", "--repeat", "1", "--steps", "1",
+                 "--json"])
+    assert code == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert rows and {r["core"] for r in rows} == {"compiled"}
+    assert all("speedup_vs_python" not in r for r in rows)

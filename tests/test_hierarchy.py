@@ -855,8 +855,10 @@ def test_qp_solver_orders_agree(seed: int) -> None:
     """daqp first (the default), proxsuite first (the design card's order) and proxsuite alone
     solve the same strictly convex level QPs: the same x to solver tolerance."""
     levels, lower, upper, ineq = _random_bounded(seed)
-    answers = [HierarchySolver(qp_solver=order).solve(levels, lower, upper, 1e-6, ineq)
+    answers = [HierarchySolver(qp_solver=order, core="python").solve(levels, lower, upper,
+                                                                     1e-6, ineq)
                for order in (("daqp", "proxsuite"), PROXSUITE_FIRST, ("proxsuite",), ("daqp",))]
+    answers.append(HierarchySolver(core="compiled").solve(levels, lower, upper, 1e-6, ineq))
     for sol in answers[1:]:
         np.testing.assert_allclose(sol.x, answers[0].x, atol=1e-8)
         np.testing.assert_allclose(sol.residuals, answers[0].residuals, atol=1e-8)
@@ -871,13 +873,14 @@ def test_daqp_first_reuse_changes_nothing_and_answers_are_optimal() -> None:
     rng = np.random.default_rng(24)
     levels, lower, upper = _bounded_problem(rng)
     assert HierarchySolver().qp_solver == ("proxsuite", "daqp")  # the design card's order
-    solver = HierarchySolver(qp_solver=("daqp", "proxsuite"))
+    solver = HierarchySolver(qp_solver=("daqp", "proxsuite"), core="python")
     for _ in range(10):
         levels = [
             (lv[0], lv[1] + 0.05 * rng.standard_normal(lv[1].shape), *lv[2:]) for lv in levels
         ]
         reused = solver.solve(levels, lower, upper)
-        fresh = HierarchySolver(qp_solver=("daqp", "proxsuite")).solve(levels, lower, upper)
+        fresh = HierarchySolver(qp_solver=("daqp", "proxsuite"), core="python").solve(
+            levels, lower, upper)
         assert reused.status == fresh.status
         assert sum(s in VERIFIED for s in reused.status) >= 2  # the bounds bite
         np.testing.assert_allclose(reused.x, fresh.x, rtol=0, atol=1e-10)
