@@ -17,6 +17,7 @@ nav:
       - Viewer: api/viz.md
       - Hierarchy solver: api/hierarchy.md
       - Scenes: api/scenes.md
+      - Batches and sweeps: api/batch.md
       - Errors: api/errors.md
 # docs/design.md (the design notes) is linked from index.md and built as a page of its own
 # when it is there; it is not in the nav, so the build neither needs it nor fails on the

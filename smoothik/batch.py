@@ -153,8 +153,18 @@ def solve_problem(problem: Problem, index: int = 0) -> Outcome:
                             "".join(traceback.format_exception(exc)))
 
 
-def _solve_item(item: tuple[int, Problem]) -> Outcome:
+def _solve_item(item: tuple[int, Problem | bytes]) -> Outcome:
     index, problem = item
+    if isinstance(problem, bytes):
+        # Sent pickled and loaded here, so that a problem this worker cannot load (a class
+        # defined under the driver's `if __name__ == "__main__":`) is that problem's error,
+        # not a worker dying while it unpickles its arguments.
+        try:
+            problem = pickle.loads(problem)  # noqa: S301 - our own driver's bytes
+        except Exception as exc:  # noqa: BLE001 - any unpickling failure
+            return ProblemError(index, type(exc).__name__,
+                                f"cannot be loaded in a worker (unpickle): {exc}",
+                                "".join(traceback.format_exception(exc)))
     return solve_problem(problem, index)
 
 
@@ -193,18 +203,20 @@ def solve_many(problems: Sequence[Problem], *, backend: str = "serial",
     if pool is None and backend not in BACKENDS:
         make_pool(backend)  # raises UnknownName
     results: list[Outcome | None] = [None] * len(problems)
-    todo: list[tuple[int, tuple[int, Problem]]] = []
+    todo: list[tuple[int, tuple[int, Problem | bytes]]] = []
     remote = (pool.kind if pool is not None else backend) != "serial"
     for i, p in enumerate(problems):
         if remote:
             # A problem that cannot be sent to a worker is that problem's error, found here.
             try:
-                pickle.dumps(p)
+                payload = pickle.dumps(p)
             except Exception as exc:  # noqa: BLE001 - any pickling failure
                 results[i] = ProblemError(i, type(exc).__name__, f"cannot be sent to a worker "
                                           f"(pickle): {exc}")
                 continue
-        todo.append((i, (i, p)))
+            todo.append((i, (i, payload)))
+        else:
+            todo.append((i, (i, p)))
     done = len(problems) - len(todo)
 
     def finished(key: Any, value: Outcome) -> None:

@@ -22,6 +22,7 @@ default core.
 
 from __future__ import annotations
 
+import importlib
 import os
 import warnings
 from typing import TYPE_CHECKING, Any
@@ -43,8 +44,11 @@ __all__ = ["CORES", "CompiledCoreMissing", "available", "default_core", "resolve
 #: The implementations of the hierarchy, by name.
 CORES = ("compiled", "python")
 
+_ext: Any
 try:
-    from smoothik import _core as _ext  # type: ignore[attr-defined]
+    # By module path: `from smoothik import _core` would blame a "circular import" when the
+    # extension is simply not there (smoothik is still initialising).
+    _ext = importlib.import_module("smoothik._core")
 except ImportError as exc:  # no compiler at install time, or a broken build
     _ext = None
     _IMPORT_ERROR: ImportError | None = exc

@@ -232,7 +232,11 @@ def run_sweep(scenes: int, seed: int = 0, *, updates: int = DEFAULT_UPDATES, fir
     """:func:`smoothik.check.run_check` on a pool: the same report, scenes run in parallel.
 
     Args:
-        scenes, seed, updates, first, modes: as :func:`~smoothik.check.run_check`.
+        scenes: number of random scenes, as :func:`~smoothik.check.run_check`.
+        seed: the sweep's seed (scene ``i`` is drawn from ``(seed, i)``).
+        updates: updates per scene and mode.
+        first: index of the first scene.
+        modes: the modes run on every scene.
         backend: ``"serial"``, ``"process"`` or ``"ray"`` (ignored when ``pool`` is given).
         workers: worker processes or Ray actors (default: the CPU count).
         address: Ray only: an existing cluster; None starts a local one.

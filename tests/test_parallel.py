@@ -267,3 +267,26 @@ def test_batch_inputs_are_validated() -> None:
     a, b = solve_many([by_path, by_name], pool=SerialPool())
     assert isinstance(a, sik.SolveResult) and same_outcome(a, b)
     assert a.errors["tip position"] < 1e-3  # reachable: the tip gets there
+
+
+class _DriverOnlyTask(sik.PositionTask):
+    """A task class that only the driver's ``__main__`` has (as one defined under a script's
+    ``if __name__ == "__main__":``): it pickles here, a spawned worker cannot load it."""
+
+
+def test_a_problem_a_worker_cannot_load_is_its_own_error(monkeypatch: pytest.MonkeyPatch
+                                                         ) -> None:
+    """It killed its worker three times and came back as WorkerLost; now it is that problem's
+    ProblemError, and the other problems are solved as on the serial backend."""
+    main_module = sys.modules["__main__"]
+    monkeypatch.setattr(_DriverOnlyTask, "__module__", "__main__")
+    monkeypatch.setattr(main_module, "_DriverOnlyTask", _DriverOnlyTask, raising=False)
+    good = Problem("chain15", [sik.Level([sik.PositionTask("tip", [0.15, 0.3, 0.0])])],
+                   max_iterations=2)
+    bad = Problem("chain15", [sik.Level([_DriverOnlyTask("tip", [0.15, 0.3, 0.0])])],
+                  max_iterations=2)
+    pickle.dumps(bad)  # the driver can send it
+    serial = solve_many([good, bad])
+    process = solve_many([good, bad], backend="process", workers=1)
+    assert same_outcome(process[0], serial[0])
+    assert isinstance(process[1], ProblemError) and "unpickle" in str(process[1])

@@ -121,3 +121,54 @@ def test_live_viewer_updates_and_stops_its_server(meshcat, chain15):
         assert len(viewer.frames) == 5
         viewer.play()  # the frames shown, as one animation
     assert server.poll() is not None  # stopped on leaving the block
+
+
+class _RecordingVis:
+    """A stand-in for a meshcat visualizer: records the transforms and properties sent."""
+
+    window = None
+
+    def __init__(self, path: str = "", calls: list | None = None) -> None:
+        self.path = path
+        self.calls: list = [] if calls is None else calls
+
+    def __getitem__(self, key: str) -> _RecordingVis:
+        return _RecordingVis(f"{self.path}/{key}", self.calls)
+
+    def set_object(self, *args, **kwargs) -> None:
+        pass
+
+    def set_transform(self, matrix=None) -> None:
+        self.calls.append((self.path, None if matrix is None else np.array(matrix)))
+
+    def set_property(self, *args) -> None:
+        pass
+
+    def set_animation(self, *args, **kwargs) -> None:
+        pass
+
+    def delete(self) -> None:
+        pass
+
+
+@pytest.mark.parametrize("scene", ["chain-sphere", "chain-moving-sphere"])
+def test_live_frames_after_a_replay_move_observers_and_obstacles_from_the_live_frame(
+        meshcat, scene):
+    """After ``Viewer.replay``, a live ``show`` froze the observers (their frames were never
+    resolved) and shifted obstacles from the replay's first frame, not from where they were
+    drawn live."""
+    run = run_scene(scene, steps=30)
+    viewer = sik.viz.Viewer.replay(run, live=False)
+    vis = _RecordingVis()
+    viewer._vis = vis
+    observers = tuple(run.setup.observers)
+    last = len(run.trajectory) - 1
+    obstacles = run.setup.obstacles(last)
+    q = run.trajectory[-1]
+    viewer.show(q, obstacles=obstacles, observers=observers)  # drawn live here
+    vis.calls.clear()
+    viewer.show(q + 0.05, obstacles=obstacles, observers=observers)  # obstacles not moved
+    moved = [path for path, _ in vis.calls if "/observers/" in path]
+    assert len(moved) == len(observers)
+    shifts = [m[:3, 3] for path, m in vis.calls if "/obstacles/" in path]
+    assert shifts and all(np.allclose(s, 0.0, atol=1e-12) for s in shifts)

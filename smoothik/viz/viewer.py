@@ -100,6 +100,9 @@ class Viewer:
         self._vis: Any = None
         self._drawing: Any = None
         self._frame_ids: list[int] = []
+        # Index of the frame the live scene was drawn from: later frames move relative to it
+        # (after a replay, the replayed frames come before it).
+        self._live_base = 0
         if live:
             import meshcat
 
@@ -187,6 +190,8 @@ class Viewer:
 
             _set_view(self._vis, fr)
             self._drawing = draw_scene(self._vis["smoothik"], self.robot, observers, frame, fr)
+            self._live_base = len(self.frames) - 1
+            self._frame_ids = [self.robot.frame_id(o.frame) for o in observers]
             return
         self._update_live(frame)
 
@@ -203,10 +208,11 @@ class Viewer:
                 for state in OBSERVER_STATES:
                     root[f"observers/{i}/{state}"].set_property(
                         "visible", OBSERVER_STATES[frame.states[i]] == state)
-        t = len(self.frames) - 1
+        live = self.frames[self._live_base:]  # shifts are from the frame drawn live
+        t = len(live) - 1
         for j in range(len(frame.obstacles)):
-            root[f"obstacles/{j}"].set_transform(_translation(obstacle_shift(self.frames, t, j)))
-        for k, (_, pose) in enumerate(frame.targets[: len(self.frames[0].targets)]):
+            root[f"obstacles/{j}"].set_transform(_translation(obstacle_shift(live, t, j)))
+        for k, (_, pose) in enumerate(frame.targets[: len(live[0].targets)]):
             root[f"targets/{k}"].set_transform(pose)
 
     def play(self, *, fr: Framing | None = None) -> None:
