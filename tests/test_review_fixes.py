@@ -57,26 +57,40 @@ def _user_residuals(ik: sik.IK, q: np.ndarray, levels, obstacles, dq: np.ndarray
     return np.array([np.linalg.norm(blk[0] @ dq - blk[1]) for blk in stack.blocks])
 
 
-@pytest.mark.parametrize("index", [2, 11])
-def test_a_shortened_step_reports_what_was_applied(index):
+@pytest.mark.parametrize("deep_checks", [2, 3])
+def test_a_shortened_step_reports_what_was_applied(chain15, monkeypatch, deep_checks):
     """With ``step_scale < 1`` the solution and the user residuals described the unscaled
-    step; they must describe ``dq`` as applied (sweep scenes whose guard halves a step)."""
-    from smoothik.check import _robot, random_scene
+    step; they must describe ``dq`` as applied.  The first ``deep_checks`` landings of each
+    update read 1 m deep (the full step, then the second-order retry), so that the guard halves
+    the step whatever the solver's rounding; the halved one is measured for real."""
+    observers = chain_observers()
+    sphere = sik.Sphere([0.5, 0.35, 0.0], 0.2, zone=0.1)
+    levels = _chain_levels(np.array([0.3, 0.8, 0.0]))
+    ik = sik.IK(chain15, mode="hard", max_joint_step=0.1)
+    real_observe_at = two_pass.observe_at
+    checks = {"n": 0}
 
-    scene = random_scene(0, index, "chain15")
-    robot = _robot(scene.robot)
-    ik = sik.IK(robot, mode="hard", **scene.ik_options)
-    q = scene.q0
+    def first_deep(*args, **kwargs):
+        state = real_observe_at(*args, **kwargs)
+        checks["n"] += 1
+        if checks["n"] > deep_checks:
+            return state
+        return type(state)(state.anchors, state.local_anchors, state.distances - 1.0,
+                           state.normals)
+
+    monkeypatch.setattr(two_pass, "observe_at", first_deep)
+    q = np.full(15, 0.05)
     shortened = 0
-    for _ in range(50):
-        result = ik.step(q, scene.levels, scene.obstacles, scene.observers)
+    for _ in range(5):
+        checks["n"] = 0
+        result = ik.step(q, levels, [sphere], observers)
         assert result.solution is not None
         np.testing.assert_array_equal(result.solution.x, result.dq)
-        expected = _user_residuals(ik, q, scene.levels, scene.obstacles, result.dq)
+        expected = _user_residuals(ik, q, levels, [sphere], result.dq)
         np.testing.assert_allclose(result.user_residuals, expected, rtol=1e-9, atol=1e-12)
-        shortened += result.step_scale < 1.0
+        shortened += 0.0 < result.step_scale < 1.0
         q = result.q
-    assert shortened >= 1
+    assert shortened == 5
 
 
 def test_a_step_given_up_reports_a_zero_step_and_checks_every_landing(chain15, monkeypatch):
