@@ -11,6 +11,7 @@ Quick start::
 """
 
 from smoothik import batch, errors, viscosity
+from smoothik.collision import observers_from_collision
 from smoothik.correction import correct_displacement
 from smoothik.geometry import Capsule, Cylinder, HalfSpace, MovingObstacle, Sphere, moving
 from smoothik.hierarchy import HierarchySolution, HierarchySolver, solve_hierarchy
@@ -71,6 +72,7 @@ __all__ = [
     "errors",
     "load_robot",
     "moving",
+    "observers_from_collision",
     "solve_hierarchy",
     "viscosity",
 ]

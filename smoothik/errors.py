@@ -132,6 +132,28 @@ class RobotLoadError(SmoothIKError):
         super().__init__(f"cannot load robot {name_or_path!r}: {reason}{hint}")
 
 
+class NoCollisionGeometry(SmoothIKError):
+    """A robot has no collision model to build observers or self-collision pairs from.
+
+    Attributes:
+        robot: the robot's name.
+        reason: why (no URDF, no ``<collision>`` element, meshes that do not load).
+    """
+
+    def __init__(self, robot: str, reason: str) -> None:
+        self.robot = robot
+        self.reason = reason
+        super().__init__(f"robot {robot!r} has no collision geometry: {reason}; place "
+                         "observers by hand with smoothik.Observer")
+
+
+class LinkWithoutGeometry(FrameNotFound):
+    """A link name has no collision geometry (or does not exist); lists the closest links
+    that have some."""
+
+    kind = "collision link"
+
+
 class UnknownName(InvalidInput):
     """A name (scene, mode, policy, law, ...) is not one of the known ones."""
 

@@ -253,6 +253,13 @@ class Robot:
                     q[i] = rng.uniform(-np.pi, np.pi)
         return q
 
+    def collision_model(self) -> pin.GeometryModel:
+        """The collision model of the URDF, meshes found through example-robot-data's package
+        dirs (loaded once; :func:`smoothik.collision.load_collision_model`)."""
+        from smoothik.collision import load_collision_model
+
+        return load_collision_model(self)
+
     # -- kinematics ------------------------------------------------------------------------------
     def compute_kinematics(self, q: np.ndarray, *, with_com: bool = True) -> Kinematics:
         """Run Pinocchio once for ``q`` and return the :class:`Kinematics` view.
