@@ -18,6 +18,7 @@ from smoothik.hierarchy import HierarchySolution, HierarchySolver, solve_hierarc
 from smoothik.observers import Observer
 from smoothik.promotion import Promotion
 from smoothik.robot import Kinematics, Robot, load_robot
+from smoothik.selfcollision import SelfCollision, SelfDistances
 from smoothik.tasks import (
     CoMTask,
     FrameTask,
@@ -63,6 +64,8 @@ __all__ = [
     "PostureTask",
     "Promotion",
     "Robot",
+    "SelfCollision",
+    "SelfDistances",
     "SolveResult",
     "Sphere",
     "StepResult",

@@ -154,6 +154,26 @@ class LinkWithoutGeometry(FrameNotFound):
     kind = "collision link"
 
 
+class ObserverNotFound(FrameNotFound):
+    """A name in a self-collision pair is not one of the observers; lists the closest."""
+
+    kind = "observer"
+
+
+class InvalidPair(InvalidInput):
+    """A self-collision pair that cannot be checked (an observer paired with itself).
+
+    Attributes:
+        pair: the offending pair.
+        reason: what is wrong with it.
+    """
+
+    def __init__(self, pair: object, reason: str) -> None:
+        self.pair = pair
+        self.reason = reason
+        super().__init__("pair", pair, f"two different observers, not {reason}")
+
+
 class UnknownName(InvalidInput):
     """A name (scene, mode, policy, law, ...) is not one of the known ones."""
 

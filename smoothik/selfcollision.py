@@ -1,0 +1,398 @@
+"""Self-collision: pairs of observers on the same body, with smooth zones (issue 15).
+
+A :class:`SelfCollision` holds observers (typically from
+:func:`~smoothik.observers_from_collision`), the thickness ``zone`` [m] of the smooth zone
+around every pair, and which pairs are checked.  With ``pairs="auto"`` (resolved per robot by
+:meth:`SelfCollision.pairs_for`) every pair of observers is checked except pairs
+
+* on the same rigid body or on adjacent bodies of the kinematic tree (a joint between them),
+* that already overlap at the robot's reference configuration ``q0`` (built that way),
+* that the robot's SRDF disables (``<disable_collisions>``), where example-robot-data ships one.
+
+:meth:`SelfCollision.measure` gives every pair's signed distance ``d`` (``< 0``: penetration
+depth), the unit normal ``n`` from observer A toward observer B and the witness points on each
+surface; spheres and capsules by closed form (segment–segment closest points, vectorised),
+pairs with a cylinder through coal.  :meth:`SelfCollision.relative_jacobians` gives
+``J_a − J_b`` (3 × nv) of the witness points fixed in their links: the velocity of A's witness
+relative to B's, so that ``Δd ≈ −nᵀ (J_a − J_b) Δq`` to first order.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+import weakref
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from smoothik.errors import InvalidInput, InvalidPair, ObserverNotFound
+from smoothik.geometry import Capsule, Cylinder, DistanceQuery, Sphere
+from smoothik.observers import Observer
+from smoothik.robot import Kinematics, Robot
+
+
+def srdf_path(robot: Robot) -> Path | None:
+    """The SRDF example-robot-data ships for ``robot``, when it was loaded by that name."""
+    try:
+        import example_robot_data as erd
+    except ImportError:  # pragma: no cover - a dependency
+        return None
+    loader = erd.ROBOTS.get(robot.name)
+    if loader is None or not loader.srdf_filename:
+        return None
+    rel = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
+    root = Path(loader.model_path or erd.getModelPath(rel))
+    # Only the robot of that name loaded from that very URDF, not a file of the same name.
+    if Path(robot.source).resolve() != (root / rel).resolve():
+        return None
+    path = root / loader.path / loader.srdf_subpath / loader.srdf_filename
+    return path if path.is_file() else None
+
+
+def srdf_disabled_pairs(path: str | os.PathLike[str]) -> frozenset[frozenset[str]]:
+    """The link pairs of an SRDF's ``<disable_collisions link1=... link2=...>`` elements."""
+    try:
+        root = ET.parse(os.fspath(path)).getroot()
+    except (ET.ParseError, OSError) as exc:
+        raise InvalidInput("srdf", os.fspath(path), f"a readable SRDF file ({exc})") from exc
+    return frozenset(
+        frozenset((e.get("link1", ""), e.get("link2", "")))
+        for e in root.iter("disable_collisions")
+    )
+
+
+@dataclass(frozen=True)
+class SelfDistances:
+    """Every checked pair at one configuration (world frame, metres).
+
+    Attributes:
+        pairs: ``(name_a, name_b)`` of each pair (observer names).
+        distances: (P,) signed distances [m] (< 0: penetration depth).
+        normals: (P, 3) unit normals from A toward B (the direction that separates B from A).
+        witness_a: (P, 3) world point of A nearest to B [m] (deepest, in penetration).
+        witness_b: (P, 3) world point of B nearest to A [m]; ``witness_b − witness_a = d n``.
+        local_a: (P, 3) ``witness_a`` in A's link frame [m].
+        local_b: (P, 3) ``witness_b`` in B's link frame [m].
+    """
+
+    pairs: tuple[tuple[str, str], ...]
+    distances: np.ndarray
+    normals: np.ndarray
+    witness_a: np.ndarray
+    witness_b: np.ndarray
+    local_a: np.ndarray
+    local_b: np.ndarray
+
+    @property
+    def min_clearance(self) -> float:
+        """The smallest distance [m] (``inf`` without pairs)."""
+        return float(self.distances.min()) if self.distances.size else math.inf
+
+
+@dataclass(frozen=True)
+class _Resolved:
+    """A :class:`SelfCollision` bound to one robot: frame indices, pair indices, arrays."""
+
+    frame_ids: np.ndarray  # (N,)
+    support: np.ndarray  # (N, nv) 1 where a velocity coordinate moves the observer's frame
+    ia: np.ndarray  # (P,) observer index of A
+    ib: np.ndarray  # (P,) observer index of B
+    seg_a: np.ndarray  # (N, 3) local segment start (sphere: centre)
+    seg_b: np.ndarray  # (N, 3) local segment end
+    radius: np.ndarray  # (N,)
+    closed: np.ndarray  # (P,) bool: both sphere/capsule (closed form), else coal
+    pairs: tuple[tuple[str, str], ...]
+
+
+def _segments(obs: Sequence[Observer]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    a = np.zeros((len(obs), 3))
+    b = np.zeros((len(obs), 3))
+    r = np.zeros(len(obs))
+    for i, o in enumerate(obs):
+        s = o.shape
+        if isinstance(s, Sphere):
+            a[i] = b[i] = s.center
+            r[i] = s.radius
+        elif isinstance(s, Capsule):
+            a[i], b[i], r[i] = s.a, s.b, s.radius
+        else:  # a cylinder: its axis, for the coal query's fallbacks only
+            a[i] = s.center - 0.5 * s.length * s.axis
+            b[i] = s.center + 0.5 * s.length * s.axis
+            r[i] = s.radius
+    return a, b, r
+
+
+def closest_segment_points(
+    p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Closest points of segments ``p1 q1`` and ``p2 q2``, vectorised over the leading axis.
+
+    Degenerate segments (points) are allowed.  Returns the points on the first and on the
+    second segments, each (P, 3).
+    """
+    d1 = q1 - p1
+    d2 = q2 - p2
+    r = p1 - p2
+    a = np.einsum("ij,ij->i", d1, d1)
+    e = np.einsum("ij,ij->i", d2, d2)
+    f = np.einsum("ij,ij->i", d2, r)
+    c = np.einsum("ij,ij->i", d1, r)
+    b = np.einsum("ij,ij->i", d1, d2)
+    eps = 1e-18
+    small_a = a <= eps
+    small_e = e <= eps
+    safe_a = np.where(small_a, 1.0, a)
+    safe_e = np.where(small_e, 1.0, e)
+    denom = a * e - b * b
+    # General case: s from the unclamped solution (0 when parallel), then t, then re-clamp s.
+    s = np.where(denom > eps * np.maximum(a * e, eps), (b * f - c * e) / np.where(
+        denom > 0, denom, 1.0), 0.0)
+    s = np.clip(s, 0.0, 1.0)
+    t = (b * s + f) / safe_e
+    s = np.where(t < 0.0, np.clip(-c / safe_a, 0.0, 1.0),
+                 np.where(t > 1.0, np.clip((b - c) / safe_a, 0.0, 1.0), s))
+    t = np.clip(t, 0.0, 1.0)
+    # First segment a point: s = 0, t from f; second a point: t = 0, s from c.
+    t = np.where(small_a, np.clip(f / safe_e, 0.0, 1.0), t)
+    s = np.where(small_a, 0.0, s)
+    s = np.where(small_e & ~small_a, np.clip(-c / safe_a, 0.0, 1.0), s)
+    t = np.where(small_e, 0.0, t)
+    return p1 + s[:, None] * d1, p2 + t[:, None] * d2
+
+
+def _fallback_normals(d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
+    """A unit direction across two axes that meet (normal of their plane, else any
+    perpendicular): the closed form has no direction when the axes intersect."""
+    n = np.cross(d1, d2)
+    norm = np.linalg.norm(n, axis=1)
+    out = np.tile([0.0, 0.0, 1.0], (len(d1), 1))
+    ok = norm > 1e-12
+    out[ok] = n[ok] / norm[ok, None]
+    lone = ~ok & (np.linalg.norm(d1, axis=1) > 1e-12)
+    for i in np.flatnonzero(lone):
+        u = d1[i] / np.linalg.norm(d1[i])
+        v = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
+        out[i] = v / np.linalg.norm(v)
+    return out
+
+
+def _world_shape(shape: Any, R: np.ndarray, t: np.ndarray) -> Sphere | Capsule | Cylinder:
+    if isinstance(shape, Sphere):
+        return Sphere(R @ shape.center + t, shape.radius)
+    if isinstance(shape, Capsule):
+        return Capsule(R @ shape.a + t, R @ shape.b + t, shape.radius)
+    return Cylinder(R @ shape.center + t, R @ shape.axis, shape.radius, shape.length)
+
+
+@dataclass(frozen=True)
+class SelfCollision:
+    """Observers checked against each other, each pair with a smooth zone (issue 15).
+
+    Args:
+        observers: the observers (unique names), e.g. ``sik.observers_from_collision(robot)``.
+        zone: thickness ``D`` [m] of the smooth zone around every pair, ``> 0``.
+        pairs: ``"auto"`` (see the module docstring; resolved per robot by
+            :meth:`pairs_for`) or a sequence of ``(name_a, name_b)`` observer names.
+
+    Raises:
+        InvalidInput: no observer, duplicate observer names, ``zone <= 0``, malformed pairs.
+        ObserverNotFound: a pair names an observer that is not given (close names listed).
+        InvalidPair: a pair of an observer with itself.
+    """
+
+    observers: tuple[Observer, ...]
+    zone: float = 0.05
+    pairs: str | tuple[tuple[str, str], ...] = "auto"
+    _bound: weakref.WeakKeyDictionary[Robot, _Resolved] = field(
+        default_factory=weakref.WeakKeyDictionary, init=False, repr=False, compare=False)
+    _query: DistanceQuery = field(default_factory=DistanceQuery, init=False, repr=False,
+                                  compare=False)
+
+    def __post_init__(self) -> None:
+        obs = tuple(self.observers) if not isinstance(self.observers, Observer) else ()
+        if not obs:
+            raise InvalidInput("observers", self.observers,
+                               "at least one smoothik.Observer (a sequence of them)")
+        for o in obs:
+            if not isinstance(o, Observer):
+                raise InvalidInput("observers", o, "smoothik.Observer objects")
+        names = [o.name for o in obs]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise InvalidInput("observers", dup, "observers with distinct names")
+        object.__setattr__(self, "observers", obs)
+        zone = self.zone
+        if isinstance(zone, bool) or not isinstance(zone, (int, float, np.floating)) \
+                or not math.isfinite(zone) or zone <= 0.0:
+            raise InvalidInput("zone", zone, "a finite thickness > 0 [m]")
+        object.__setattr__(self, "zone", float(zone))
+        if isinstance(self.pairs, str):
+            if self.pairs != "auto":
+                raise InvalidInput("pairs", self.pairs, '"auto" or a list of (name_a, name_b)')
+            return
+        checked: list[tuple[str, str]] = []
+        for pair in self.pairs:
+            if isinstance(pair, str) or len(pair) != 2 \
+                    or not all(isinstance(n, str) for n in pair):
+                raise InvalidInput("pairs", pair, "a (name_a, name_b) pair of observer names")
+            for n in pair:
+                if n not in names:
+                    raise ObserverNotFound(n, names)
+            if pair[0] == pair[1]:
+                raise InvalidPair(pair, "a pair of an observer with itself")
+            checked.append((pair[0], pair[1]))
+        object.__setattr__(self, "pairs", tuple(checked))
+
+    # -- binding to a robot ------------------------------------------------------------------
+    def _resolve(self, robot: Robot) -> _Resolved:
+        cached = self._bound.get(robot)
+        if cached is not None:
+            return cached
+        obs = self.observers
+        model = robot.model
+        fids = np.array([robot.frame_id(o.frame) for o in obs], dtype=int)
+        support = np.zeros((len(obs), robot.nv))
+        for i, fid in enumerate(fids):
+            for jid in model.supports[model.frames[int(fid)].parentJoint]:
+                joint = model.joints[jid]
+                if joint.nv > 0:
+                    support[i, joint.idx_v:joint.idx_v + joint.nv] = 1.0
+        seg_a, seg_b, radius = _segments(obs)
+        index = {o.name: i for i, o in enumerate(obs)}
+        if isinstance(self.pairs, str):
+            chosen = self._auto_pairs(robot, fids)
+        else:
+            chosen = [(index[a], index[b]) for a, b in self.pairs]
+        ia = np.array([p[0] for p in chosen], dtype=int)
+        ib = np.array([p[1] for p in chosen], dtype=int)
+        round_ = np.array([not isinstance(o.shape, Cylinder) for o in obs], dtype=bool)
+        resolved = _Resolved(fids, support, ia, ib, seg_a, seg_b, radius,
+                             round_[ia] & round_[ib] if len(ia) else np.zeros(0, dtype=bool),
+                             tuple((obs[i].name, obs[j].name) for i, j in chosen))
+        self._bound[robot] = resolved
+        return resolved
+
+    def _auto_pairs(self, robot: Robot, fids: np.ndarray) -> list[tuple[int, int]]:
+        model = robot.model
+        joints = [int(model.frames[int(f)].parentJoint) for f in fids]
+        srdf = srdf_path(robot)
+        disabled = srdf_disabled_pairs(srdf) if srdf is not None else frozenset()
+        candidates = []
+        for i, j in itertools.combinations(range(len(self.observers)), 2):
+            ji, jj = joints[i], joints[j]
+            # Same rigid body, or a joint between the two bodies: adjacent in the tree.
+            if ji == jj or model.parents[ji] == jj or model.parents[jj] == ji:
+                continue
+            if frozenset((self.observers[i].frame, self.observers[j].frame)) in disabled:
+                continue
+            candidates.append((i, j))
+        if not candidates:
+            return []
+        # Drop the pairs that already overlap at the reference configuration.
+        probe = _Resolved(fids, np.zeros((len(fids), robot.nv)),
+                          np.array([c[0] for c in candidates]),
+                          np.array([c[1] for c in candidates]),
+                          *_segments(self.observers),
+                          np.array([not isinstance(self.observers[i].shape, Cylinder)
+                                    and not isinstance(self.observers[j].shape, Cylinder)
+                                    for i, j in candidates]),
+                          tuple((self.observers[i].name, self.observers[j].name)
+                                for i, j in candidates))
+        kin = robot.compute_kinematics(robot.q0, with_com=False)
+        d = self._measure(kin, probe).distances
+        return [c for c, dist in zip(candidates, d, strict=True) if dist > 0.0]
+
+    def pairs_for(self, robot: Robot) -> tuple[tuple[str, str], ...]:
+        """The checked pairs ``(name_a, name_b)`` on this robot (``"auto"`` resolved).
+
+        Raises:
+            FrameNotFound: an observer's frame is not in the robot.
+        """
+        return self._resolve(robot).pairs
+
+    # -- distances and Jacobians -------------------------------------------------------------
+    def measure(self, kin: Kinematics) -> SelfDistances:
+        """Every checked pair at the configuration of ``kin``."""
+        return self._measure(kin, self._resolve(kin.robot))
+
+    def distances(self, robot: Robot, q: np.ndarray) -> SelfDistances:
+        """Every checked pair at ``q`` (runs the kinematics)."""
+        return self.measure(robot.compute_kinematics(q, with_com=False))
+
+    def _measure(self, kin: Kinematics, res: _Resolved) -> SelfDistances:
+        P = len(res.ia)
+        oMf = kin.data.oMf
+        R = np.array([oMf[int(f)].rotation for f in res.frame_ids]).reshape(-1, 3, 3)
+        t = np.array([oMf[int(f)].translation for f in res.frame_ids]).reshape(-1, 3)
+        dist = np.empty(P)
+        normal = np.empty((P, 3))
+        wa = np.empty((P, 3))
+        wb = np.empty((P, 3))
+        c = np.flatnonzero(res.closed)
+        if c.size:
+            ia, ib = res.ia[c], res.ib[c]
+            pa = np.einsum("nij,nj->ni", R[ia], res.seg_a[ia]) + t[ia]
+            qa = np.einsum("nij,nj->ni", R[ia], res.seg_b[ia]) + t[ia]
+            pb = np.einsum("nij,nj->ni", R[ib], res.seg_a[ib]) + t[ib]
+            qb = np.einsum("nij,nj->ni", R[ib], res.seg_b[ib]) + t[ib]
+            ca, cb = closest_segment_points(pa, qa, pb, qb)
+            gap = cb - ca
+            axis_d = np.linalg.norm(gap, axis=1)
+            n = _fallback_normals(qa - pa, qb - pb)
+            ok = axis_d > 1e-12
+            n[ok] = gap[ok] / axis_d[ok, None]
+            ra, rb = res.radius[ia], res.radius[ib]
+            dist[c] = axis_d - ra - rb
+            normal[c] = n
+            wa[c] = ca + ra[:, None] * n
+            wb[c] = cb - rb[:, None] * n
+        for k in np.flatnonzero(~res.closed):
+            i, j = int(res.ia[k]), int(res.ib[k])
+            a_world = _world_shape(self.observers[i].shape, R[i], t[i])
+            prox = self._query.shape_distance(a_world, self.observers[j].shape, R[j], t[j])
+            dist[k] = prox.distance
+            normal[k] = prox.normal
+            wa[k] = prox.point_obstacle
+            wb[k] = prox.point_other
+        local_a = np.einsum("nji,nj->ni", R[res.ia], wa - t[res.ia]) if P else wa
+        local_b = np.einsum("nji,nj->ni", R[res.ib], wb - t[res.ib]) if P else wb
+        return SelfDistances(res.pairs, dist, normal, wa, wb, local_a, local_b)
+
+    def relative_jacobians(self, kin: Kinematics, state: SelfDistances) -> np.ndarray:
+        """(P, 3, nv) ``J_a − J_b`` of the witness points, fixed in their links.
+
+        ``(J_a − J_b) Δq`` is the displacement [m] of A's witness relative to B's; the
+        distance changes by ``−nᵀ (J_a − J_b) Δq`` to first order.
+        """
+        res = self._resolve(kin.robot)
+        J = kin.data.J  # (6, nv) world twists of the joints (world axes, at the origin)
+        return (_point_jacobians(J, state.witness_a, res.support[res.ia])
+                - _point_jacobians(J, state.witness_b, res.support[res.ib]))
+
+
+def _point_jacobians(J: np.ndarray, points: np.ndarray, support: np.ndarray) -> np.ndarray:
+    """(P, 3, nv) Jacobians of world points fixed in frames whose supports are given:
+    ``v = v₀ + ω × p`` of the world twist ``[v₀; ω]`` (data.J), masked by each support."""
+    Jv, Jw = J[:3], J[3:]
+    # p × ω per row (so that ω × p = −(p × ω)).
+    cross = np.stack([
+        points[:, 1, None] * Jw[2] - points[:, 2, None] * Jw[1],
+        points[:, 2, None] * Jw[0] - points[:, 0, None] * Jw[2],
+        points[:, 0, None] * Jw[1] - points[:, 1, None] * Jw[0],
+    ], axis=1)  # (P, 3, nv)
+    return (Jv[None] - cross) * support[:, None, :]
+
+
+__all__ = [
+    "SelfCollision",
+    "SelfDistances",
+    "closest_segment_points",
+    "srdf_disabled_pairs",
+    "srdf_path",
+]
