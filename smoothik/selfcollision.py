@@ -33,6 +33,7 @@ import numpy as np
 
 from smoothik.errors import InvalidInput, InvalidPair, ObserverNotFound
 from smoothik.geometry import Capsule, Cylinder, DistanceQuery, Sphere
+from smoothik.hierarchy import LinearInequalities
 from smoothik.observers import Observer
 from smoothik.robot import Kinematics, Robot
 
@@ -304,8 +305,7 @@ class SelfCollision:
                                     for i, j in candidates]),
                           tuple((self.observers[i].name, self.observers[j].name)
                                 for i, j in candidates))
-        kin = robot.compute_kinematics(robot.q0, with_com=False)
-        d = self._measure(kin, probe).distances
+        d = self._measure(robot.frame_placements_at(robot.q0), probe).distances
         return [c for c, dist in zip(candidates, d, strict=True) if dist > 0.0]
 
     def pairs_for(self, robot: Robot) -> tuple[tuple[str, str], ...]:
@@ -319,15 +319,16 @@ class SelfCollision:
     # -- distances and Jacobians -------------------------------------------------------------
     def measure(self, kin: Kinematics) -> SelfDistances:
         """Every checked pair at the configuration of ``kin``."""
-        return self._measure(kin, self._resolve(kin.robot))
+        return self._measure(kin.data.oMf, self._resolve(kin.robot))
 
     def distances(self, robot: Robot, q: np.ndarray) -> SelfDistances:
-        """Every checked pair at ``q`` (runs the kinematics)."""
-        return self.measure(robot.compute_kinematics(q, with_com=False))
+        """Every checked pair at ``q``, from the robot's look-ahead data (``robot.data``, and
+        so any :class:`~smoothik.Kinematics` view of it, is left untouched)."""
+        return self._measure(robot.frame_placements_at(robot.validate_q(q)),
+                             self._resolve(robot))
 
-    def _measure(self, kin: Kinematics, res: _Resolved) -> SelfDistances:
+    def _measure(self, oMf: Any, res: _Resolved) -> SelfDistances:
         P = len(res.ia)
-        oMf = kin.data.oMf
         R = np.array([oMf[int(f)].rotation for f in res.frame_ids]).reshape(-1, 3, 3)
         t = np.array([oMf[int(f)].translation for f in res.frame_ids]).reshape(-1, 3)
         dist = np.empty(P)
@@ -376,6 +377,145 @@ class SelfCollision:
                 - _point_jacobians(J, state.witness_b, res.support[res.ib]))
 
 
+@dataclass(frozen=True)
+class SelfPromotion:
+    """A self-collision pair promoted to a relative-position effector for the second pass.
+
+    Attributes:
+        pair: ``(name_a, name_b)``.
+        distance: signed distance now [m].
+        end_distance: first-order distance at the end of pass 1's relative motion [m].
+        state: ``"hard"`` (would end in penetration) or ``"zone"`` (inside the smooth zone).
+        delta: displacement of A's witness relative to B's under pass 1's ``Δθ₁`` [m].
+        corrected: the corrected relative displacement asked in the second pass [m].
+        normal: unit normal from B toward A (the direction that separates A from B).
+        jacobian: (3, nv) ``J_a − J_b`` of the witness points.
+    """
+
+    pair: tuple[str, str]
+    distance: float
+    end_distance: float
+    state: str
+    delta: np.ndarray
+    corrected: np.ndarray
+    normal: np.ndarray = field(repr=False)
+    jacobian: np.ndarray = field(repr=False)
+
+
+class SelfPass:
+    """One update's self-collision work (used by :meth:`smoothik.IK.step`).
+
+    The paper's machinery on the relative motion of each pair's witness points: B plays the
+    obstacle and A's witness the point, with the pair's zone ``D`` (docs/design.md §3 rules,
+    pair by pair):
+
+    * the guard's linearised non-penetration rows ``−nᵀ (J_a − J_b) Δq ≥ −max(d, 0)`` for the
+      pairs closer than ``reach · D``;
+    * :meth:`promotions`: under pass 1's ``Δθ₁`` the relative displacement ``Δ = (J_a − J_b)
+      Δθ₁`` ends at ``d' = d − nᵀΔ``.  If ``d' < 0`` the end point is pushed onto the surface
+      (``Δc = Δ + d' n``); if it approaches and ends in the zone (progressive mode), the part
+      of its approach inside the zone is damped by the viscosity ``η(d', D)``;
+    * :meth:`levels`: the promoted pairs as high-priority relative-position effectors
+      ``(J_a − J_b) Δθ = Δc`` (or their normal row only), hard pairs in the level above.
+    """
+
+    def __init__(self, sc: SelfCollision, kin: Kinematics, reach: float = 2.0) -> None:
+        self.sc = sc
+        self.kin = kin
+        self.resolved = sc._resolve(kin.robot)
+        self.state = sc.measure(kin)
+        self.reach = reach
+
+    def __len__(self) -> int:
+        return len(self.state.pairs)
+
+    def _jacobians(self, index: np.ndarray) -> np.ndarray:
+        res, st, J = self.resolved, self.state, self.kin.data.J
+        return (_point_jacobians(J, st.witness_a[index], res.support[res.ia[index]])
+                - _point_jacobians(J, st.witness_b[index], res.support[res.ib[index]]))
+
+    def guard_rows(self) -> LinearInequalities | None:
+        """The linearised non-penetration rows of the close pairs (None when none is close)."""
+        close = np.flatnonzero(self.state.distances < self.reach * self.sc.zone)
+        if not close.size:
+            return None
+        J = self._jacobians(close)
+        rows = -np.einsum("pi,pin->pn", self.state.normals[close], J)
+        return LinearInequalities.at_least(rows, -np.maximum(self.state.distances[close], 0.0))
+
+    def relative_motion(self, dq: np.ndarray) -> np.ndarray:
+        """(P, 3) displacement of each A witness relative to its B witness under ``dq`` [m]."""
+        res, st = self.resolved, self.state
+        # World twists of every observer's frame at once, then v₀ + ω × p at each witness.
+        tw = (res.support * dq) @ self.kin.data.J.T  # (N, 6)
+        da = tw[res.ia, :3] + np.cross(tw[res.ia, 3:], st.witness_a)
+        db = tw[res.ib, :3] + np.cross(tw[res.ib, 3:], st.witness_b)
+        return np.asarray(da - db)
+
+    def promotions(self, dq: np.ndarray, law: Any, hard_only: bool,
+                   skip: frozenset[tuple[str, str]] = frozenset()) -> list[SelfPromotion]:
+        """The pairs pass 1's ``dq`` would take into their zone (or into each other)."""
+        if not len(self):
+            return []
+        st, D = self.state, self.sc.zone
+        delta = self.relative_motion(dq)
+        m = -st.normals  # from B (the "obstacle") toward A (the point)
+        dn = np.einsum("pi,pi->p", m, delta)  # < 0: approaching
+        d0 = st.distances
+        end = d0 + dn
+        hard = end < 0.0
+        zone = ~hard & (dn < 0.0) & (end < D) if not hard_only else np.zeros_like(hard)
+        picked = np.flatnonzero(hard | zone)
+        if not picked.size:
+            return []
+        corrected = delta[picked].copy()
+        h = hard[picked]
+        corrected[h] -= end[picked][h, None] * m[picked][h]
+        z = ~h
+        if z.any():
+            eta = np.asarray(law(end[picked][z], D), dtype=float)
+            dn_z, d0_z = dn[picked][z], d0[picked][z]
+            # Partial entry: the part of the approach that brings A to the zone border is kept.
+            dn_out = np.where(d0_z < D, 0.0, np.maximum(dn_z, -(d0_z - D)))
+            dn_in = dn_z - dn_out
+            corrected[z] -= (eta * dn_in)[:, None] * m[picked][z]
+        J = self._jacobians(picked)
+        out = []
+        for k, idx in enumerate(picked):
+            pair = st.pairs[int(idx)]
+            if pair in skip:
+                continue
+            out.append(SelfPromotion(pair, float(d0[idx]), float(end[idx]),
+                                     "hard" if hard[idx] else "zone", delta[idx].copy(),
+                                     corrected[k], m[idx].copy(), J[k]))
+        return out
+
+    @staticmethod
+    def levels(promotions: Sequence[SelfPromotion], rows: str = "position"
+               ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Level blocks ``(A, b)``: the hard pairs, then the zone pairs, closest first."""
+        hard = [p for p in promotions if p.state == "hard"]
+        smooth = sorted((p for p in promotions if p.state != "hard"),
+                        key=lambda p: p.end_distance)
+        blocks = []
+        for group in (hard, smooth):
+            if not group:
+                continue
+            if rows == "normal":
+                A = np.vstack([p.normal @ p.jacobian for p in group])
+                b = np.array([p.normal @ p.corrected for p in group])
+            else:
+                A = np.vstack([p.jacobian for p in group])
+                b = np.concatenate([p.corrected for p in group])
+            blocks.append((A, b))
+        return blocks
+
+    def distances_at(self, q: np.ndarray) -> np.ndarray:
+        """Every pair's distance at ``q`` (look-ahead data) [m]."""
+        robot = self.kin.robot
+        return self.sc._measure(robot.frame_placements_at(q), self.resolved).distances
+
+
 def _point_jacobians(J: np.ndarray, points: np.ndarray, support: np.ndarray) -> np.ndarray:
     """(P, 3, nv) Jacobians of world points fixed in frames whose supports are given:
     ``v = v₀ + ω × p`` of the world twist ``[v₀; ω]`` (data.J), masked by each support."""
@@ -392,6 +532,8 @@ def _point_jacobians(J: np.ndarray, points: np.ndarray, support: np.ndarray) -> 
 __all__ = [
     "SelfCollision",
     "SelfDistances",
+    "SelfPass",
+    "SelfPromotion",
     "closest_segment_points",
     "srdf_disabled_pairs",
     "srdf_path",

@@ -67,6 +67,7 @@ from smoothik.promotion import (
     promoted_levels,
 )
 from smoothik.robot import Kinematics, Robot
+from smoothik.selfcollision import SelfCollision, SelfPass, SelfPromotion
 from smoothik.stack import (
     EffectorCorrection,
     build_stack,
@@ -132,11 +133,22 @@ class StepResult:
     failure: SolverError | None = None
     step_scale: float = 1.0
     outside_limits: tuple[str, ...] = ()
+    #: (P,) signed distance of every self-collision pair at the input ``q`` [m] (issue 15;
+    #: empty without ``self_collision``), in the order of ``SelfCollision.pairs_for``.
+    self_distances: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: The self-collision pairs promoted to relative-position effectors this update.
+    self_promoted: tuple[SelfPromotion, ...] = ()
 
     @property
     def min_clearance(self) -> float:
         """Smallest observer–obstacle distance at the input ``q`` [m] (inf if none)."""
         d = self.observer_distances
+        return float(d.min()) if d.size else float("inf")
+
+    @property
+    def min_self_clearance(self) -> float:
+        """Smallest self-collision pair distance at the input ``q`` [m] (inf if none)."""
+        d = self.self_distances
         return float(d.min()) if d.size else float("inf")
 
 
@@ -163,11 +175,19 @@ class SolveResult:
     converged: bool
     last: StepResult | None
     clearance: tuple[float, ...] = ()
+    #: Smallest self-collision pair distance at each configuration of ``trajectory`` [m]
+    #: (``inf`` without ``self_collision``).
+    self_clearance: tuple[float, ...] = ()
 
     @property
     def min_clearance(self) -> float:
         """Smallest observer–obstacle distance over the whole run [m] (inf if none)."""
         return min(self.clearance, default=float("inf"))
+
+    @property
+    def min_self_clearance(self) -> float:
+        """Smallest self-collision pair distance over the whole run [m] (inf if none)."""
+        return min(self.self_clearance, default=float("inf"))
 
     def unmet(self, tol: float = 1e-4) -> tuple[str, ...]:
         """Names of the tasks whose final error norm exceeds ``tol`` [m or rad], in stack order.
@@ -323,6 +343,7 @@ class IK:
         observers: Sequence[Observer] = (),
         *,
         obstacle_motion: np.ndarray | None = None,
+        self_collision: SelfCollision | None = None,
     ) -> StepResult:
         """One update from ``q`` (docs/design.md §4); ``levels`` in priority order, highest first.
 
@@ -331,7 +352,14 @@ class IK:
         :func:`smoothik.geometry.obstacle_displacement`): observers then react to the motion
         relative to the obstacles, so a moving obstacle pushes them through its zone instead of
         only once it is inside them.
+
+        ``self_collision`` (a :class:`~smoothik.SelfCollision`) keeps the body out of itself
+        with the same machinery on the relative motion of each pair (see
+        :class:`smoothik.selfcollision.SelfPass`); its distances are in
+        :attr:`StepResult.self_distances`.
         """
+        if self_collision is not None and not isinstance(self_collision, SelfCollision):
+            raise InvalidInput("self_collision", self_collision, "a smoothik.SelfCollision")
         clock = _Clock()
         q = self.robot.validate_q(q)
         outside = self.limits.outside(q, LIMIT_TOL)
@@ -366,6 +394,13 @@ class IK:
         if rows is not None:
             rows = replace(rows, limits=_held_at_start(rows.limits, lower, upper))
         limits = rows.limits if rows is not None else None
+        selfp = SelfPass(self_collision, kin) if self_collision is not None else None
+        self_avoid = avoid and selfp is not None and len(selfp) > 0
+        self_rows = selfp.guard_rows() if self_avoid and self.guard and selfp else None
+        if self_rows is not None:
+            limits = _stacked(limits, _held_at_start(self_rows, lower, upper))
+        self_promoted: list[SelfPromotion] = []
+        self_distances = selfp.state.distances if selfp is not None else np.zeros(0)
         try:
             first = self.solver.solve(stack.blocks, lower, upper, self.damping, limits)
             last_blocks: tuple[LevelBlocks, ...] = tuple(stack.blocks)
@@ -373,27 +408,36 @@ class IK:
             solution, second = first, None
             promoted: list[Promotion] = []
             for _ in range(self.max_passes - 1):
-                if not (avoid and len(oset) and len(batch)):
+                obstacle_pass = bool(avoid and len(oset) and len(batch))
+                if not (obstacle_pass or self_avoid):
                     break
-                motion = observer_motion(
-                    oset, kin, state, batch, solution.x, self.observer_motion
-                )
-                seen = {id(p.observer) for p in promoted}
-                fresh = [
-                    p
-                    for p in find_promotions(
-                        oset, kin, state, motion, batch, self.law, hard_only,
-                        motion_o, start_distances, self.overlap,
+                fresh: list[Promotion] = []
+                if obstacle_pass:
+                    motion = observer_motion(
+                        oset, kin, state, batch, solution.x, self.observer_motion
                     )
-                    if id(p.observer) not in seen
-                ]
+                    seen = {id(p.observer) for p in promoted}
+                    fresh = [
+                        p
+                        for p in find_promotions(
+                            oset, kin, state, motion, batch, self.law, hard_only,
+                            motion_o, start_distances, self.overlap,
+                        )
+                        if id(p.observer) not in seen
+                    ]
+                fresh_self = selfp.promotions(
+                    solution.x, self.law, hard_only, frozenset(p.pair for p in self_promoted)
+                ) if self_avoid and selfp is not None else []
                 clock.lap("observers")
-                if not fresh:
+                if not fresh and not fresh_self:
                     break
                 blocks, promoted = promoted_levels(
                     self.policy(promoted + fresh), self.promoted_rows
                 )
-                last_blocks = tuple(blocks) + tuple(stack.blocks)
+                self_promoted += fresh_self
+                # Self-collision pairs: below the obstacles' promoted levels, above the user's.
+                self_blocks = SelfPass.levels(self_promoted, self.promoted_rows)
+                last_blocks = tuple(blocks) + tuple(self_blocks) + tuple(stack.blocks)
                 second = self.solver.solve(last_blocks, lower, upper,
                                            self.damping, limits)
                 solution = second
@@ -415,6 +459,7 @@ class IK:
                 ok=False,
                 failure=failure,
                 outside_limits=tuple(name for name, *_ in outside),
+                self_distances=self_distances,
             )
 
         dq = solution.x
@@ -436,6 +481,8 @@ class IK:
                 # the pairs at fault give way — halving the whole step would also halve the
                 # push of an observer a moving obstacle is driving out.
                 tighter = _second_order_limits(rows, state, dq, landed)
+                if tighter is not None and self_rows is not None:
+                    tighter = _stacked(tighter, _held_at_start(self_rows, lower, upper))
                 if tighter is not None:
                     try:
                         retry = self.solver.solve(last_blocks, lower, upper, self.damping,
@@ -461,6 +508,28 @@ class IK:
             if scale != 1.0:  # report what is applied, not what was solved
                 dq = scale * dq
                 solution = _applied(solution, last_blocks, dq)
+        if self_avoid and self.guard and selfp is not None:
+            # The same check for the self-collision pairs: never deeper than now, nor more than
+            # PENETRATION_TOL_M in; the step (as applied so far) is halved until it holds.
+            allowed_self = np.minimum(selfp.state.distances, -PENETRATION_TOL_M) - _ROUNDING_M
+
+            def holds(q_try: np.ndarray) -> bool:
+                if not (selfp.distances_at(q_try) >= allowed_self).all():
+                    return False
+                return guard is None or bool((observe_at(oset, self.robot, q_try, batch)
+                                              .distances >= allowed).all())
+
+            shrink, halvings = 1.0, 0
+            while not holds(q_next) and halvings < MAX_STEP_HALVINGS:
+                shrink *= 0.5
+                halvings += 1
+                q_next = self._land(q, shrink * dq, top, guard)
+            if halvings == MAX_STEP_HALVINGS and not holds(q_next):
+                shrink, q_next = 0.0, q.copy()
+            if shrink != 1.0:
+                scale *= shrink
+                dq = shrink * dq
+                solution = _applied(solution, last_blocks, dq)
         clock.lap("integrate")
         n_promoted = len(solution.residuals) - len(levels)
         return StepResult(
@@ -476,6 +545,8 @@ class IK:
             clock.done(),
             step_scale=scale,
             outside_limits=tuple(name for name, *_ in outside),
+            self_distances=self_distances,
+            self_promoted=tuple(self_promoted),
         )
 
     def _land(self, q: np.ndarray, dq: np.ndarray, top: _TopLevel | None,
@@ -529,6 +600,7 @@ class IK:
         *,
         max_iterations: int = 200,
         tol: float = 1e-6,
+        self_collision: SelfCollision | None = None,
     ) -> SolveResult:
         """Iterate :meth:`step` until the step is smaller than ``tol`` (∞-norm of ``Δq``) or
         every task error is below ``tol``; returns the trajectory and the final task errors."""
@@ -540,11 +612,13 @@ class IK:
         q = self.robot.validate_q(q).copy()
         trajectory = [q]
         clearance: list[float] = []
+        self_clearance: list[float] = []
         last = None
         converged = False
         for _ in range(max_iterations):
-            last = self.step(q, levels, obstacles, observers)
+            last = self.step(q, levels, obstacles, observers, self_collision=self_collision)
             clearance.append(last.min_clearance)  # at the configuration it started from
+            self_clearance.append(last.min_self_clearance)
             q = last.q
             trajectory.append(q)
             if not last.ok:
@@ -558,8 +632,22 @@ class IK:
         oset, batch = self._observers(tuple(observers)), self._obstacles(obstacles)
         clearance.append(observe_at(oset, self.robot, q, batch).min_clearance()
                          if len(oset) and len(batch) else float("inf"))
+        if self_collision is not None:
+            self_clearance.append(self_collision.distances(self.robot, q).min_clearance)
+        else:
+            self_clearance.append(float("inf"))
         return SolveResult(q, tuple(trajectory), errors, len(trajectory) - 1, converged, last,
-                           tuple(clearance))
+                           tuple(clearance), tuple(self_clearance))
+
+
+def _stacked(first: LinearInequalities | None,
+             second: LinearInequalities) -> LinearInequalities:
+    """Two sets of guard rows as one."""
+    if first is None:
+        return second
+    return LinearInequalities(np.vstack([first.matrix, second.matrix]),
+                              np.concatenate([first.lower, second.lower]),
+                              np.concatenate([first.upper, second.upper]))
 
 
 def _held_at_start(limits: LinearInequalities, lower: np.ndarray,
