@@ -4,8 +4,11 @@
 (through ``pinocchio.buildGeomFromUrdf``, meshes found through example-robot-data's package
 dirs) and puts one primitive on every link that has collision geometry, named after the link:
 
-* a link whose only geometry is a URDF sphere, capsule or cylinder keeps it as it is (a
-  cylinder becomes its bounding sphere when ``shape="sphere"``);
+* a link whose only geometry is a URDF sphere or capsule keeps it as it is (a capsule becomes
+  its minimal bounding sphere when ``shape="sphere"``); a cylinder is bounded tightly, by the
+  smaller of the capsule along its axis and the fitted capsule, or by its minimal sphere (a
+  cylinder kept as it is would need a coal query per pair, spheres and capsules have closed
+  forms);
 * anything else — meshes (coal BVH models), boxes, several geometries on one link — is bounded
   by a fitted capsule or sphere that contains every vertex (mesh vertices, box corners, and
   polytopes circumscribing the round primitives), then grown by ``margin``.
@@ -136,7 +139,7 @@ class LinkGeometry:
             geometry (mesh vertices, box corners, circumscribing polytopes of round shapes).
         mesh_vertices: (V, 3) the mesh vertices alone [m] (empty without a mesh).
         primitive: the link's geometry as an observer shape when it is a single URDF sphere,
-            capsule or cylinder (used as it is), else None.
+            capsule or cylinder, else None.
         kinds: coal class name of each geometry on the link.
     """
 
@@ -465,11 +468,19 @@ def _grown(shape: ObserverShape, margin: float) -> ObserverShape:
         return Sphere(shape.center, shape.radius + margin)
     if isinstance(shape, Capsule):
         return Capsule(shape.a, shape.b, shape.radius + margin)
-    return Cylinder(shape.center, shape.axis, shape.radius + margin, shape.length + 2 * margin)
+    raise InvalidInput("shape", shape, "a sphere or capsule to grow")
 
 
 def _link_shape(geom: LinkGeometry, shape: str, margin: float) -> ObserverShape:
     prim = geom.primitive
+    if isinstance(prim, Cylinder) and shape == "capsule":
+        # Bounded by a capsule rather than kept: pairs of spheres and capsules have closed-form
+        # distances (self-collision, obstacles), a cylinder needs a coal query per pair.
+        along = Capsule(prim.center - 0.5 * prim.length * prim.axis,
+                        prim.center + 0.5 * prim.length * prim.axis, prim.radius)
+        fitted = fit_capsule(geom.points)
+        best = along if shape_volume(along) <= shape_volume(fitted) else fitted
+        return _grown(best, margin)
     if prim is not None:
         if isinstance(prim, Sphere) or shape == "capsule":
             return _grown(prim, margin)
@@ -494,9 +505,9 @@ def observers_from_collision(
 
     Args:
         robot: a robot loaded from a URDF with ``<collision>`` elements.
-        shape: ``"capsule"`` or ``"sphere"``: the shape fitted to meshes, boxes and links with
-            several geometries.  A single URDF sphere, capsule or cylinder is kept as it is
-            (with ``"sphere"``, capsules and cylinders become their minimal bounding spheres).
+        shape: ``"capsule"`` or ``"sphere"``: the shape fitted to meshes, boxes, cylinders and
+            links with several geometries.  A single URDF sphere or capsule is kept as it is
+            (with ``"sphere"``, a capsule becomes its minimal bounding sphere).
         links: only these links (default: every link with collision geometry), in this order.
         margin: grows every shape [m] (radius; a cylinder also by ``margin`` at each end).
 

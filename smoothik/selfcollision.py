@@ -175,9 +175,10 @@ def _fallback_normals(d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
     out = np.tile([0.0, 0.0, 1.0], (len(d1), 1))
     ok = norm > 1e-12
     out[ok] = n[ok] / norm[ok, None]
-    lone = ~ok & (np.linalg.norm(d1, axis=1) > 1e-12)
-    for i in np.flatnonzero(lone):
-        u = d1[i] / np.linalg.norm(d1[i])
+    # Parallel axes (or one of them a point): any direction perpendicular to the other axis.
+    axis = np.where((np.linalg.norm(d1, axis=1) > 1e-12)[:, None], d1, d2)
+    for i in np.flatnonzero(~ok & (np.linalg.norm(axis, axis=1) > 1e-12)):
+        u = axis[i] / np.linalg.norm(axis[i])
         v = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
         out[i] = v / np.linalg.norm(v)
     return out
@@ -345,9 +346,10 @@ class SelfCollision:
             ca, cb = closest_segment_points(pa, qa, pb, qb)
             gap = cb - ca
             axis_d = np.linalg.norm(gap, axis=1)
-            n = _fallback_normals(qa - pa, qb - pb)
             ok = axis_d > 1e-12
-            n[ok] = gap[ok] / axis_d[ok, None]
+            n = gap / np.where(ok, axis_d, 1.0)[:, None]
+            if not ok.all():  # axes that meet: no direction from the closest points
+                n[~ok] = _fallback_normals((qa - pa)[~ok], (qb - pb)[~ok])
             ra, rb = res.radius[ia], res.radius[ib]
             dist[c] = axis_d - ra - rb
             normal[c] = n

@@ -98,8 +98,11 @@ def test_fitted_shapes_contain_every_vertex(name: str, shape: str) -> None:
     for obs in observers:
         # Every bounding point (mesh vertices, box corners, covers of round shapes) inside a
         # fitted shape (a primitive kept as it is: see test_primitives_are_used_as_they_are).
-        if geoms[obs.name].primitive is None:
+        prim = geoms[obs.name].primitive
+        if prim is None:
             assert np.max(_excess(obs.shape, geoms[obs.name].points)) <= TOL, obs.name
+        elif isinstance(prim, sik.Cylinder):  # bounded, not kept: holds both rims
+            assert np.max(_excess(obs.shape, _cylinder_rims(prim))) <= TOL, obs.name
         # And the mesh vertices placed in the world by Pinocchio, brought to the link frame.
         M = data.oMf[robot.frame_id(obs.frame)]
         for v in world.get(obs.name, []):
@@ -127,25 +130,49 @@ def test_mesh_scale_is_applied() -> None:
     assert np.allclose(np.sort(mirrored, axis=0), np.sort(right, axis=0), atol=1e-9)
 
 
-def test_primitives_are_used_as_they_are() -> None:
+def _cylinder_rims(c: sik.Cylinder, n: int = 720) -> np.ndarray:
+    """Points of a cylinder's two rim circles (a convex shape holding them holds it)."""
+    e1 = np.cross(c.axis, [1.0, 0, 0] if abs(c.axis[0]) < 0.9 else [0, 1.0, 0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(c.axis, e1)
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    ring = c.radius * (np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2)
+    h = 0.5 * c.length * c.axis
+    return np.vstack([c.center + h + ring, c.center - h + ring])
+
+
+def test_primitives_are_used_as_they_are_or_bounded_tightly() -> None:
     robot = _robot("g1")
     geom = robot.collision_model()
-    by_link = {robot.model.frames[go.parentFrame].name: go for go in geom.geometryObjects}
-    observers = {o.name: o for o in observers_from_collision(robot, "capsule")}
-    go = by_link["left_shoulder_pitch_link"]
-    cyl = observers["left_shoulder_pitch_link"].shape
-    assert isinstance(cyl, sik.Cylinder)
-    assert cyl.radius == go.geometry.radius
-    assert cyl.length == pytest.approx(2 * go.geometry.halfLength, abs=1e-15)
+    geoms = link_geometries(robot)
+    capsules = {o.name: o.shape for o in observers_from_collision(robot, "capsule")}
+    spheres = {o.name: o.shape for o in observers_from_collision(robot, "sphere")}
+    go = next(g for g in geom.geometryObjects
+              if robot.model.frames[g.parentFrame].name == "left_shoulder_pitch_link")
     frame = robot.model.frames[go.parentFrame]
     local = frame.placement.inverse() * go.placement
+    cyl = geoms["left_shoulder_pitch_link"].primitive
+    assert isinstance(cyl, sik.Cylinder)  # read as it is, in the link frame
+    assert cyl.radius == go.geometry.radius
+    assert cyl.length == pytest.approx(2 * go.geometry.halfLength, abs=1e-15)
     assert np.allclose(cyl.center, local.translation)
     assert np.allclose(cyl.axis, local.rotation[:, 2])
-    # With "sphere", its minimal ball: about the centre through the rims.
-    sph = {o.name: o for o in observers_from_collision(robot, "sphere")}[
-        "left_shoulder_pitch_link"].shape
+    # "capsule": the smaller of the capsule along its axis and the fitted one; holds it.
+    cap = capsules["left_shoulder_pitch_link"]
+    assert isinstance(cap, sik.Capsule)
+    assert np.max(_excess(cap, _cylinder_rims(cyl))) <= TOL
+    along = shape_volume(sik.Capsule(cyl.center - 0.5 * cyl.length * cyl.axis,
+                                     cyl.center + 0.5 * cyl.length * cyl.axis, cyl.radius))
+    assert shape_volume(cap) <= along + 1e-15
+    # "sphere": its minimal ball, about the centre through the rims.
+    sph = spheres["left_shoulder_pitch_link"]
     assert isinstance(sph, sik.Sphere)
+    assert np.allclose(sph.center, cyl.center)
     assert sph.radius == pytest.approx(math.hypot(cyl.radius, cyl.length / 2), abs=1e-12)
+    # G1's ankle spheres (four on one link) are bounded together; Talos' single spheres and
+    # capsules would be kept: see test_urdf_by_path_with_primitives.
+    foot = geoms["left_ankle_roll_link"]
+    assert foot.kinds == ("Sphere",) * 4 and foot.primitive is None
 
 
 PRIMITIVES_URDF = """<robot name="prims">
@@ -173,10 +200,11 @@ def test_urdf_by_path_with_primitives(tmp_path) -> None:  # type: ignore[no-unty
     obs = {o.name: o.shape for o in observers_from_collision(robot, "capsule")}
     assert set(obs) == {"base", "arm", "hand"}
     assert obs["base"] == sik.Sphere([0, 0, 0.1], 0.07)
+    # A long cylinder: the capsule along its axis (radius 0.04, segment of 0.3 along x).
     arm = obs["arm"]
-    assert isinstance(arm, sik.Cylinder)
-    assert np.allclose(arm.center, [0.2, 0, 0]) and np.allclose(np.abs(arm.axis), [1, 0, 0])
-    assert (arm.radius, arm.length) == (0.04, pytest.approx(0.3))
+    assert isinstance(arm, sik.Capsule) and arm.radius == pytest.approx(0.04)
+    assert sorted([arm.a[0], arm.b[0]]) == [pytest.approx(0.05), pytest.approx(0.35)]
+    assert np.allclose([arm.a[1:], arm.b[1:]], 0.0, atol=1e-12)
     # A box: its tightest capsule along its long axis (every corner on the surface).
     hand = obs["hand"]
     assert isinstance(hand, sik.Capsule)
