@@ -115,7 +115,7 @@ def load_collision_model(robot: Robot) -> pin.GeometryModel:
                                                pin.GeometryType.COLLISION)
         elif source and Path(source).is_file():
             geom = pin.buildGeomFromUrdf(robot.model, source, pin.GeometryType.COLLISION,
-                                         package_dirs(source))
+                                         package_dirs=package_dirs(source))
         else:
             raise NoCollisionGeometry(robot.name, "it was not loaded from a URDF file")
     except (RuntimeError, ValueError) as exc:

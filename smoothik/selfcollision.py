@@ -27,7 +27,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -109,6 +109,10 @@ class _Resolved:
     radius: np.ndarray  # (N,)
     closed: np.ndarray  # (P,) bool: both sphere/capsule (closed form), else coal
     pairs: tuple[tuple[str, str], ...]
+
+    @property
+    def frame_list(self) -> list[int]:
+        return [int(f) for f in self.frame_ids]
 
 
 def _segments(obs: Sequence[Observer]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -209,12 +213,17 @@ class SelfCollision:
     """
 
     observers: tuple[Observer, ...]
-    zone: float = 0.05
-    pairs: str | tuple[tuple[str, str], ...] = "auto"
+    zone: float = field(default=0.05, kw_only=True)
+    pairs: str | tuple[tuple[str, str], ...] = field(default="auto", kw_only=True)
     _bound: weakref.WeakKeyDictionary[Robot, _Resolved] = field(
         default_factory=weakref.WeakKeyDictionary, init=False, repr=False, compare=False)
     _query: DistanceQuery = field(default_factory=DistanceQuery, init=False, repr=False,
                                   compare=False)
+
+    if TYPE_CHECKING:  # the generated __init__, typed for callers (accepts any sequence)
+
+        def __init__(self, observers: Sequence[Observer], *, zone: float = 0.05,
+                     pairs: str | Sequence[tuple[str, str]] = "auto") -> None: ...
 
     def __post_init__(self) -> None:
         obs = tuple(self.observers) if not isinstance(self.observers, Observer) else ()
@@ -330,8 +339,10 @@ class SelfCollision:
 
     def _measure(self, oMf: Any, res: _Resolved) -> SelfDistances:
         P = len(res.ia)
-        R = np.array([oMf[int(f)].rotation for f in res.frame_ids]).reshape(-1, 3, 3)
-        t = np.array([oMf[int(f)].translation for f in res.frame_ids]).reshape(-1, 3)
+        # One homogeneous matrix per observer (one Pinocchio call each, not two).
+        H = np.array([oMf[f].homogeneous for f in res.frame_list]).reshape(-1, 4, 4)
+        R = H[:, :3, :3]
+        t = H[:, :3, 3]
         dist = np.empty(P)
         normal = np.empty((P, 3))
         wa = np.empty((P, 3))
@@ -339,10 +350,10 @@ class SelfCollision:
         c = np.flatnonzero(res.closed)
         if c.size:
             ia, ib = res.ia[c], res.ib[c]
-            pa = np.einsum("nij,nj->ni", R[ia], res.seg_a[ia]) + t[ia]
-            qa = np.einsum("nij,nj->ni", R[ia], res.seg_b[ia]) + t[ia]
-            pb = np.einsum("nij,nj->ni", R[ib], res.seg_a[ib]) + t[ib]
-            qb = np.einsum("nij,nj->ni", R[ib], res.seg_b[ib]) + t[ib]
+            # Segment ends in the world, once per observer, then gathered per pair.
+            start = np.einsum("nij,nj->ni", R, res.seg_a) + t
+            end = np.einsum("nij,nj->ni", R, res.seg_b) + t
+            pa, qa, pb, qb = start[ia], end[ia], start[ib], end[ib]
             ca, cb = closest_segment_points(pa, qa, pb, qb)
             gap = cb - ca
             axis_d = np.linalg.norm(gap, axis=1)

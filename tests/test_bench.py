@@ -41,7 +41,19 @@ def _json(case: str, opts: BenchOptions = TINY) -> list[dict]:
 
 def test_cases_listed() -> None:
     assert case_names() == ["pick-a-book", "talos-4-levels", "talos-vs-pink", "moving-targets",
-                            "scaling", "cores", "sweep-throughput"]
+                            "scaling", "cores", "sweep-throughput", "self-collision"]
+
+
+def test_self_collision_case() -> None:
+    objs = _json("self-collision")
+    assert [o["robot"] for o in objs] == ["talos", "g1"]
+    for o, nv, pairs in zip(objs, (38, 35), (870, 390), strict=True):
+        _check_common(o, "self-collision", nv)
+        assert o["pairs"] == pairs
+        assert _positive(o["per_pair_us"]) and _positive(o["measure_per_pair_us"])
+        assert o["per_pair_us"] == pytest.approx(o["update_us"]["median"] / pairs)
+        (target,) = o["targets"]
+        assert target["limit"] == 1.0 and target["unit"] == "us"
 
 
 def test_moving_targets_case() -> None:

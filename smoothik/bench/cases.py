@@ -17,6 +17,9 @@
 ``sweep-throughput`` (:mod:`smoothik.bench.throughput`): scenes per second of ``smoothik
 check`` on 1–2 processes and 1–2 Ray actors against serial, and their start-up costs.
 
+``self-collision`` (:mod:`smoothik.bench.selfcollision`): Talos and G1 auto self-collision
+pairs, the cost per checked pair per update.
+
 Every case interleaves its runs in one process (:func:`smoothik.bench.measure.interleave`).
 Targets are measured and reported, never asserted.
 """
@@ -501,6 +504,18 @@ def _throughput_units(opts: BenchOptions) -> int:
     return throughput_units(opts)
 
 
+def _run_self_collision(opts: BenchOptions, progress: Progress) -> list[CaseResult]:
+    from smoothik.bench.selfcollision import run_self_collision  # imports this module
+
+    return run_self_collision(opts, progress)
+
+
+def _self_collision_units(opts: BenchOptions) -> int:
+    from smoothik.bench.selfcollision import self_collision_units
+
+    return self_collision_units(opts)
+
+
 def _units(n_runners: int) -> Callable[[BenchOptions], int]:
     return lambda opts: runs_needed(n_runners, opts.repeat, opts.warmup)
 
@@ -525,6 +540,9 @@ CASES: dict[str, BenchCase] = {
         BenchCase("sweep-throughput", "smoothik check scenes per second: serial, 1-2 "
                   "processes, 1-2 Ray actors; start-up costs", _run_throughput,
                   _throughput_units),
+        BenchCase("self-collision", "Talos and G1 auto self-collision pairs: measure and "
+                  "the update's guard rows and promotions, per pair", _run_self_collision,
+                  _self_collision_units),
     )
 }
 
