@@ -205,6 +205,10 @@ class SelfCollision:
         zone: thickness ``D`` [m] of the smooth zone around every pair, ``> 0``.
         pairs: ``"auto"`` (see the module docstring; resolved per robot by
             :meth:`pairs_for`) or a sequence of ``(name_a, name_b)`` observer names.
+        below_levels: where the promoted pairs go in the second pass: 0 (the paper) above
+            every user level; ``k`` below the user's ``k`` highest levels (e.g. 1 below "feet
+            fixed", which pairs of the two legs would otherwise pull).  The guard's
+            non-penetration rows hold whatever the level.
 
     Raises:
         InvalidInput: no observer, duplicate observer names, ``zone <= 0``, malformed pairs.
@@ -215,6 +219,7 @@ class SelfCollision:
     observers: tuple[Observer, ...]
     zone: float = field(default=0.05, kw_only=True)
     pairs: str | tuple[tuple[str, str], ...] = field(default="auto", kw_only=True)
+    below_levels: int = field(default=0, kw_only=True)
     _bound: weakref.WeakKeyDictionary[Robot, _Resolved] = field(
         default_factory=weakref.WeakKeyDictionary, init=False, repr=False, compare=False)
     _query: DistanceQuery = field(default_factory=DistanceQuery, init=False, repr=False,
@@ -223,7 +228,8 @@ class SelfCollision:
     if TYPE_CHECKING:  # the generated __init__, typed for callers (accepts any sequence)
 
         def __init__(self, observers: Sequence[Observer], *, zone: float = 0.05,
-                     pairs: str | Sequence[tuple[str, str]] = "auto") -> None: ...
+                     pairs: str | Sequence[tuple[str, str]] = "auto",
+                     below_levels: int = 0) -> None: ...
 
     def __post_init__(self) -> None:
         obs = tuple(self.observers) if not isinstance(self.observers, Observer) else ()
@@ -243,6 +249,9 @@ class SelfCollision:
                 or not math.isfinite(zone) or zone <= 0.0:
             raise InvalidInput("zone", zone, "a finite thickness > 0 [m]")
         object.__setattr__(self, "zone", float(zone))
+        k = self.below_levels
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0:
+            raise InvalidInput("below_levels", k, "an integer >= 0 (user levels above the pairs)")
         if isinstance(self.pairs, str):
             if self.pairs != "auto":
                 raise InvalidInput("pairs", self.pairs, '"auto" or a list of (name_a, name_b)')

@@ -400,6 +400,7 @@ class IK:
         if self_rows is not None:
             limits = _stacked(limits, _held_at_start(self_rows, lower, upper))
         self_promoted: list[SelfPromotion] = []
+        self_slots = (0, 0)  # (first index, count) of the self-collision levels in the stack
         self_distances = selfp.state.distances if selfp is not None else np.zeros(0)
         try:
             first = self.solver.solve(stack.blocks, lower, upper, self.damping, limits)
@@ -435,9 +436,14 @@ class IK:
                     self.policy(promoted + fresh), self.promoted_rows
                 )
                 self_promoted += fresh_self
-                # Self-collision pairs: below the obstacles' promoted levels, above the user's.
+                # Self-collision pairs: below the obstacles' promoted levels, above the user's
+                # (or below the first ``below_levels`` of them, see SelfCollision).
                 self_blocks = SelfPass.levels(self_promoted, self.promoted_rows)
-                last_blocks = tuple(blocks) + tuple(self_blocks) + tuple(stack.blocks)
+                keep = self_collision.below_levels if self_collision is not None else 0
+                user = tuple(stack.blocks)
+                last_blocks = (tuple(blocks) + user[:keep] + tuple(self_blocks)
+                               + user[keep:])
+                self_slots = (len(blocks) + min(keep, len(user)), len(self_blocks))
                 second = self.solver.solve(last_blocks, lower, upper,
                                            self.damping, limits)
                 solution = second
@@ -531,7 +537,11 @@ class IK:
                 dq = shrink * dq
                 solution = _applied(solution, last_blocks, dq)
         clock.lap("integrate")
-        n_promoted = len(solution.residuals) - len(levels)
+        residuals = solution.residuals
+        if self_slots[1]:  # the user's levels around the self-collision ones
+            start, count = self_slots
+            residuals = np.concatenate([residuals[:start], residuals[start + count:]])
+        n_promoted = len(residuals) - len(levels)
         return StepResult(
             q_next,
             dq,
@@ -541,7 +551,7 @@ class IK:
             tuple(promoted),
             corrected,
             state.distances,
-            solution.residuals[n_promoted:],
+            residuals[n_promoted:],
             clock.done(),
             step_scale=scale,
             outside_limits=tuple(name for name, *_ in outside),

@@ -166,3 +166,40 @@ def test_talos_hands_across_the_body() -> None:
         for f in ("left_sole_link", "right_sole_link"):
             drift = end.frame_placement(f).translation - kin.frame_placement(f).translation
             assert np.linalg.norm(drift) < 1e-3
+
+
+def test_below_levels_puts_the_pairs_under_the_users_highest_levels() -> None:
+    robot, sc, levels, q0 = _chain_scene()
+    with pytest.raises(InvalidInput, match="below_levels"):
+        sik.SelfCollision(sc.observers, below_levels=-1)
+    two = [levels[0], sik.Level([sik.PostureTask(np.zeros(robot.nq), gain=0.05)])]
+    under = sik.SelfCollision(sc.observers, zone=sc.zone, below_levels=1)
+    ik = sik.IK(robot, mode="progressive", max_joint_step=0.1)
+    q = q0
+    for _ in range(100):  # until an update promotes pairs
+        result = ik.step(q, two, self_collision=under)
+        if result.self_promoted:
+            break
+        q = result.q
+    assert result.self_promoted
+    assert result.step_scale == 1.0  # so the residuals are the solved stack's
+    # Stack: [obstacle promotions (none)] + user level 0 + the pairs' level(s) + user level 1.
+    n_self = len(result.solution.residuals) - len(two)
+    assert n_self >= 1 and not result.promoted
+    assert result.user_residuals.shape == (2,)
+    assert result.user_residuals[0] == result.solution.residuals[0]
+    assert result.user_residuals[1] == result.solution.residuals[-1]
+    # The user residuals are those of the user's own levels for the applied step.
+    kin = robot.compute_kinematics(q)
+    tip = two[0].tasks[0]
+    A = tip.compute_jacobian(kin)
+    residual = float(np.linalg.norm(A @ result.dq - _tip_rhs(tip, kin)))
+    assert result.user_residuals[0] == pytest.approx(residual, abs=1e-9)
+
+
+def _tip_rhs(task: sik.PositionTask, kin: sik.Kinematics) -> np.ndarray:
+    """The right-hand side the position task asks of ``J Δq`` (its clamped correction)."""
+    from smoothik.stack import build_stack
+
+    stack = build_stack([sik.Level([task])], kin)
+    return np.asarray(stack.blocks[0][1])

@@ -1,6 +1,11 @@
 """Case studies, registered by name for :func:`run_scene` and ``smoothik run``."""
 
-from smoothik.scenes import chain, humanoids, talos  # noqa: F401  (registers the scenes)
+from smoothik.scenes import (  # noqa: F401  (registers the scenes)
+    chain,
+    humanoids,
+    selfcollision,
+    talos,
+)
 from smoothik.scenes.base import (
     Scene,
     SceneRun,

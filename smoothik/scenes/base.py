@@ -18,6 +18,7 @@ from smoothik.errors import InvalidInput, UnknownName
 from smoothik.geometry import Obstacle, ObstacleBatch, obstacle_displacement
 from smoothik.observers import Observer, ObserverSet, observe
 from smoothik.robot import Robot
+from smoothik.selfcollision import SelfCollision
 from smoothik.tasks.base import Level
 from smoothik.two_pass import IK, MODES, task_errors
 
@@ -38,6 +39,7 @@ class SceneSetup:
         obstacle_names: a name per obstacle for the reports (default: its kind and index).
         unreached_note: printed when the goal is not reached with avoidance on: why (the
             expected outcome of the scene) and what to run to see the contrary.
+        self_collision: self-collision pairs passed to every update (issue 15), or None.
     """
 
     robot: Robot
@@ -50,6 +52,7 @@ class SceneSetup:
     goal_task: str = ""
     obstacle_names: Sequence[str] = ()
     unreached_note: str = ""
+    self_collision: SelfCollision | None = None
 
     def obstacle_name(self, k: int) -> str:
         """The name of obstacle ``k`` in reports."""
@@ -109,6 +112,14 @@ class SceneRun:
     extra: dict[str, float] = field(default_factory=dict)
     promoted_observers: list[tuple[int, ...]] = field(default_factory=list)
     pair_clearance: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    #: (steps + 1,) smallest self-collision pair distance at each configuration [m] (empty
+    #: without ``setup.self_collision``).
+    self_clearance: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def min_self_clearance(self) -> float:
+        """Smallest self-collision pair distance over the run [m] (inf without pairs)."""
+        return float(np.min(self.self_clearance)) if self.self_clearance.size else float("inf")
 
     def penetrations(self, depth: float = REPORTED_PENETRATION_M) -> list[dict[str, Any]]:
         """Every observer–obstacle pair that went deeper than ``depth`` [m] inside, deepest
@@ -148,6 +159,7 @@ class SceneRun:
             "final_errors": {k: float(v) for k, v in self.final_errors.items()},
             "update_ms": {"median": float(np.median(ms)), "p95": float(np.percentile(ms, 95))},
             "min_clearance_m": _finite_or_none(self.min_clearance),
+            "min_self_clearance_m": _finite_or_none(self.min_self_clearance),
             "promoted_max": int(self.promoted.max(initial=0)),
             "goal_task": self.setup.goal_task,
             "final_error_units": {name: unit for name, unit in self.error_units().items()
@@ -227,6 +239,8 @@ def run_scene(
     promoted_ids: list[tuple[int, ...]] = []
     index = {id(o): i for i, o in enumerate(setup.observers)}
     residuals = []
+    sc = setup.self_collision
+    self_clearance = [sc.distances(robot, q).min_clearance] if sc is not None else []
     for i in range(steps):
         levels = setup.levels(i, q)
         errors.append(task_errors(levels, robot.compute_kinematics(q)))
@@ -235,7 +249,8 @@ def run_scene(
         obstacles = setup.obstacles(i + 1)
         motion = _motion(setup.obstacles(i), obstacles)
         t0 = time.perf_counter()
-        result = ik.step(q, levels, obstacles, setup.observers, obstacle_motion=motion)
+        result = ik.step(q, levels, obstacles, setup.observers, obstacle_motion=motion,
+                         self_collision=sc)
         update_s.append(time.perf_counter() - t0)
         promoted.append(len(result.promoted))
         promoted_ids.append(tuple(sorted(index[id(p.observer)] for p in result.promoted)))
@@ -245,6 +260,8 @@ def run_scene(
         state = observe(oset, robot.compute_kinematics(q), ObstacleBatch(obstacles))
         clearance.append(state.min_clearance())
         pair_clearance = np.minimum(pair_clearance, state.distances)
+        if sc is not None:
+            self_clearance.append(sc.distances(robot, q).min_clearance)
     errors.append(task_errors(setup.levels(steps, q), robot.compute_kinematics(q)))
     run = SceneRun(
         scene.name,
@@ -262,6 +279,7 @@ def run_scene(
         setup,
         promoted_observers=promoted_ids,
         pair_clearance=pair_clearance,
+        self_clearance=np.array(self_clearance),
     )
     run.extra = {k: fn(run) for k, fn in setup.metrics.items()}
     return run
