@@ -121,3 +121,38 @@ def test_live_viewer_updates_and_stops_its_server(meshcat, chain15):
         assert len(viewer.frames) == 5
         viewer.play()  # the frames shown, as one animation
     assert server.poll() is not None  # stopped on leaving the block
+
+
+def test_show_colours_self_colliding_observers(meshcat, chain15):
+    """Observers of self-collision pairs: amber in a pair's zone, violet when the update
+    promoted their pair, red when they are in each other."""
+    from smoothik.timeline import FREE, ZONE
+
+    obs = [sik.Observer(f"link_{k}", sik.Capsule([0, 0, 0], [0.1, 0, 0], 0.02), name=f"c{k}")
+           for k in range(1, 16)]
+    obs.append(sik.Observer("base", sik.Sphere([0.6, 0.5, 0.0], 0.15), name="post"))
+    sc = sik.SelfCollision(obs, zone=0.05)
+    levels = [sik.Level([sik.PositionTask("tip", [0.6, 0.5, 0.0], max_step=0.02)])]
+    for mode, allowed in (("none", {FREE, ZONE, HARD}), ("progressive", {FREE, ZONE, PROMOTED})):
+        viewer = sik.viz.Viewer(chain15, live=False)
+        ik = sik.IK(chain15, mode=mode, max_joint_step=0.1)
+        q = np.full(chain15.nq, 0.05)
+        for _ in range(60):
+            step = ik.step(q, levels, self_collision=sc)
+            q = step.q
+            frame = viewer.show(q, observers=obs, step=step, self_collision=sc)
+            state = sc.distances(chain15, q)
+            for i, o in enumerate(obs):
+                d = min((dist for pair, dist in zip(state.pairs, state.distances, strict=True)
+                         if o.name in pair), default=np.inf)
+                promoted = any(o.name in p.pair for p in step.self_promoted)
+                if d < -1e-4:
+                    expected = HARD
+                elif promoted:
+                    expected = PROMOTED
+                else:
+                    expected = ZONE if d < sc.zone else FREE
+                assert frame.states[i] == expected, (mode, o.name)
+        seen = {int(s) for f in viewer.frames for s in f.states}
+        assert seen <= allowed, (mode, seen)
+        assert ({ZONE, HARD} <= seen) if mode == "none" else (PROMOTED in seen), (mode, seen)

@@ -37,6 +37,7 @@ from smoothik.errors import InvalidInput
 from smoothik.geometry import Obstacle, ObstacleBatch
 from smoothik.observers import Observer, ObserverSet, observe
 from smoothik.robot import Robot
+from smoothik.selfcollision import SelfCollision
 from smoothik.stack import validate_obstacles
 from smoothik.timeline import FREE, HARD, HARD_TOLERANCE_M, OBSERVER_STATES, PROMOTED, ZONE
 from smoothik.two_pass import StepResult
@@ -122,7 +123,8 @@ class Viewer:
 
     def show(self, q: np.ndarray, *, obstacles: Sequence[Obstacle] | Obstacle = (),
              observers: Sequence[Observer] = (), targets: Iterable[Any] = (),
-             step: StepResult | None = None) -> Frame:
+             step: StepResult | None = None,
+             self_collision: SelfCollision | None = None) -> Frame:
         """Show the robot at ``q`` and keep the frame for :meth:`save`.
 
         Args:
@@ -134,6 +136,9 @@ class Viewer:
             targets: what to mark: levels or tasks (their position, pose and centre-of-mass
                 targets), ``pinocchio.SE3`` poses or world points [m].
             step: the update that led to ``q``: the observers it promoted are shown violet.
+            self_collision: self-collision pairs whose observers (matched by name) are
+                coloured as for obstacles: amber inside a pair's zone, red deeper than
+                0.1 mm into each other, violet in a pair ``step`` promoted.
 
         Returns:
             The :class:`~smoothik.viz.scene.Frame` recorded.
@@ -148,6 +153,8 @@ class Viewer:
                                f"the {len(self.frames[0].obstacles)} of the first show() "
                                "(they may move)")
         states, clearance = self._states(q, items, observers, step)
+        if self_collision is not None:
+            _self_states(states, self.robot, q, observers, step, self_collision)
         frame = Frame(q, items, states, tuple(target_poses(targets)), clearance)
         self._record(frame, observers)
         return frame
@@ -278,3 +285,26 @@ class Viewer:
         if live:  # the whole run at once, as one animation (no frame-by-frame traffic)
             viewer.play(fr=framing(run))
         return viewer
+
+
+def _self_states(states: np.ndarray, robot: Robot, q: np.ndarray,
+                 observers: tuple[Observer, ...], step: StepResult | None,
+                 sc: SelfCollision) -> None:
+    """Raise the observers' states (in place) by their self-collision pairs at ``q``, in the
+    order of the obstacles': zone, then promoted, then hard wins."""
+    index = {o.name: i for i, o in enumerate(observers)}
+    state = sc.distances(robot, q)
+    zone = np.zeros(len(observers), dtype=bool)
+    hard = np.zeros(len(observers), dtype=bool)
+    for (a, b), d in zip(state.pairs, state.distances, strict=True):
+        for name in (a, b):
+            if name in index:
+                zone[index[name]] |= bool(d < sc.zone)
+                hard[index[name]] |= bool(d < -HARD_TOLERANCE_M)
+    states[zone & (states == FREE)] = ZONE
+    if step is not None:
+        for p in step.self_promoted:
+            for name in p.pair:
+                if name in index and states[index[name]] != HARD:
+                    states[index[name]] = PROMOTED
+    states[hard] = HARD
