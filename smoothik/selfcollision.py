@@ -269,6 +269,11 @@ class SelfCollision:
             checked.append((pair[0], pair[1]))
         object.__setattr__(self, "pairs", tuple(checked))
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # Pickled without its per-robot cache and coal query (neither pickles; both rebuild).
+        return (_rebuild_self_collision,
+                (self.observers, self.zone, self.pairs, self.below_levels))
+
     # -- binding to a robot ------------------------------------------------------------------
     def _resolve(self, robot: Robot) -> _Resolved:
         cached = self._bound.get(robot)
@@ -397,6 +402,12 @@ class SelfCollision:
         J = kin.data.J  # (6, nv) world twists of the joints (world axes, at the origin)
         return (_point_jacobians(J, state.witness_a, res.support[res.ia])
                 - _point_jacobians(J, state.witness_b, res.support[res.ib]))
+
+
+def _rebuild_self_collision(observers: tuple[Observer, ...], zone: float,
+                            pairs: str | tuple[tuple[str, str], ...],
+                            below_levels: int) -> SelfCollision:
+    return SelfCollision(observers, zone=zone, pairs=pairs, below_levels=below_levels)
 
 
 @dataclass(frozen=True)

@@ -226,3 +226,18 @@ def test_bad_input_raises_typed_errors_naming_the_problem() -> None:
     sc = sik.SelfCollision([sik.Observer("no_such_link", sik.Sphere([0, 0, 0], 0.1)), obs[0]])
     with pytest.raises(sik.errors.FrameNotFound, match="no_such_link"):
         sc.pairs_for(robot)
+
+
+def test_self_collision_pickles_and_keeps_its_pairs() -> None:
+    import pickle
+
+    robot = sik.load_robot("chain15")
+    obs = [sik.Observer(f"link_{k}", sik.Sphere([0.05, 0, 0], 0.04), name=f"s{k}")
+           for k in (1, 5, 9)]
+    sc = sik.SelfCollision(obs, zone=0.03, pairs=[("s1", "s9")], below_levels=2)
+    sc.pairs_for(robot)  # fills the per-robot cache, which is not pickled
+    back = pickle.loads(pickle.dumps(sc))
+    assert (back.zone, back.pairs, back.below_levels) == (0.03, (("s1", "s9"),), 2)
+    assert [o.name for o in back.observers] == ["s1", "s5", "s9"]
+    q = robot.random_configuration(np.random.default_rng(2))
+    assert np.array_equal(back.distances(robot, q).distances, sc.distances(robot, q).distances)
