@@ -11,12 +11,14 @@ Quick start::
 """
 
 from smoothik import batch, errors, viscosity
+from smoothik.collision import observers_from_collision
 from smoothik.correction import correct_displacement
 from smoothik.geometry import Capsule, Cylinder, HalfSpace, MovingObstacle, Sphere, moving
 from smoothik.hierarchy import HierarchySolution, HierarchySolver, solve_hierarchy
 from smoothik.observers import Observer
 from smoothik.promotion import Promotion
 from smoothik.robot import Kinematics, Robot, load_robot
+from smoothik.selfcollision import SelfCollision, SelfDistances
 from smoothik.tasks import (
     CoMTask,
     FrameTask,
@@ -62,6 +64,8 @@ __all__ = [
     "PostureTask",
     "Promotion",
     "Robot",
+    "SelfCollision",
+    "SelfDistances",
     "SolveResult",
     "Sphere",
     "StepResult",
@@ -71,6 +75,7 @@ __all__ = [
     "errors",
     "load_robot",
     "moving",
+    "observers_from_collision",
     "solve_hierarchy",
     "viscosity",
 ]

@@ -132,6 +132,48 @@ class RobotLoadError(SmoothIKError):
         super().__init__(f"cannot load robot {name_or_path!r}: {reason}{hint}")
 
 
+class NoCollisionGeometry(SmoothIKError):
+    """A robot has no collision model to build observers or self-collision pairs from.
+
+    Attributes:
+        robot: the robot's name.
+        reason: why (no URDF, no ``<collision>`` element, meshes that do not load).
+    """
+
+    def __init__(self, robot: str, reason: str) -> None:
+        self.robot = robot
+        self.reason = reason
+        super().__init__(f"robot {robot!r} has no collision geometry: {reason}; place "
+                         "observers by hand with smoothik.Observer")
+
+
+class LinkWithoutGeometry(FrameNotFound):
+    """A link name has no collision geometry (or does not exist); lists the closest links
+    that have some."""
+
+    kind = "collision link"
+
+
+class ObserverNotFound(FrameNotFound):
+    """A name in a self-collision pair is not one of the observers; lists the closest."""
+
+    kind = "observer"
+
+
+class InvalidPair(InvalidInput):
+    """A self-collision pair that cannot be checked (an observer paired with itself).
+
+    Attributes:
+        pair: the offending pair.
+        reason: what is wrong with it.
+    """
+
+    def __init__(self, pair: object, reason: str) -> None:
+        self.pair = pair
+        self.reason = reason
+        super().__init__("pair", pair, f"two different observers, not {reason}")
+
+
 class UnknownName(InvalidInput):
     """A name (scene, mode, policy, law, ...) is not one of the known ones."""
 
