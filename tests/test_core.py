@@ -98,8 +98,17 @@ def _record_scene(name: str, steps: int, mode: str) -> list[tuple[Any, ...]]:
     return problems
 
 
+# Level problems that are not well posed to the solvers' tolerances: on talos-self-collision a
+# bound row of a damping-only level carries a multiplier of 6e5, so the 1.9e-12 by which daqp
+# (primal tolerance 1e-11) may cross it moves that level's optimum by 0.1 rad along a nearly
+# free direction (objective -3.68e-6 against the exactly feasible -3.07e-6 the compiled core
+# finds; both pass the optimality check).  The answers differ by more than 1e-9 there, so the
+# scene is compared by its run instead (test below).
+ILL_POSED_SCENES = ("talos-self-collision",)
+
+
 @needs_core
-@pytest.mark.parametrize("name", scene_names())
+@pytest.mark.parametrize("name", [n for n in scene_names() if n not in ILL_POSED_SCENES])
 def test_both_cores_solve_every_scene_problem_alike(name: str) -> None:
     scene = get_scene(name)
     modes = ("progressive", "hard") if name.startswith("chain") else (scene.default_mode,)
@@ -108,6 +117,26 @@ def test_both_cores_solve_every_scene_problem_alike(name: str) -> None:
     assert problems
     for problem in problems:
         _compare(problem, SCENE_DQ_TOL, relative=False)
+
+
+@needs_core
+@pytest.mark.parametrize("name", ILL_POSED_SCENES)
+def test_both_cores_run_the_ill_posed_scenes_safely(name: str) -> None:
+    """What a user relies on where the level problems are not unique to tolerance: with
+    either core the run keeps every pair out (1 mm), the feet fixed (1 µm) and the limits."""
+    steps = min(25, get_scene(name).default_steps)
+    for core_name in ("compiled", "python"):
+        run = run_scene(name, steps=steps, core=core_name)
+        robot = run.setup.robot
+        lo, hi = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
+        finite = (np.abs(lo) < 1e10) & (np.abs(hi) < 1e10)
+        for q in run.trajectory:
+            assert np.all(q[finite] >= lo[finite] - 1e-9) and np.all(q[finite] <= hi[finite] + 1e-9)
+        assert run.min_self_clearance > -1e-3 and run.min_clearance > -1e-3
+        kin = robot.compute_kinematics(run.trajectory[-1])
+        levels = run.setup.levels(steps, run.trajectory[-1])
+        feet = [t for t in levels[0].tasks if "foot" in t.name]
+        assert feet and max(np.linalg.norm(t.compute_error(kin)[:3]) for t in feet) < 1e-6
 
 
 @needs_core
