@@ -68,7 +68,7 @@ def test_with_target_keeps_the_task_and_replaces_the_target(k, chain15):
     np.testing.assert_array_equal(a.w, b.w)
     # The original is untouched, and a bad target is refused like in the constructor.
     assert not _same_target(getattr(task, field), new_target)
-    with pytest.raises(InvalidInput, match=field if field != "target" else "target"):
+    with pytest.raises(InvalidInput, match=field):
         task.with_target(bad)
 
 
