@@ -475,13 +475,28 @@ class IK:
         top = _TopLevel.highest(levels, kin) if self.refine_top_level else None
         q_next = self._land(q, dq, top, guard)
         scale = 1.0
-        if guard is not None:
-            # The rows above are first order; the real motion may still cut into an obstacle.
-            # Allowed: down to PENETRATION_TOL_M below the surface, and never deeper than now
-            # (no creeping in by a tolerance per update).
+        check_self = self_avoid and self.guard and selfp is not None
+        if guard is not None or check_self:
+            # The rows above are first order; the real motion may still cut into an obstacle
+            # (or a pair into itself). Allowed: down to PENETRATION_TOL_M below the surface,
+            # and never deeper than now (no creeping in by a tolerance per update).
             allowed = np.minimum(state.distances, -PENETRATION_TOL_M) - _ROUNDING_M
-            landed = observe_at(oset, self.robot, q_next, batch).distances
-            if rows is not None and not (landed >= allowed).all():
+            allowed_self = (np.minimum(selfp.state.distances, -PENETRATION_TOL_M) - _ROUNDING_M
+                            if check_self and selfp is not None else None)
+
+            def safe_at(q_try: np.ndarray, landed: np.ndarray | None = None) -> bool:
+                """Whether ``q_try`` keeps every observer–obstacle pair (``landed``: their
+                distances there, when already measured) and every self pair as allowed."""
+                if guard is not None:
+                    if landed is None:
+                        landed = observe_at(oset, self.robot, q_try, batch).distances
+                    if not (landed >= allowed).all():
+                        return False
+                return (allowed_self is None or selfp is None
+                        or bool((selfp.distances_at(q_try) >= allowed_self).all()))
+
+            landed = observe_at(oset, self.robot, q_next, batch).distances if guard else None
+            if rows is not None and landed is not None and not (landed >= allowed).all():
                 # Second-order correction first (one more solve): tighten each close pair's
                 # row by what the real motion lost against its linear prediction, so that only
                 # the pairs at fault give way — halving the whole step would also halve the
@@ -501,40 +516,18 @@ class IK:
                         if (landed_retry >= allowed).all():
                             solution, dq, q_next = retry, retry.x, q_retry
                             landed = landed_retry
-            safe = bool((landed >= allowed).all())  # the distances at the current q_next
+            # One halving loop for both checks, each landing measured once.
+            safe = safe_at(q_next, landed)
             halvings = 0
             while not safe and halvings < MAX_STEP_HALVINGS:
                 scale *= 0.5
                 halvings += 1
                 q_next = self._land(q, scale * dq, top, guard)
-                safe = bool((observe_at(oset, self.robot, q_next, batch).distances
-                             >= allowed).all())
+                safe = safe_at(q_next)
             if not safe:
                 scale, q_next = 0.0, q.copy()
             if scale != 1.0:  # report what is applied, not what was solved
                 dq = scale * dq
-                solution = _applied(solution, last_blocks, dq)
-        if self_avoid and self.guard and selfp is not None:
-            # The same check for the self-collision pairs: never deeper than now, nor more than
-            # PENETRATION_TOL_M in; the step (as applied so far) is halved until it holds.
-            allowed_self = np.minimum(selfp.state.distances, -PENETRATION_TOL_M) - _ROUNDING_M
-
-            def holds(q_try: np.ndarray) -> bool:
-                if not (selfp.distances_at(q_try) >= allowed_self).all():
-                    return False
-                return guard is None or bool((observe_at(oset, self.robot, q_try, batch)
-                                              .distances >= allowed).all())
-
-            shrink, halvings = 1.0, 0
-            while not holds(q_next) and halvings < MAX_STEP_HALVINGS:
-                shrink *= 0.5
-                halvings += 1
-                q_next = self._land(q, shrink * dq, top, guard)
-            if halvings == MAX_STEP_HALVINGS and not holds(q_next):
-                shrink, q_next = 0.0, q.copy()
-            if shrink != 1.0:
-                scale *= shrink
-                dq = shrink * dq
                 solution = _applied(solution, last_blocks, dq)
         clock.lap("integrate")
         residuals = solution.residuals
