@@ -71,6 +71,7 @@ from proxsuite import proxqp
 
 from smoothik import core as _core_switch
 from smoothik.errors import EmptyStack, InvalidInput, ShapeMismatch, SolverError
+from smoothik.problem import HierarchyProblem, LevelRows, LinearInequalities
 
 try:  # scipy comes with qpsolvers; numpy's SVD (the same LAPACK routine) otherwise
     from scipy.linalg.lapack import dgesdd as _dgesdd
@@ -80,9 +81,11 @@ except ImportError:  # pragma: no cover
 __all__ = [
     "LEVEL_STATUSES",
     "QP_SOLVERS",
+    "HierarchyProblem",
     "HierarchySolution",
     "HierarchySolver",
     "LevelBlocks",
+    "LevelRows",
     "LinearInequalities",
     "solve_hierarchy",
 ]
@@ -122,58 +125,6 @@ LEVEL_STATUSES = ("closed_form", "solved", "solved_fallback", "unverified", "emp
 # Optimality check of an exact solver's answer: relative stationarity residual and the slack a
 # row with a non-zero multiplier may keep (the bounds are already pulled in by 2 eps_abs).
 _KKT_TOL = 1e-9
-
-
-@dataclass(frozen=True)
-class LinearInequalities:
-    """Rows ``lower ≤ G x ≤ upper`` that every level must respect, like the box bounds.
-
-    They are constraints, not a level: they are never traded off.  ``x = 0`` (clipped into the
-    box bounds) must satisfy them — as ``Δq = 0`` satisfies "do not approach an obstacle by more
-    than its distance" — so that every level starts feasible.
-
-    Attributes:
-        matrix: (p, n) rows ``G``.
-        lower: (p,) lower bounds (``-inf`` allowed).
-        upper: (p,) upper bounds (``+inf`` allowed).
-    """
-
-    matrix: np.ndarray
-    lower: np.ndarray
-    upper: np.ndarray
-
-    def __post_init__(self) -> None:
-        G = np.asarray(self.matrix, dtype=np.float64)
-        if G.ndim != 2:
-            raise ShapeMismatch("inequalities.matrix", G.shape, "a 2-D array (p, n)")
-        p = G.shape[0]
-        lo = np.asarray(self.lower, dtype=np.float64)
-        hi = np.asarray(self.upper, dtype=np.float64)
-        for name, arr in (("lower", lo), ("upper", hi)):
-            if arr.shape != (p,):
-                raise ShapeMismatch(f"inequalities.{name}", arr.shape, f"shape ({p},)")
-        if not np.isfinite(G).all():
-            raise InvalidInput("inequalities.matrix", G, "finite numbers")
-        if np.isnan(lo).any() or np.isnan(hi).any() or not (lo <= hi).all():
-            i = int(np.flatnonzero(~(lo <= hi))[0])
-            raise InvalidInput(f"inequalities.lower[{i}]", float(lo[i]),
-                               f"<= inequalities.upper[{i}] = {float(hi[i])!r}, neither NaN")
-        object.__setattr__(self, "matrix", G)
-        object.__setattr__(self, "lower", lo)
-        object.__setattr__(self, "upper", hi)
-
-    @classmethod
-    def at_least(cls, matrix: np.ndarray, lower: np.ndarray) -> LinearInequalities:
-        """Rows ``G x ≥ lower`` only."""
-        lo = np.asarray(lower, dtype=np.float64)
-        return cls(matrix, lo, np.full(lo.shape, np.inf))
-
-    def violation(self, x: np.ndarray) -> float:
-        """Largest excursion of ``G x`` beyond its bounds (0 when all hold)."""
-        gx = self.matrix @ x
-        if not gx.size:
-            return 0.0
-        return max(0.0, float((self.lower - gx).max()), float((gx - self.upper).max()))
 
 
 @dataclass(frozen=True)
@@ -366,6 +317,11 @@ class HierarchySolver:
         if self.core == "compiled":
             return _core_switch.solve_compiled(self, stack, lo, hi, width, lam, inequalities)
         return self._solve(stack, lo, hi, width, lam, inequalities)
+
+    def solve_problem(self, problem: HierarchyProblem) -> HierarchySolution:
+        """Solve a :class:`~smoothik.problem.HierarchyProblem` (see :meth:`solve`)."""
+        return self.solve(problem.levels, problem.lower, problem.upper, problem.damping,
+                          problem.inequalities)
 
     # ------------------------------------------------------------------ internals
 
@@ -949,6 +905,8 @@ def _validate_levels(levels: Any) -> _Stack:
     starts = [0]
     n = -1
     for k, level in enumerate(levels):
+        if isinstance(level, LevelRows):
+            level = (level.A, level.b, level.w)
         if not isinstance(level, tuple | list) or len(level) not in (2, 3):
             raise InvalidInput(f"levels[{k}]", level, "a tuple (A, b) or (A, b, weights)")
         try:
