@@ -91,7 +91,8 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-LevelBlocks = tuple[np.ndarray, np.ndarray] | tuple[np.ndarray, np.ndarray, float | np.ndarray]
+LevelBlocks = (tuple[np.ndarray, np.ndarray] | tuple[np.ndarray, np.ndarray, float | np.ndarray]
+               | LevelRows)
 
 # Every intermediate x stays within [lower - _BOUND_TOL, upper + _BOUND_TOL]; well inside the
 # 1e-9 promised to callers, so tolerances cannot accumulate over levels.
