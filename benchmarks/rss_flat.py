@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 
+from smoothik.options import SolverOptions
 from smoothik.scenes import get_scene
 from smoothik.two_pass import IK
 
@@ -35,7 +37,9 @@ def main() -> None:
     args = parser.parse_args()
     scene = get_scene(args.scene)
     setup = scene.build()
-    ik = IK(setup.robot, mode=scene.default_mode, core=args.core, **setup.ik_options)
+    options = dict(setup.ik_options)
+    solver = replace(options.pop("solver", None) or SolverOptions(), core=args.core)
+    ik = IK(setup.robot, mode=scene.default_mode, solver=solver, **options)
     tenth = max(1, args.updates // 10)
     marks: list[int] = []
     done = 0

@@ -57,8 +57,9 @@ def main() -> None:
     print(f"{args.robot}: {len(sc.pairs_for(robot))} auto pairs, {args.scenes} scenes, "
           f"{args.updates} updates each")
     modes = args.modes.split(",")
-    iks = {m: sik.IK(robot, mode=m, max_joint_step=0.05, promoted_rows="normal",
-                     qp_solver=("daqp", "proxsuite")) for m in modes}
+    iks = {m: sik.IK(robot, mode=m, max_joint_step=0.05,
+                     avoidance=sik.Avoidance(promoted_rows="normal"),
+                     solver=sik.SolverOptions(qp_solver=("daqp", "proxsuite"))) for m in modes}
     deep = dict.fromkeys(modes, 0)
     slid = dict.fromkeys(modes, 0)
     worst = dict.fromkeys(modes, np.inf)

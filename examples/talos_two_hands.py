@@ -65,7 +65,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     show = Show(robot, args, "Talos, two hands, table and wall")
     for mode in ("none", "progressive"):
         # Promoted observers ask only their normal motion (see README: the feet stay fixed).
-        ik = sik.IK(robot, mode=mode, max_joint_step=0.05, promoted_rows="normal")
+        ik = sik.IK(robot, mode=mode, max_joint_step=0.05,
+                    avoidance=sik.Avoidance(promoted_rows="normal"))
         q, closest, times = q0.copy(), Closest(), []
         for _ in range(args.steps):
             t0 = time.perf_counter()

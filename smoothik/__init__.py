@@ -16,6 +16,8 @@ from smoothik.correction import correct_displacement
 from smoothik.geometry import Capsule, Cylinder, HalfSpace, MovingObstacle, Sphere, moving
 from smoothik.hierarchy import HierarchySolution, HierarchySolver, solve_hierarchy
 from smoothik.observers import Observer
+from smoothik.options import Avoidance, Safeguards, SolverOptions
+from smoothik.problem import HierarchyProblem, LevelRows, LinearInequalities
 from smoothik.promotion import Promotion
 from smoothik.robot import Kinematics, Robot, load_robot
 from smoothik.selfcollision import SelfCollision, SelfDistances
@@ -47,16 +49,20 @@ def __getattr__(name: str) -> object:
 __all__ = [
     "IK",
     "MODES",
+    "Avoidance",
     "Capsule",
     "CoMTask",
     "Cylinder",
     "FrameTask",
     "HalfSpace",
+    "HierarchyProblem",
     "HierarchySolution",
     "HierarchySolver",
     "JointTask",
     "Kinematics",
     "Level",
+    "LevelRows",
+    "LinearInequalities",
     "MovingObstacle",
     "Observer",
     "OrientationTask",
@@ -64,9 +70,11 @@ __all__ = [
     "PostureTask",
     "Promotion",
     "Robot",
+    "Safeguards",
     "SelfCollision",
     "SelfDistances",
     "SolveResult",
+    "SolverOptions",
     "Sphere",
     "StepResult",
     "Task",

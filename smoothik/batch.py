@@ -18,7 +18,7 @@ the step timings differ) — bit for bit as far as the QP solvers repeat themsel
 the default first solver of a bounded level, does not quite (fresh QP objects given the same
 arrays were measured to return answers differing in the last bits, and about 1 in 100
 ten-update Talos problems then ended 1e-11..1e-9 apart, also between two serial runs);
-``ik_options={"qp_solver": ("daqp", "proxsuite")}`` repeats exactly.
+``ik_options={"solver": SolverOptions(qp_solver=("daqp", "proxsuite"))}`` repeats exactly.
 
 Each worker loads a robot once, the first time one of its problems
 names it, and keeps it for the others.  A problem that raises does not stop the batch: its

@@ -12,7 +12,7 @@ each for a number of updates in every avoidance mode.  After every update it che
   ``hard`` and ``progressive``; counted but expected in ``none``, which ignores obstacles);
 * every measured distance is finite and plausible (not below :data:`ABSURD_DEPTH_M`: coal has
   been seen to return −DBL_MAX for a deep capsule–cylinder pair);
-* the solver did not fail (``on_failure="keep"`` flags it) and nothing raised.
+* the solver did not fail (``Safeguards(on_failure="keep")`` flags it) and nothing raised.
 
 Scene ``i`` of seed ``S`` is drawn from ``numpy.random.default_rng([S, i])`` alone, so any
 scene can be replayed with :func:`random_scene` and a run can be split in chunks (``first``).
@@ -32,6 +32,7 @@ import numpy as np
 from smoothik.errors import InvalidInput, UnknownName
 from smoothik.geometry import Capsule, Cylinder, HalfSpace, Obstacle, ObstacleBatch, Sphere
 from smoothik.observers import Observer, ObserverSet, observe_at
+from smoothik.options import Avoidance, Safeguards
 from smoothik.robot import Robot, load_robot
 from smoothik.tasks import CoMTask, FrameTask, Level, PositionTask, PostureTask
 from smoothik.two_pass import IK, MODES
@@ -236,8 +237,9 @@ def random_scene(seed: int, index: int, robot_name: str | None = None) -> Random
     obstacles = _obstacles(robot, q0, levels, oset, rng)
     options: dict[str, Any] = {
         "max_joint_step": float(rng.uniform(0.03, 0.1)),
-        "observer_motion": str(rng.choice(("jacobian", "exact"))),
-        "promoted_rows": "normal" if robot.floating_base and rng.random() < 0.7 else "position",
+        "avoidance": Avoidance(
+            observer_motion=str(rng.choice(("jacobian", "exact"))),
+            promoted_rows="normal" if robot.floating_base and rng.random() < 0.7 else "position"),
     }
     return RandomScene(int(seed), int(index), name, q0, levels, obstacles, observers, options)
 
@@ -436,7 +438,7 @@ def run_scene_checks(scene: RandomScene, mode: str, updates: int,
     the counts to ``tally``)."""
     tally = _Tally(mode) if tally is None else tally
     robot = _robot(scene.robot)
-    ik = IK(robot, mode=mode, on_failure="keep", **scene.ik_options)
+    ik = IK(robot, mode=mode, safeguards=Safeguards(on_failure="keep"), **scene.ik_options)
     oset = ObserverSet.from_observers(robot, scene.observers)
     batch = ObstacleBatch(scene.obstacles)
     incidents: list[Incident] = []

@@ -68,7 +68,8 @@ class OutsideLimits(InvalidInput):
         super().__init__(
             "q", shown + more,
             f"every joint within its limits (tolerance {tolerance:g} rad or m); "
-            "IK(..., outside_limits=\"recover\") brings such joints back within the step bounds")
+            "IK(..., safeguards=Safeguards(outside_limits=\"recover\")) brings such joints "
+            "back within the step bounds")
 
 
 class ShapeMismatch(InvalidInput):
@@ -130,6 +131,18 @@ class RobotLoadError(SmoothIKError):
         close = difflib.get_close_matches(name_or_path, self.known, n=5, cutoff=0.4)
         hint = f"; did you mean {', '.join(map(repr, close))}?" if close else ""
         super().__init__(f"cannot load robot {name_or_path!r}: {reason}{hint}")
+
+
+class StaleKinematics(SmoothIKError, RuntimeError):
+    """A :class:`~smoothik.robot.Kinematics` was read after the robot's kinematics were
+    computed again (its Pinocchio data now holds another configuration)."""
+
+    def __init__(self, robot: str) -> None:
+        self.robot = robot
+        super().__init__(
+            f"these kinematics of robot {robot!r} are stale: robot.compute_kinematics was "
+            "called again since, and its data now hold another configuration; compute them "
+            "again for this q (or copy what you need before the next computation)")
 
 
 class NoCollisionGeometry(SmoothIKError):

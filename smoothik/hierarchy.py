@@ -319,8 +319,10 @@ class HierarchySolver:
             return _core_switch.solve_compiled(self, stack, lo, hi, width, lam, inequalities)
         return self._solve(stack, lo, hi, width, lam, inequalities)
 
-    def solve_problem(self, problem: HierarchyProblem) -> HierarchySolution:
-        """Solve a :class:`~smoothik.problem.HierarchyProblem` (see :meth:`solve`)."""
+    def solve_problem(self, problem: HierarchyProblem, *,
+                      trusted: bool = False) -> HierarchySolution:
+        """Solve a :class:`~smoothik.problem.HierarchyProblem` (see :meth:`solve`);
+        ``trusted``: built by the pipeline from checked pieces (validation skipped)."""
         return self.solve(problem.levels, problem.lower, problem.upper, problem.damping,
                           problem.inequalities)
 

@@ -27,7 +27,6 @@ from smoothik.geometry import (
     ObstacleBatch,
     Sphere,
 )
-from smoothik.hierarchy import LinearInequalities
 from smoothik.robot import Kinematics, Robot
 
 OBSERVER_MOTIONS = ("jacobian", "exact")
@@ -39,7 +38,7 @@ _LEVI_CIVITA[0, 1, 2] = _LEVI_CIVITA[1, 2, 0] = _LEVI_CIVITA[2, 0, 1] = 1.0
 _LEVI_CIVITA[0, 2, 1] = _LEVI_CIVITA[2, 1, 0] = _LEVI_CIVITA[1, 0, 2] = -1.0
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a × b`` along the last axis, broadcasting the others."""
     return np.einsum("ijk,...j,...k->...i", _LEVI_CIVITA, a, b)
 
@@ -196,71 +195,6 @@ def observe_at(oset: ObserverSet, robot: Robot, q: np.ndarray,
     return _measure(oset, obstacles, R, p)
 
 
-def close_pairs(state: ObserverState, obstacles: ObstacleBatch,
-                reach: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
-    """Indices ``(observer, obstacle)`` of the pairs closer than ``reach`` times the obstacle's
-    zone: the pairs :func:`approach_limits` gives a row, in its order."""
-    i_obs, k_obs = np.nonzero(state.distances < reach * obstacles.zones[None, :])
-    return i_obs, k_obs
-
-
-@dataclass(frozen=True)
-class ApproachRows:
-    """The guard's linearised non-penetration rows and the pair each row belongs to.
-
-    Attributes:
-        limits: the rows ``nᵀ J Δq ≥ −max(d, 0)`` (one per close pair).
-        observer_index: (R,) observer of each row.
-        obstacle_index: (R,) obstacle of each row.
-    """
-
-    limits: LinearInequalities
-    observer_index: np.ndarray
-    obstacle_index: np.ndarray
-
-
-def approach_limits(
-    oset: ObserverSet,
-    kin: Kinematics,
-    state: ObserverState,
-    obstacles: ObstacleBatch,
-    reach: float = 2.0,
-) -> LinearInequalities | None:
-    """The rows of :func:`approach_rows` alone (None when no pair is close)."""
-    rows = approach_rows(oset, kin, state, obstacles, reach)
-    return None if rows is None else rows.limits
-
-
-def approach_rows(
-    oset: ObserverSet,
-    kin: Kinematics,
-    state: ObserverState,
-    obstacles: ObstacleBatch,
-    reach: float = 2.0,
-) -> ApproachRows | None:
-    """Linearised non-penetration rows ``nᵀ J Δq ≥ −max(d, 0)`` for every close pair.
-
-    ``n`` is the pair's unit normal (obstacle → observer), ``J`` its anchor's Jacobian and ``d``
-    its signed distance [m]: at first order the anchor may come up to the surface but not cross
-    it, and an observer already inside may not go deeper.  ``Δq = 0`` always satisfies them.
-    Pairs farther than ``reach`` times the obstacle's zone get no row (they cannot be reached
-    in one update).  None when no pair is close.
-    """
-    if not len(oset) or not len(obstacles):
-        return None
-    dist = state.distances
-    i_obs, k_obs = close_pairs(state, obstacles, reach)
-    if not i_obs.size:
-        return None
-    # Anchor a of observer i moves by v₀ + ω × a (world twist of i's frame, data.J masked by
-    # its support), so nᵀ Δa = [nᵀ, −(n × a)ᵀ] J_w Δq on the support's columns.
-    normals = state.normals[i_obs, k_obs]
-    arms = _cross(normals, state.anchors[i_obs, k_obs])
-    rows = (np.concatenate([normals, -arms], axis=1) @ kin.data.J) * oset.support[i_obs]
-    limits = LinearInequalities.at_least(rows, -np.maximum(dist[i_obs, k_obs], 0.0))
-    return ApproachRows(limits, i_obs, k_obs)
-
-
 @dataclass(frozen=True)
 class ObserverMotion:
     """Displacement of every pair's anchor under ``Δθ`` and where it would end.
@@ -297,7 +231,7 @@ def observer_motion(
         # World twist [v₀; ω] of every observer's frame at once (data.J, world axes at the
         # origin, masked by each frame's support), then each anchor's v₀ + ω × a.
         twists = (oset.support * dq) @ kin.data.J.T  # (N, 6)
-        disp = twists[:, None, :3] + _cross(twists[:, None, 3:], state.anchors)
+        disp = twists[:, None, :3] + cross(twists[:, None, 3:], state.anchors)
         end_d, end_n = _end_by_translation(oset, state, obstacles, disp)
         return ObserverMotion(disp, end_d, end_n)
     if how == "exact":

@@ -11,9 +11,11 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from smoothik.context import UpdateContext
 from smoothik.correction import OverlapRule, correct
 from smoothik.errors import InvalidInput, UnknownName
 from smoothik.geometry import Obstacle, ObstacleBatch
@@ -23,9 +25,15 @@ from smoothik.observers import (
     ObserverSet,
     ObserverState,
     anchor_jacobian,
+    observer_motion,
 )
+from smoothik.problem import HierarchyProblem, LevelRows
 from smoothik.robot import Kinematics
+from smoothik.selfcollision import SelfPass, SelfPromotion
 from smoothik.viscosity import ViscosityLaw
+
+if TYPE_CHECKING:
+    from smoothik.options import Avoidance
 
 
 @dataclass(frozen=True)
@@ -96,8 +104,8 @@ PROMOTED_ROWS = ("position", "normal")
 
 def promoted_levels(
     groups: list[list[Promotion]], rows: str = "position"
-) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[Promotion]]:
-    """Level blocks ``(A, b)`` for the promoted groups, and the promotions with their level set.
+) -> tuple[list[LevelRows], list[Promotion]]:
+    """The levels of the promoted groups, and the promotions with their level set.
 
     ``rows="position"`` (the paper): each promoted observer is a 3-D position effector asking
     its corrected displacement, tangential part included.  ``rows="normal"``: only its normal
@@ -116,7 +124,7 @@ def promoted_levels(
         else:
             A = np.vstack([p.normal @ p.jacobian for p in group])
             b = np.array([p.normal @ p.corrected for p in group])
-        blocks.append((A, b))
+        blocks.append(LevelRows(A, b))
         placed += [replace(p, level=level) for p in group]
     return blocks, placed
 
@@ -241,3 +249,55 @@ def _anchor_distances(
     end_d[k] = motion.end_distances[i, k]
     end_n[k] = motion.end_normals[i, k]
     return start_d, end_d, end_n
+
+
+def promotions_after(ctx: UpdateContext, dq: np.ndarray, avoidance: Avoidance
+                     ) -> tuple[list[Promotion], list[SelfPromotion]]:
+    """The observers (and self-collision pairs) that pass 1's step ``dq`` would take into a
+    zone or an obstacle, with their corrected displacements (docs/design.md §4.3–4.4)."""
+    promoted: list[Promotion] = []
+    if ctx.avoids_obstacles:
+        motion = observer_motion(ctx.observers, ctx.kin, ctx.state, ctx.obstacles, dq,
+                                 avoidance.observer_motion)
+        promoted = find_promotions(ctx.observers, ctx.kin, ctx.state, motion, ctx.obstacles,
+                                   avoidance.law, ctx.hard_only, ctx.obstacle_motion,
+                                   ctx.start_distances, avoidance.overlap)
+    self_promoted: list[SelfPromotion] = []
+    if ctx.avoids_itself and ctx.self_pass is not None:
+        self_promoted = ctx.self_pass.promotions(dq, avoidance.law, ctx.hard_only)
+    return promoted, self_promoted
+
+
+@dataclass(frozen=True)
+class SecondPass:
+    """The problem of pass 2 and where everything sits in it.
+
+    Attributes:
+        problem: pass 1's problem with the promoted levels above the user's.
+        promoted: the promoted observers, their ``level`` set by the policy.
+        user_levels: index of each user level in ``problem.levels``.
+    """
+
+    problem: HierarchyProblem
+    promoted: tuple[Promotion, ...]
+    user_levels: tuple[int, ...]
+
+
+def second_pass(first: HierarchyProblem, promotions: Sequence[Promotion],
+                self_promotions: Sequence[SelfPromotion], avoidance: Avoidance,
+                self_below_levels: int = 0) -> SecondPass:
+    """Pass 2's problem: the promoted observers' levels (the policy's groups, highest first),
+    then the user's — with the self-collision pairs' levels below the first
+    ``self_below_levels`` user levels (0: above them all; see
+    :class:`~smoothik.SelfCollision`)."""
+    promoted, placed = promoted_levels(avoidance.policy(list(promotions)),
+                                       avoidance.promoted_rows)
+    self_levels = SelfPass.levels(self_promotions, avoidance.promoted_rows)
+    user = first.levels
+    keep = min(self_below_levels, len(user))
+    levels = (*promoted, *user[:keep], *(LevelRows(*rows) for rows in self_levels),
+              *user[keep:])
+    above, between = len(promoted), len(self_levels)
+    user_levels = (*range(above, above + keep),
+                   *range(above + keep + between, above + between + len(user)))
+    return SecondPass(replace(first, levels=levels), tuple(placed), user_levels)

@@ -12,14 +12,19 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
-from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
-from smoothik.errors import FrameNotFound, InvalidInput, JointNotFound, RobotLoadError
+from smoothik.errors import (
+    FrameNotFound,
+    InvalidInput,
+    JointNotFound,
+    RobotLoadError,
+    StaleKinematics,
+)
 
 
 def _models_dir() -> Path:
@@ -47,32 +52,69 @@ class Kinematics:
     """Kinematic quantities of one robot at one configuration ``q``.
 
     Built by :meth:`Robot.compute_kinematics`, which runs Pinocchio once (joint placements and
-    Jacobians, frame placements, centre of mass and its Jacobian).  Every accessor only reads
-    those results, in the LOCAL_WORLD_ALIGNED convention: linear parts are velocities of the
-    frame origin (or point) in world axes [m per unit of Δq], angular parts are world-frame
-    angular velocities [rad per unit of Δq].  The view is valid until the next call to
-    ``compute_kinematics`` on the same robot data.
+    Jacobians, frame placements, centre of mass and its Jacobian when asked).  Every accessor
+    only reads those results, in the LOCAL_WORLD_ALIGNED convention: linear parts are
+    velocities of the frame origin (or point) in world axes [m per unit of Δq], angular parts
+    are world-frame angular velocities [rad per unit of Δq].
+
+    The results live in the robot's Pinocchio data, which the next
+    :meth:`Robot.compute_kinematics` overwrites: from then on every accessor raises
+    :class:`~smoothik.errors.StaleKinematics` instead of silently answering for the other
+    configuration, and what accessors returned (placements, the centre of mass) are copies
+    that stay as they were.
     """
 
-    __slots__ = ("robot", "q", "data", "com", "com_jacobian")
+    __slots__ = ("robot", "q", "_data", "_com", "_com_jacobian", "_generation")
 
-    def __init__(self, robot: Robot, q: np.ndarray, data: pin.Data, with_com: bool) -> None:
+    def __init__(self, robot: Robot, q: np.ndarray, data: pin.Data, with_com: bool,
+                 generation: int | None = None) -> None:
         model = robot.model
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
         self.robot = robot
         self.q = q
-        self.data = data
+        self._data = data
+        self._generation = generation
         if with_com:
-            # Reuses the joint Jacobians computed above instead of a second forward pass.
-            self.com_jacobian = pin.jacobianCenterOfMass(model, data, False)
-            self.com = data.com[0]
+            # Reuses the joint Jacobians computed above instead of a second forward pass;
+            # copies, as data.com and data.Jcom are overwritten by the next computation.
+            self._com_jacobian = pin.jacobianCenterOfMass(model, data, False).copy()
+            self._com = data.com[0].copy()
         else:
-            self.com_jacobian = np.zeros((3, model.nv))
-            self.com = np.full(3, np.nan)
+            self._com_jacobian = np.zeros((3, model.nv))
+            self._com = np.full(3, np.nan)
+
+    @property
+    def valid(self) -> bool:
+        """False once the robot's kinematics were computed again (at another ``q``); always
+        True for kinematics on a data of their own (``generation`` None)."""
+        return self._generation is None or self._generation == self.robot._kinematics_generation
+
+    def _check(self) -> None:
+        if self._generation is not None and self._generation != self.robot._kinematics_generation:
+            raise StaleKinematics(self.robot.name)
+
+    @property
+    def data(self) -> pin.Data:
+        """The Pinocchio data holding these results (joint Jacobians ``data.J``, ``oMf``)."""
+        self._check()
+        return self._data
+
+    @property
+    def com(self) -> np.ndarray:
+        """(3,) centre of mass [m] (NaN unless computed ``with_com``)."""
+        self._check()
+        return self._com
+
+    @property
+    def com_jacobian(self) -> np.ndarray:
+        """(3, nv) Jacobian of the centre of mass (zeros unless computed ``with_com``)."""
+        self._check()
+        return self._com_jacobian
 
     def _frame(self, frame: int | str) -> int:
         """A frame index from an index or a name (:class:`FrameNotFound` for an unknown name)."""
+        self._check()
         if isinstance(frame, str):
             return self.robot.frame_id(frame)
         if isinstance(frame, int | np.integer) and not isinstance(frame, bool):
@@ -83,23 +125,23 @@ class Kinematics:
         raise InvalidInput("frame", frame, "a frame name (str) or index (int)")
 
     def frame_placement(self, frame: int | str) -> pin.SE3:
-        """World placement of a frame, given by name or index (translation in metres)."""
-        return self.data.oMf[self._frame(frame)]
+        """World placement of a frame, given by name or index (translation in metres); a copy."""
+        return pin.SE3(self._data.oMf[self._frame(frame)])
 
     def frame_jacobian(self, frame: int | str) -> np.ndarray:
         """(6, nv) frame Jacobian in LOCAL_WORLD_ALIGNED: rows [linear; angular]."""
-        return pin.getFrameJacobian(self.robot.model, self.data, self._frame(frame), _LWA)
+        return pin.getFrameJacobian(self.robot.model, self._data, self._frame(frame), _LWA)
 
     def point_position(self, frame: int | str, local_point: np.ndarray) -> np.ndarray:
         """World position [m] of a point given in the frame's coordinates."""
-        placement = self.data.oMf[self._frame(frame)]
+        placement = self._data.oMf[self._frame(frame)]
         return placement.translation + placement.rotation @ local_point
 
     def point_jacobian(self, frame: int | str, local_point: np.ndarray) -> np.ndarray:
         """(3, nv) Jacobian of the world position of a point fixed in a frame."""
         frame_id = self._frame(frame)
         J = self.frame_jacobian(frame_id)
-        offset = self.data.oMf[frame_id].rotation @ local_point
+        offset = self._data.oMf[frame_id].rotation @ local_point
         # v_point = v_origin + ω × r = v_origin − [r]× ω
         return J[:3] - _skew(offset) @ J[3:]
 
@@ -166,6 +208,8 @@ class Robot:
         self.frame_names: tuple[str, ...] = tuple(f.name for f in model.frames)
         self.joint_names: tuple[str, ...] = tuple(model.names[1:])
         self._frame_ids = {name: i for i, name in enumerate(self.frame_names)}
+        # Counts the computations on ``data``: a Kinematics of an earlier one is stale.
+        self._kinematics_generation = 0
         self.q0 = pin.neutral(model) if q0 is None else self.validate_q(q0, "q0").copy()
         self.q0.setflags(write=False)
         self.lower_limits = model.lowerPositionLimit.copy()
@@ -234,10 +278,6 @@ class Robot:
         """``q ⊕ dq`` on the configuration manifold (a floating base stays a valid pose)."""
         return pin.integrate(self.model, q, dq)
 
-    def difference(self, q_from: np.ndarray, q_to: np.ndarray) -> np.ndarray:
-        """Tangent vector ``v`` such that ``integrate(q_from, v) == q_to``."""
-        return pin.difference(self.model, q_from, q_to)
-
     def random_configuration(self, rng: np.random.Generator, margin: float = 0.0) -> np.ndarray:
         """A random configuration within the joint limits (floating base near ``q0``)."""
         q = self.q0.copy()
@@ -261,13 +301,19 @@ class Robot:
         return load_collision_model(self)
 
     # -- kinematics ------------------------------------------------------------------------------
-    def compute_kinematics(self, q: np.ndarray, *, with_com: bool = True) -> Kinematics:
+    def compute_kinematics(self, q: np.ndarray, *, with_com: bool = True,
+                           validate: bool = True) -> Kinematics:
         """Run Pinocchio once for ``q`` and return the :class:`Kinematics` view.
 
-        The single place where kinematics is computed per update (placements, frame Jacobians,
-        centre of mass and its Jacobian).
+        The single place where kinematics is computed (placements, frame Jacobians, centre of
+        mass and its Jacobian when ``with_com``).  A :class:`Kinematics` computed earlier
+        becomes stale (see there).  ``validate=False`` skips the check of ``q`` for a
+        configuration the caller made itself (an :meth:`integrate` of a checked one).
         """
-        return Kinematics(self, self.validate_q(q), self.data, with_com)
+        if validate:
+            q = self.validate_q(q)
+        self._kinematics_generation += 1
+        return Kinematics(self, q, self.data, with_com, self._kinematics_generation)
 
     def frame_placements_at(self, q: np.ndarray) -> list[pin.SE3]:
         """Frame placements at ``q`` computed on the look-ahead data (``data`` is untouched).
@@ -423,9 +469,4 @@ def _load_example_robot_data(name: str, floating_base: bool | None) -> Robot:
     return Robot(model, _reference_q(model), name=name, source=str(urdf))
 
 
-def frame_ids(robot: Robot, names: Iterable[str]) -> list[int]:
-    """Indices of several frames (raises :class:`FrameNotFound` on the first unknown one)."""
-    return [robot.frame_id(n) for n in names]
-
-
-__all__ = ["Kinematics", "Robot", "load_robot", "known_robot_names", "MODELS_DIR", "frame_ids"]
+__all__ = ["Kinematics", "Robot", "load_robot", "known_robot_names", "MODELS_DIR"]

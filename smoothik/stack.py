@@ -1,6 +1,6 @@
-"""The user's levels as numeric blocks, and the correction of their position effectors.
+"""The user's levels as rows, and the correction of their position effectors.
 
-:func:`build_stack` turns ``Level`` objects into ``(A, b, w)`` blocks for
+:func:`build_stack` turns ``Level`` objects into :class:`~smoothik.problem.LevelRows` for
 :mod:`smoothik.hierarchy`; :func:`correct_effectors` is pass 1's correction (docs/design.md §4.2):
 the asked displacement of every position effector is corrected against the obstacles.
 """
@@ -23,11 +23,10 @@ from smoothik.geometry import (
     ObstacleBatch,
     Sphere,
 )
+from smoothik.problem import LevelRows
 from smoothik.robot import Kinematics
 from smoothik.tasks.base import Level, Task
 from smoothik.viscosity import ViscosityLaw
-
-Block = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -42,11 +41,10 @@ class EffectorRef:
 
 @dataclass(frozen=True)
 class Stack:
-    """Numeric blocks of the levels (highest first) and the effectors they contain."""
+    """The rows of the user's levels (highest first) and the effectors they contain."""
 
-    blocks: tuple[Block, ...]
+    levels: tuple[LevelRows, ...]
     effectors: tuple[EffectorRef, ...]
-    names: tuple[str, ...]
 
 
 def validate_levels(levels: Sequence[Level]) -> tuple[Level, ...]:
@@ -80,7 +78,7 @@ def validate_obstacles(obstacles: Sequence[Obstacle] | Obstacle) -> tuple[Obstac
 
 def build_stack(levels: Sequence[Level], kin: Kinematics) -> Stack:
     """Rows of every task at the configuration of ``kin``, stacked level by level."""
-    blocks = []
+    rows_of_levels = []
     effectors = []
     for k, level in enumerate(levels):
         A_parts, b_parts, w_parts = [], [], []
@@ -94,10 +92,11 @@ def build_stack(levels: Sequence[Level], kin: Kinematics) -> Stack:
             w_parts.append(rows.w)
             row += rows.b.size
         if A_parts:
-            blocks.append((np.vstack(A_parts), np.concatenate(b_parts), np.concatenate(w_parts)))
+            rows_of_levels.append(LevelRows(np.vstack(A_parts), np.concatenate(b_parts),
+                                            np.concatenate(w_parts)))
         else:
-            blocks.append((np.zeros((0, kin.robot.nv)), np.zeros(0), np.zeros(0)))
-    return Stack(tuple(blocks), tuple(effectors), tuple(lv.name for lv in levels))
+            rows_of_levels.append(LevelRows.empty(kin.robot.nv))
+    return Stack(tuple(rows_of_levels), tuple(effectors))
 
 
 @dataclass(frozen=True)
@@ -125,11 +124,11 @@ def correct_effectors(
     if not stack.effectors or not len(obstacles):
         return stack, ()
     points = np.array([e.point for e in stack.effectors])
-    asked = np.array([stack.blocks[e.level][1][e.row : e.row + 3] for e in stack.effectors])
+    asked = np.array([stack.levels[e.level].b[e.row : e.row + 3] for e in stack.effectors])
     d0, _ = obstacles.sphere_distances(points)
     d1, n1 = obstacles.sphere_distances(points + asked)
     zones = obstacles.zones
-    b_new = [b.copy() for _, b, _ in stack.blocks]
+    b_new = [level.b.copy() for level in stack.levels]
     records = []
     for i, eff in enumerate(stack.effectors):
         result = correct(asked[i], d0[i], d1[i], n1[i], zones, law, hard_only=hard_only,
@@ -139,5 +138,5 @@ def correct_effectors(
             records.append(EffectorCorrection(eff.task.name, result.state, asked[i], result.delta))
     if not records:
         return stack, ()
-    blocks = tuple((A, b, w) for (A, _, w), b in zip(stack.blocks, b_new, strict=False))
-    return Stack(blocks, stack.effectors, stack.names), tuple(records)
+    corrected = tuple(level.with_target(b) for level, b in zip(stack.levels, b_new, strict=True))
+    return Stack(corrected, stack.effectors), tuple(records)

@@ -1,30 +1,20 @@
 """One IK update with progressive Cartesian inequality constraints (docs/design.md §4).
 
-This file is the method; each step is one call into the module named for it::
+:meth:`IK.step` is the method, one stage per line; each stage is a call into the module named
+for it::
 
-    kinematics at q                                    robot.compute_kinematics
-    rows of the user's levels                          stack.build_stack
-    pass 1: correct the effectors' displacements       stack.correct_effectors
-            solve the prioritized stack      → Δθ₁     hierarchy.HierarchySolver
-    observers: displacement induced by Δθ₁             observers.observer_motion
-               correct it, promote the colliders       promotion.find_promotions
-    pass 2: promoted levels above the user's → Δθ₂     promotion.promoted_levels + solver
-    q ← integrate(q, Δθ₂)                              robot.integrate
+    context: kinematics and every pair measured at q       context.UpdateContext
+    pass 1:  the user's rows, effectors corrected          stack.build_stack, correct_effectors
+             the guard rows of the close pairs             guard.guard_rows
+             solve the prioritized problem → Δθ₁           hierarchy.HierarchySolver
+    observers: the displacement Δθ₁ induces, corrected;    promotion.promotions_after
+               those entering a zone are promoted
+    pass 2:  promoted levels above the user's → Δθ₂        promotion.second_pass + solver
+    landing: q ⊕ Δθ₂, top level refined, clearances        guard.land, refine.Refiner
+             checked (step retried or shortened)
 
-``max_passes=2`` is the paper.  A larger value re-checks the observers after each pass and
-promotes those the new solution would now push into a zone (a step beyond the paper).
-
-Two safeguards beyond the paper, both on by default (``guard=True``) because without them about
-40 % of random chain runs penetrated an obstacle by more than 1 mm (worst 10 cm; the promoted
-equality rows conflict with the joint step bounds, and the least-squares trade-off then gives up
-part of the normal correction):
-
-* every pass keeps the linearised non-penetration rows ``nᵀ J Δq ≥ −max(d, 0)`` of the close
-  observer–obstacle pairs as constraints (:func:`observers.approach_limits`), never traded off;
-* after integrating, the real clearances are measured; if the step's second-order motion would
-  still take an observer deeper than allowed, the stack is solved once more with those rows
-  tightened by their measured second-order loss, and failing that the step is halved until it
-  does not.
+The paper is pass 1, the observers and pass 2. The guard and the refinement are beyond it
+(:class:`~smoothik.Safeguards`, both on by default; ``Safeguards.paper()`` turns them off).
 """
 
 from __future__ import annotations
@@ -32,42 +22,23 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from smoothik.correction import check_overlap
+from smoothik.context import UpdateContext, validate_obstacle_motion
 from smoothik.errors import InvalidInput, OutsideLimits, SolverError, UnknownName
 from smoothik.geometry import Obstacle, ObstacleBatch
-from smoothik.hierarchy import (
-    HierarchySolution,
-    HierarchySolver,
-    LevelBlocks,
-    LinearInequalities,
-)
+from smoothik.guard import GuardRows, Landing, guard_rows, land
+from smoothik.hierarchy import HierarchySolution, HierarchySolver
 from smoothik.limits import JointLimits
-from smoothik.observers import (
-    OBSERVER_MOTIONS,
-    ApproachRows,
-    Observer,
-    ObserverSet,
-    ObserverState,
-    approach_limits,
-    approach_rows,
-    observe,
-    observe_at,
-    observer_motion,
-)
-from smoothik.promotion import (
-    PROMOTED_ROWS,
-    Promotion,
-    PromotionPolicy,
-    find_promotions,
-    get_policy,
-    promoted_levels,
-)
+from smoothik.observers import Observer, ObserverSet, observe_at
+from smoothik.options import Avoidance, Safeguards, SolverOptions
+from smoothik.problem import HierarchyProblem
+from smoothik.promotion import Promotion, SecondPass, promotions_after, second_pass
+from smoothik.refine import Refiner, TopLevel
 from smoothik.robot import Kinematics, Robot
-from smoothik.selfcollision import SelfCollision, SelfPass, SelfPromotion
+from smoothik.selfcollision import SelfCollision, SelfPromotion
 from smoothik.stack import (
     EffectorCorrection,
     build_stack,
@@ -76,22 +47,10 @@ from smoothik.stack import (
     validate_obstacles,
 )
 from smoothik.tasks.base import Level
-from smoothik.tasks.com import CoMTask
-from smoothik.viscosity import ViscosityLaw, get_law
 
 MODES = ("none", "hard", "progressive")
-ON_FAILURE = ("raise", "keep")
-OUTSIDE_LIMITS = ("raise", "recover")
 #: Excursion beyond a joint limit accepted as rounding in an input configuration [rad or m].
 LIMIT_TOL = 1e-6
-#: Depth below an obstacle's surface an update may take an observer to before the step is
-#: shortened [m] (an observer already deeper, e.g. pushed by a moving obstacle, may not go
-#: deeper still).
-PENETRATION_TOL_M = 1e-4
-# Rounding of a distance through a step that leaves it unchanged at first order [m].
-_ROUNDING_M = 1e-8
-#: Halvings of a step tried before giving it up (the configuration is then kept).
-MAX_STEP_HALVINGS = 10
 
 
 @dataclass(frozen=True)
@@ -116,7 +75,14 @@ class StepResult:
             integration shortened it; 0 when no shortened step was safe).  ``solution`` and
             ``user_residuals`` then describe the applied (shortened) step.
         outside_limits: names of the joints that were outside their limits at the input ``q``
-            and are being brought back (``IK(outside_limits="recover")``); empty otherwise.
+            and are being brought back (``Safeguards(outside_limits="recover")``); empty
+            otherwise.
+        self_distances: (P,) signed distance of every self-collision pair at the input ``q``
+            [m] (empty without ``self_collision``), in the order of
+            ``SelfCollision.pairs_for``.
+        self_promoted: the self-collision pairs promoted to relative-position effectors.
+        problems: the problem each pass solved (pass 1, then pass 2 when something was
+            promoted), to inspect or solve again (:class:`~smoothik.problem.HierarchyProblem`).
     """
 
     q: np.ndarray
@@ -133,11 +99,9 @@ class StepResult:
     failure: SolverError | None = None
     step_scale: float = 1.0
     outside_limits: tuple[str, ...] = ()
-    #: (P,) signed distance of every self-collision pair at the input ``q`` [m] (issue 15;
-    #: empty without ``self_collision``), in the order of ``SelfCollision.pairs_for``.
     self_distances: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    #: The self-collision pairs promoted to relative-position effectors this update.
     self_promoted: tuple[SelfPromotion, ...] = ()
+    problems: tuple[HierarchyProblem, ...] = ()
 
     @property
     def min_clearance(self) -> float:
@@ -203,12 +167,6 @@ class SolveResult:
         return tuple(name for name, error in self.errors.items() if not error <= tol)
 
 
-def _same_objects(cached: Sequence[object], given: Sequence[object]) -> bool:
-    """Whether ``given`` holds the very objects of ``cached``, in order (identity, not value:
-    frozen inputs, so the same objects mean the same data)."""
-    return len(cached) == len(given) and all(a is b for a, b in zip(cached, given, strict=True))
-
-
 def task_errors(levels: Sequence[Level], kin: Kinematics) -> dict[str, float]:
     """Task name → norm of its error at the configuration of ``kin`` [m or rad]."""
     return {
@@ -218,6 +176,8 @@ def task_errors(levels: Sequence[Level], kin: Kinematics) -> dict[str, float]:
     }
 
 
+
+
 class IK:
     """Prioritized IK with smooth obstacle avoidance — one update per :meth:`step`.
 
@@ -225,40 +185,16 @@ class IK:
         robot: the robot.
         mode: ``"progressive"`` (the paper's full method), ``"hard"`` (hard collisions only:
             end points inside an obstacle are pushed onto its surface) or ``"none"``.
-        observer_motion: ``"jacobian"`` (``J_obs Δθ₁``) or ``"exact"`` (kinematics of a copy at
-            ``q ⊕ Δθ₁``), docs/design.md §4.3.
-        promotion: ``"paper"`` (hard level, then one level per smooth collider sorted by
-            distance), ``"single-level"``, or a policy function (see :mod:`smoothik.promotion`).
-        viscosity: law ``η(d, D)`` by name (``"linear"``, ``"smoothstep"``) or a callable.
-        damping: Tikhonov damping of every level [1/(unit of Δq)²], keeps steps bounded near
-            singularities.
         max_joint_step: bound on every component of ``Δq`` per update [rad or m], or None.
         dt: update period [s]; with the URDF velocity limits it bounds ``Δq`` by ``v_max·dt``.
-        max_passes: 2 as in the paper; more re-check the observers after each pass.
-        promoted_rows: ``"position"`` (the paper: a promoted observer asks its whole corrected
-            displacement) or ``"normal"`` (only its normal component), see
-            :func:`smoothik.promotion.promoted_levels`.
-        refine_top_level: after integrating, correct the second-order error of the highest user
-            level (e.g. feet fixed) with one Newton step at the new configuration, within the
-            joint bounds: without it a "fixed" foot drifts by O(|Δq|²) per update.
-        on_failure: ``"raise"`` a :class:`SolverError`, or ``"keep"`` the input configuration
-            and flag the :class:`StepResult`.
-        eps_abs: absolute tolerance of every QP.
-        guard: in ``hard`` and ``progressive`` modes, keep the linearised non-penetration rows
-            as constraints of every pass and shorten a step whose real motion would still
-            penetrate (see the module docstring).  ``False`` is the paper's method alone.
-        qp_solver: QP solvers of a bounded level, in order (see
-            :class:`~smoothik.hierarchy.HierarchySolver`): ``("daqp", "proxsuite")`` is about
-            twice as fast per update as the default proxsuite-first order, same answers.
-        overlap: how overlapping zones combine in the corrections (see
-            :func:`smoothik.correction.correct`): ``"bounded"`` (default) or ``"paper"`` (the
-            paper's viscosity-weighted average alone).
-        outside_limits: an input ``q`` with joints beyond their limits (by more than
-            :data:`LIMIT_TOL`): ``"raise"`` :class:`~smoothik.errors.OutsideLimits` (default),
-            or ``"recover"``: bring them back as fast as the step bounds allow, named in
-            :attr:`StepResult.outside_limits`.
-        core: ``"compiled"`` (default) or ``"python"``: which implementation solves the levels
-            (see :mod:`smoothik.core`; the compiled one falls back to ``qp_solver`` per level).
+        damping: Tikhonov damping of every level [1/(unit of Δq)²], keeps steps bounded near
+            singularities.
+        avoidance: the paper's choices — viscosity law, overlap rule, observer motion,
+            promotion policy, promoted rows (:class:`~smoothik.Avoidance`).
+        safeguards: what is done beyond the paper — the guard, the top level's refinement,
+            joints outside their limits, solver failures (:class:`~smoothik.Safeguards`).
+        solver: how the levels are solved — QP solvers, accuracy, core
+            (:class:`~smoothik.SolverOptions`).
     """
 
     def __init__(
@@ -266,74 +202,39 @@ class IK:
         robot: Robot,
         *,
         mode: str = "progressive",
-        observer_motion: str = "jacobian",
-        promotion: str | PromotionPolicy = "paper",
-        viscosity: str | ViscosityLaw = "linear",
-        damping: float = 1e-6,
         max_joint_step: float | np.ndarray | None = None,
         dt: float | None = None,
-        max_passes: int = 2,
-        on_failure: str = "raise",
-        eps_abs: float = 1e-9,
-        refine_top_level: bool = True,
-        promoted_rows: str = "position",
-        guard: bool = True,
-        qp_solver: Sequence[str] = ("proxsuite", "daqp"),
-        overlap: str = "bounded",
-        outside_limits: str = "raise",
-        core: str | None = None,
+        damping: float = 1e-6,
+        avoidance: Avoidance | None = None,
+        safeguards: Safeguards | None = None,
+        solver: SolverOptions | None = None,
     ) -> None:
         if not isinstance(robot, Robot):
             raise InvalidInput("robot", robot, "a smoothik.Robot (see smoothik.load_robot)")
         if mode not in MODES:
             raise UnknownName("mode", mode, MODES)
-        if observer_motion not in OBSERVER_MOTIONS:
-            raise UnknownName("observer_motion", observer_motion, OBSERVER_MOTIONS)
-        if on_failure not in ON_FAILURE:
-            raise UnknownName("on_failure", on_failure, ON_FAILURE)
-        if outside_limits not in OUTSIDE_LIMITS:
-            raise UnknownName("outside_limits", outside_limits, OUTSIDE_LIMITS)
-        self.overlap = check_overlap(overlap)
-        self.outside_limits = outside_limits
-        if not (np.isfinite(damping) and damping >= 0):
+        if isinstance(damping, bool) or not isinstance(damping, int | float) or not (
+                math.isfinite(damping) and damping >= 0):
             raise InvalidInput("damping", damping, "a finite number ≥ 0")
-        if not (isinstance(max_passes, int) and max_passes >= 1):
-            raise InvalidInput("max_passes", max_passes, "an integer ≥ 1")
+        for name, value, kind in (("avoidance", avoidance, Avoidance),
+                                  ("safeguards", safeguards, Safeguards),
+                                  ("solver", solver, SolverOptions)):
+            if value is not None and not isinstance(value, kind):
+                raise InvalidInput(name, value, f"a smoothik.{kind.__name__} (or None)")
         self.robot = robot
         self.mode = mode
-        self.observer_motion = observer_motion
-        self.policy = get_policy(promotion)
-        self.law = get_law(viscosity)
         self.damping = float(damping)
-        self.max_passes = max_passes
-        self.on_failure = on_failure
-        self.refine_top_level = bool(refine_top_level)
-        self.guard = bool(guard)
-        if promoted_rows not in PROMOTED_ROWS:
-            raise UnknownName("promoted_rows", promoted_rows, PROMOTED_ROWS)
-        self.promoted_rows = promoted_rows
+        self.avoidance = avoidance if avoidance is not None else Avoidance()
+        self.safeguards = safeguards if safeguards is not None else Safeguards()
+        options = solver if solver is not None else SolverOptions()
         self.limits = JointLimits.from_robot(robot, max_joint_step, dt)
-        self.solver = HierarchySolver(eps_abs=eps_abs, qp_solver=qp_solver, core=core)
+        self.solver = HierarchySolver(eps_abs=options.eps_abs, qp_solver=options.qp_solver,
+                                      core=options.core)
+        self.refiner = Refiner(robot, self.limits, self.solver, self.damping)
+        # The observers resolved and the obstacles packed, reused while the caller passes the
+        # same (frozen) objects: a moved obstacle is a new object.
         self._observer_set: ObserverSet | None = None
         self._obstacle_batch: ObstacleBatch | None = None
-
-    def _observers(self, observers: Sequence[Observer]) -> ObserverSet:
-        # Resolved once and reused while the caller passes the same observer objects.
-        cached = self._observer_set
-        if cached is None or not _same_objects(cached.observers, observers):
-            cached = ObserverSet.from_observers(self.robot, observers)
-            self._observer_set = cached
-        return cached
-
-    def _obstacles(self, obstacles: Sequence[Obstacle] | Obstacle) -> ObstacleBatch:
-        # Packed once and reused while the caller passes the same obstacle objects (they are
-        # frozen, so the same objects are the same obstacles); a moved obstacle is a new one.
-        items = validate_obstacles(obstacles)
-        cached = self._obstacle_batch
-        if cached is None or not _same_objects(cached.obstacles, items):
-            cached = ObstacleBatch(items)
-            self._obstacle_batch = cached
-        return cached
 
     def step(
         self,
@@ -347,249 +248,141 @@ class IK:
     ) -> StepResult:
         """One update from ``q`` (docs/design.md §4); ``levels`` in priority order, highest first.
 
-        ``obstacles`` are where they will be when the update lands.  ``obstacle_motion``
-        ((K, 3) [m], optional) is how far each moved over the update (see
-        :func:`smoothik.geometry.obstacle_displacement`): observers then react to the motion
-        relative to the obstacles, so a moving obstacle pushes them through its zone instead of
-        only once it is inside them.
+        Args:
+            q: (nq,) the configuration.
+            levels: the user's levels, highest priority first.
+            obstacles: where the obstacles will be when the update lands.
+            observers: the observers on the robot.
+            obstacle_motion: (K, 3) how far each obstacle moved over the update [m] (see
+                :func:`smoothik.geometry.obstacle_displacement`): observers then react to the
+                motion relative to the obstacles, so a moving obstacle pushes them through its
+                zone instead of only once it is inside them.
+            self_collision: pairs of body parts kept apart by the same zones on their relative
+                motion (:class:`~smoothik.SelfCollision`).
 
-        ``self_collision`` (a :class:`~smoothik.SelfCollision`) keeps the body out of itself
-        with the same machinery on the relative motion of each pair (see
-        :class:`smoothik.selfcollision.SelfPass`); its distances are in
-        :attr:`StepResult.self_distances`.
+        Returns:
+            The :class:`StepResult`: the new configuration and what each stage did.
         """
+        clock = _Clock()
+        ctx = self._context(q, levels, obstacles, observers, obstacle_motion, self_collision)
+        clock.lap("kinematics")
+        first_problem, corrected, rows = self._first_pass(ctx)
+        clock.lap("tasks")
+        second: SecondPass | None = None
+        try:
+            first = solution = self.solver.solve_problem(first_problem, trusted=True)
+            clock.lap("pass1")
+            promoted, self_promoted = promotions_after(ctx, first.x, self.avoidance)
+            clock.lap("observers")
+            if promoted or self_promoted:
+                below = self_collision.below_levels if self_collision is not None else 0
+                second = second_pass(first_problem, promoted, self_promoted, self.avoidance,
+                                     below)
+                solution = self.solver.solve_problem(second.problem, trusted=True)
+                clock.lap("pass2")
+        except SolverError as failure:
+            if self.safeguards.on_failure == "raise":
+                raise
+            return _failed(ctx, corrected, failure, clock.done())
+        problem = second.problem if second is not None else first_problem
+        landing = self._land(ctx, problem, solution, rows)
+        clock.lap("integrate")
+        user_levels = second.user_levels if second is not None else range(len(ctx.levels))
+        return StepResult(
+            landing.q, landing.dq, landing.solution, first,
+            solution if second is not None else None,
+            second.promoted if second is not None else (), corrected, ctx.state.distances,
+            landing.solution.residuals[list(user_levels)], clock.done(),
+            step_scale=landing.scale, outside_limits=ctx.outside_limits,
+            self_distances=ctx.self_distances, self_promoted=tuple(self_promoted),
+            problems=(first_problem,) if second is None else (first_problem, second.problem),
+        )
+
+    def build_problem(
+        self,
+        q: np.ndarray,
+        levels: Sequence[Level],
+        obstacles: Sequence[Obstacle] = (),
+        observers: Sequence[Observer] = (),
+        *,
+        obstacle_motion: np.ndarray | None = None,
+        self_collision: SelfCollision | None = None,
+    ) -> HierarchyProblem:
+        """The problem pass 1 of :meth:`step` would solve from ``q`` (same arguments): the
+        user's rows with their effectors corrected, the joint bounds, the damping and the guard
+        rows. ``ik.solver.solve_problem(problem)`` solves it; :attr:`StepResult.problems` has
+        the problems an update actually solved."""
+        ctx = self._context(q, levels, obstacles, observers, obstacle_motion, self_collision)
+        return self._first_pass(ctx)[0]
+
+    # -- stages ----------------------------------------------------------------------------------
+    def _context(self, q: np.ndarray, levels: Sequence[Level], obstacles: Sequence[Obstacle],
+                 observers: Sequence[Observer], obstacle_motion: np.ndarray | None,
+                 self_collision: SelfCollision | None) -> UpdateContext:
+        """Validate the update's inputs and measure everything at ``q`` once."""
         if self_collision is not None and not isinstance(self_collision, SelfCollision):
             raise InvalidInput("self_collision", self_collision, "a smoothik.SelfCollision")
-        clock = _Clock()
         q = self.robot.validate_q(q)
         outside = self.limits.outside(q, LIMIT_TOL)
-        if outside and self.outside_limits == "raise":
+        if outside and self.safeguards.outside_limits == "raise":
             raise OutsideLimits(outside, LIMIT_TOL)
         levels = validate_levels(levels)
         batch = self._obstacles(obstacles)
-        motion_o = _validate_obstacle_motion(obstacle_motion, len(batch))
-        oset = self._observers(tuple(observers))
-        avoid = self.mode != "none"
-        hard_only = self.mode == "hard"
+        motion = validate_obstacle_motion(obstacle_motion, len(batch))
+        oset = self._observers(observers)
+        kin = self.robot.compute_kinematics(q, validate=False,
+                                            with_com=any(lv.needs_com for lv in levels))
+        return UpdateContext.measure(kin, levels, self.limits.bounds(q), batch, oset, motion,
+                                     self_collision, self.mode,
+                                     tuple(name for name, *_ in outside))
 
-        kin = self.robot.compute_kinematics(q)
-        lower, upper = self.limits.bounds(q)
-        clock.lap("kinematics")
-
-        stack = build_stack(levels, kin)
+    def _first_pass(self, ctx: UpdateContext
+                    ) -> tuple[HierarchyProblem, tuple[EffectorCorrection, ...], GuardRows]:
+        """Pass 1's problem: the user's rows, effectors corrected, and the guard rows."""
+        stack = build_stack(ctx.levels, ctx.kin)
         corrected: tuple[EffectorCorrection, ...] = ()
-        if avoid:
-            stack, corrected = correct_effectors(stack, batch, self.law, hard_only,
-                                                 self.overlap)
-        clock.lap("tasks")
+        if ctx.avoid:
+            stack, corrected = correct_effectors(stack, ctx.obstacles, self.avoidance.law,
+                                                 ctx.hard_only, self.avoidance.overlap)
+        rows = guard_rows(ctx) if ctx.avoid and self.safeguards.guard else GuardRows()
+        return (HierarchyProblem(stack.levels, ctx.lower, ctx.upper, self.damping,
+                                 rows.inequalities), corrected, rows)
 
-        state = observe(oset, kin, batch)
-        start_distances = None
-        if avoid and motion_o is not None and len(oset):
-            before = ObstacleBatch([o.translated(-dx) for o, dx in zip(batch.obstacles, motion_o,
-                                                                        strict=True)])
-            start_distances = observe(oset, kin, before).distances
-        guarded = avoid and self.guard
-        rows = approach_rows(oset, kin, state, batch) if guarded else None
-        if rows is not None:
-            rows = replace(rows, limits=_held_at_start(rows.limits, lower, upper))
-        limits = rows.limits if rows is not None else None
-        selfp = SelfPass(self_collision, kin) if self_collision is not None else None
-        self_avoid = avoid and selfp is not None and len(selfp) > 0
-        self_rows = selfp.guard_rows() if self_avoid and self.guard and selfp else None
-        if self_rows is not None:
-            limits = _stacked(limits, _held_at_start(self_rows, lower, upper))
-        self_promoted: list[SelfPromotion] = []
-        self_slots = (0, 0)  # (first index, count) of the self-collision levels in the stack
-        self_distances = selfp.state.distances if selfp is not None else np.zeros(0)
-        try:
-            first = self.solver.solve(stack.blocks, lower, upper, self.damping, limits)
-            last_blocks: tuple[LevelBlocks, ...] = tuple(stack.blocks)
-            clock.lap("pass1")
-            solution, second = first, None
-            promoted: list[Promotion] = []
-            for _ in range(self.max_passes - 1):
-                obstacle_pass = bool(avoid and len(oset) and len(batch))
-                if not (obstacle_pass or self_avoid):
-                    break
-                fresh: list[Promotion] = []
-                if obstacle_pass:
-                    motion = observer_motion(
-                        oset, kin, state, batch, solution.x, self.observer_motion
-                    )
-                    seen = {id(p.observer) for p in promoted}
-                    fresh = [
-                        p
-                        for p in find_promotions(
-                            oset, kin, state, motion, batch, self.law, hard_only,
-                            motion_o, start_distances, self.overlap,
-                        )
-                        if id(p.observer) not in seen
-                    ]
-                fresh_self = selfp.promotions(
-                    solution.x, self.law, hard_only, frozenset(p.pair for p in self_promoted)
-                ) if self_avoid and selfp is not None else []
-                clock.lap("observers")
-                if not fresh and not fresh_self:
-                    break
-                blocks, promoted = promoted_levels(
-                    self.policy(promoted + fresh), self.promoted_rows
-                )
-                self_promoted += fresh_self
-                # Self-collision pairs: below the obstacles' promoted levels, above the user's
-                # (or below the first ``below_levels`` of them, see SelfCollision).
-                self_blocks = SelfPass.levels(self_promoted, self.promoted_rows)
-                keep = self_collision.below_levels if self_collision is not None else 0
-                user = tuple(stack.blocks)
-                last_blocks = (tuple(blocks) + user[:keep] + tuple(self_blocks)
-                               + user[keep:])
-                self_slots = (len(blocks) + min(keep, len(user)), len(self_blocks))
-                second = self.solver.solve(last_blocks, lower, upper,
-                                           self.damping, limits)
-                solution = second
-                clock.lap("pass2")
-        except SolverError as failure:
-            if self.on_failure == "raise":
-                raise
-            return StepResult(
-                q.copy(),
-                np.zeros(self.robot.nv),
-                None,
-                None,
-                None,
-                (),
-                corrected,
-                state.distances,
-                np.full(len(levels), np.nan),
-                clock.done(),
-                ok=False,
-                failure=failure,
-                outside_limits=tuple(name for name, *_ in outside),
-                self_distances=self_distances,
-            )
+    def _land(self, ctx: UpdateContext, problem: HierarchyProblem,
+              solution: HierarchySolution, rows: GuardRows) -> Landing:
+        """``q ⊕ Δq``, the top level refined and the clearances checked (:func:`guard.land`)."""
+        guarded = ctx.avoid and self.safeguards.guard
+        pairs = ((ctx.observers, ctx.obstacles)
+                 if guarded and len(ctx.observers) and len(ctx.obstacles) else None)
+        # The top level's error and Jacobian at q, taken now: the refinement recomputes the
+        # kinematics (on the same data) at each trial configuration.
+        top = TopLevel.highest(ctx.levels, ctx.kin) if self.safeguards.refine_top_level else None
 
-        dq = solution.x
-        guard = (oset, batch) if guarded and len(oset) and len(batch) else None
-        # The top level's error and Jacobian at q, taken now: landing recomputes the kinematics
-        # (on the same data) at each trial configuration.
-        top = _TopLevel.highest(levels, kin) if self.refine_top_level else None
-        q_next = self._land(q, dq, top, guard)
-        scale = 1.0
-        check_self = self_avoid and self.guard and selfp is not None
-        if guard is not None or check_self:
-            # The rows above are first order; the real motion may still cut into an obstacle
-            # (or a pair into itself). Allowed: down to PENETRATION_TOL_M below the surface,
-            # and never deeper than now (no creeping in by a tolerance per update).
-            allowed = np.minimum(state.distances, -PENETRATION_TOL_M) - _ROUNDING_M
-            allowed_self = (np.minimum(selfp.state.distances, -PENETRATION_TOL_M) - _ROUNDING_M
-                            if check_self and selfp is not None else None)
+        def integrate(dq: np.ndarray) -> np.ndarray:
+            q_next = self.robot.integrate(ctx.q, dq)
+            return self.refiner(top, q_next, dq, pairs) if top is not None else q_next
 
-            def safe_at(q_try: np.ndarray, landed: np.ndarray | None = None) -> bool:
-                """Whether ``q_try`` keeps every observer–obstacle pair (``landed``: their
-                distances there, when already measured) and every self pair as allowed."""
-                if guard is not None:
-                    if landed is None:
-                        landed = observe_at(oset, self.robot, q_try, batch).distances
-                    if not (landed >= allowed).all():
-                        return False
-                return (allowed_self is None or selfp is None
-                        or bool((selfp.distances_at(q_try) >= allowed_self).all()))
+        def solve(p: HierarchyProblem) -> HierarchySolution:
+            return self.solver.solve_problem(p, trusted=True)
 
-            landed = observe_at(oset, self.robot, q_next, batch).distances if guard else None
-            if rows is not None and landed is not None and not (landed >= allowed).all():
-                # Second-order correction first (one more solve): tighten each close pair's
-                # row by what the real motion lost against its linear prediction, so that only
-                # the pairs at fault give way — halving the whole step would also halve the
-                # push of an observer a moving obstacle is driving out.
-                tighter = _second_order_limits(rows, state, dq, landed)
-                if tighter is not None and self_rows is not None:
-                    tighter = _stacked(tighter, _held_at_start(self_rows, lower, upper))
-                if tighter is not None:
-                    try:
-                        retry = self.solver.solve(last_blocks, lower, upper, self.damping,
-                                                  tighter)
-                    except SolverError:
-                        retry = None
-                    if retry is not None:
-                        q_retry = self._land(q, retry.x, top, guard)
-                        landed_retry = observe_at(oset, self.robot, q_retry, batch).distances
-                        if (landed_retry >= allowed).all():
-                            solution, dq, q_next = retry, retry.x, q_retry
-                            landed = landed_retry
-            # One halving loop for both checks, each landing measured once.
-            safe = safe_at(q_next, landed)
-            halvings = 0
-            while not safe and halvings < MAX_STEP_HALVINGS:
-                scale *= 0.5
-                halvings += 1
-                q_next = self._land(q, scale * dq, top, guard)
-                safe = safe_at(q_next)
-            if not safe:
-                scale, q_next = 0.0, q.copy()
-            if scale != 1.0:  # report what is applied, not what was solved
-                dq = scale * dq
-                solution = _applied(solution, last_blocks, dq)
-        clock.lap("integrate")
-        residuals = solution.residuals
-        if self_slots[1]:  # the user's levels around the self-collision ones
-            start, count = self_slots
-            residuals = np.concatenate([residuals[:start], residuals[start + count:]])
-        n_promoted = len(residuals) - len(levels)
-        return StepResult(
-            q_next,
-            dq,
-            solution,
-            first,
-            second,
-            tuple(promoted),
-            corrected,
-            state.distances,
-            residuals[n_promoted:],
-            clock.done(),
-            step_scale=scale,
-            outside_limits=tuple(name for name, *_ in outside),
-            self_distances=self_distances,
-            self_promoted=tuple(self_promoted),
-        )
+        return land(ctx, problem, solution, rows, integrate, solve,
+                    obstacles=pairs is not None, self_pairs=guarded and ctx.avoids_itself)
 
-    def _land(self, q: np.ndarray, dq: np.ndarray, top: _TopLevel | None,
-              guard: tuple[ObserverSet, ObstacleBatch] | None) -> np.ndarray:
-        """``q ⊕ Δq``, with the top level's second-order drift corrected if asked."""
-        q_next = self.robot.integrate(q, dq)
-        if top is not None:
-            q_next = self._refine(top, q_next, dq, guard)
-        return q_next
+    def _observers(self, observers: Sequence[Observer]) -> ObserverSet:
+        cached = self._observer_set
+        if cached is None or not _same_objects(cached.observers, observers):
+            cached = ObserverSet.from_observers(self.robot, tuple(observers))
+            self._observer_set = cached
+        return cached
 
-    def _refine(self, top: _TopLevel, q_next: np.ndarray, dq: np.ndarray,
-                guard: tuple[ObserverSet, ObstacleBatch] | None = None) -> np.ndarray:
-        """One Newton step on the highest user level at ``q_next`` (see ``refine_top_level``).
-
-        The level's error was meant to become ``e(q) + J(q) Δq`` (its linearised outcome);
-        integration misses that by O(|Δq|²). The correction ``δ`` solves ``J(q') δ = e_meant −
-        e(q')`` (damped least squares, joint bounds at ``q'``) and ``q' ← q' ⊕ δ``.
-        """
-        tasks = top.level.tasks
-        meant = top.error + top.jacobian @ dq
-        kin_next = self.robot.compute_kinematics(q_next, with_com=any(
-            isinstance(t, CoMTask) for t in tasks))
-        miss = meant - np.concatenate([t.compute_error(kin_next) for t in tasks])
-        if float(np.max(np.abs(miss), initial=0.0)) < 1e-12:
-            return q_next
-        A = np.vstack([t.compute_jacobian(kin_next) for t in tasks])
-        lower, upper = self.limits.bounds(q_next)
-        # A joint still outside its limits at q' is being brought back at the step bound
-        # already (outside_limits="recover"): the correction may not move it by another step.
-        outside = self.limits.outside_v(q_next)
-        if outside.size:
-            lower[outside] = upper[outside] = 0.0
-        limits = None
-        if guard is not None:  # the correction may not push an observer in either
-            oset, batch = guard
-            limits = approach_limits(oset, kin_next, observe(oset, kin_next, batch), batch)
-            if limits is not None:
-                limits = _held_at_start(limits, lower, upper)
-        delta = self.solver.solve([(A, miss)], lower, upper, self.damping, limits).x
-        return self.robot.integrate(q_next, delta)
+    def _obstacles(self, obstacles: Sequence[Obstacle] | Obstacle) -> ObstacleBatch:
+        cached = self._obstacle_batch
+        if (cached is not None and isinstance(obstacles, tuple | list)
+                and _same_objects(cached.obstacles, obstacles)):
+            return cached  # the very objects validated when they were packed
+        cached = ObstacleBatch(validate_obstacles(obstacles))
+        self._obstacle_batch = cached
+        return cached
 
     def solve(
         self,
@@ -603,7 +396,20 @@ class IK:
         self_collision: SelfCollision | None = None,
     ) -> SolveResult:
         """Iterate :meth:`step` until the step is smaller than ``tol`` (∞-norm of ``Δq``) or
-        every task error is below ``tol``; returns the trajectory and the final task errors."""
+        every task error is below ``tol``; returns the trajectory and the final task errors.
+
+        Args:
+            q: (nq,) the start configuration.
+            levels: the user's levels, highest priority first.
+            obstacles: the obstacles (static over the run).
+            observers: the observers on the robot.
+            max_iterations: the most updates run.
+            tol: step and error tolerance [rad or m].
+            self_collision: pairs of body parts kept apart (:class:`~smoothik.SelfCollision`).
+
+        Returns:
+            The :class:`SolveResult`.
+        """
         if not (isinstance(max_iterations, int) and max_iterations >= 1):
             raise InvalidInput("max_iterations", max_iterations, "an integer ≥ 1")
         if not (np.isfinite(tol) and tol > 0):
@@ -629,93 +435,29 @@ class IK:
         errors = task_errors(levels, self.robot.compute_kinematics(q))
         if errors and max(errors.values()) < tol:
             converged = True
-        oset, batch = self._observers(tuple(observers)), self._obstacles(obstacles)
+        oset, batch = self._observers(observers), self._obstacles(obstacles)
         clearance.append(observe_at(oset, self.robot, q, batch).min_clearance()
                          if len(oset) and len(batch) else float("inf"))
-        if self_collision is not None:
-            self_clearance.append(self_collision.distances(self.robot, q).min_clearance)
-        else:
-            self_clearance.append(float("inf"))
+        self_clearance.append(self_collision.distances(self.robot, q).min_clearance
+                              if self_collision is not None else float("inf"))
         return SolveResult(q, tuple(trajectory), errors, len(trajectory) - 1, converged, last,
                            tuple(clearance), tuple(self_clearance))
 
 
-def _stacked(first: LinearInequalities | None,
-             second: LinearInequalities) -> LinearInequalities:
-    """Two sets of guard rows as one."""
-    if first is None:
-        return second
-    return LinearInequalities(np.vstack([first.matrix, second.matrix]),
-                              np.concatenate([first.lower, second.lower]),
-                              np.concatenate([first.upper, second.upper]))
+def _same_objects(cached: Sequence[object], given: Sequence[object]) -> bool:
+    """Whether ``given`` holds the very objects of ``cached``, in order (identity, not value:
+    frozen inputs, so the same objects mean the same data)."""
+    return len(cached) == len(given) and all(a is b for a, b in zip(cached, given, strict=True))
 
 
-def _held_at_start(limits: LinearInequalities, lower: np.ndarray,
-                   upper: np.ndarray) -> LinearInequalities:
-    """The guard rows relaxed, where needed, to hold at the solver's start point ``Δq₀`` (0
-    clipped into the bounds).  ``Δq₀ ≠ 0`` only where the bounds force a move (a joint brought
-    back within its limits): a row it violates may not get worse than ``Δq₀`` makes it."""
-    start = np.minimum(np.maximum(0.0, lower), upper)
-    if not start.any():
-        return limits
-    at_start = limits.matrix @ start
-    if (at_start >= limits.lower).all() and (at_start <= limits.upper).all():
-        return limits
-    return LinearInequalities(limits.matrix, np.minimum(limits.lower, at_start),
-                              np.maximum(limits.upper, at_start))
-
-
-def _applied(solution: HierarchySolution, blocks: Sequence[LevelBlocks],
-             x: np.ndarray) -> HierarchySolution:
-    """``solution`` with ``x`` in place of its own and the residuals ‖A_k x − b_k‖ of ``x``."""
-    residuals = np.array([float(np.linalg.norm(blk[0] @ x - blk[1])) for blk in blocks])
-    x = x.copy()
-    x.setflags(write=False)
-    residuals.setflags(write=False)
-    return replace(solution, x=x, residuals=residuals)
-
-
-def _second_order_limits(rows: ApproachRows, state: ObserverState, dq: np.ndarray,
-                         landed: np.ndarray) -> LinearInequalities | None:
-    """The guard rows tightened by each pair's second-order loss under ``dq``; ``Δq = 0``
-    stays feasible.  None when no row can be tightened."""
-    limits, i_obs, k_obs = rows.limits, rows.observer_index, rows.obstacle_index
-    predicted = state.distances[i_obs, k_obs] + limits.matrix @ dq
-    lost = np.maximum(predicted - landed[i_obs, k_obs], 0.0)
-    lower = np.minimum(limits.lower + 1.5 * lost, 0.0)  # 1.5: the loss grows with the step
-    if not (lower > limits.lower).any():
-        return None
-    return LinearInequalities(limits.matrix, lower, limits.upper)
-
-
-def _validate_obstacle_motion(value: np.ndarray | None, k: int) -> np.ndarray | None:
-    if value is None:
-        return None
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInput("obstacle_motion", value, f"a ({k}, 3) float array [m]") from exc
-    if arr.shape != (k, 3):
-        raise InvalidInput("obstacle_motion", arr.shape, f"shape ({k}, 3), one row per obstacle")
-    if not np.isfinite(arr).all():
-        raise InvalidInput("obstacle_motion", arr, "finite numbers [m]")
-    return arr if arr.any() else None
-
-
-@dataclass(frozen=True)
-class _TopLevel:
-    """The highest user level with its stacked error and Jacobian at the update's ``q``."""
-
-    level: Level
-    error: np.ndarray
-    jacobian: np.ndarray
-
-    @classmethod
-    def highest(cls, levels: Sequence[Level], kin: Kinematics) -> _TopLevel:
-        """The highest level with tasks (empty levels are skipped, as the solver does)."""
-        level = next(lv for lv in levels if lv.tasks)  # validate_levels: one has tasks
-        return cls(level, np.concatenate([t.compute_error(kin) for t in level.tasks]),
-                   np.vstack([t.compute_jacobian(kin) for t in level.tasks]))
+def _failed(ctx: UpdateContext, corrected: tuple[EffectorCorrection, ...],
+            failure: SolverError, timings: dict[str, float]) -> StepResult:
+    """The result of an update whose solve failed (``Safeguards(on_failure="keep")``): the
+    input configuration, flagged."""
+    return StepResult(ctx.q.copy(), np.zeros(ctx.kin.robot.nv), None, None, None, (),
+                      corrected, ctx.state.distances, np.full(len(ctx.levels), np.nan),
+                      timings, ok=False, failure=failure, outside_limits=ctx.outside_limits,
+                      self_distances=ctx.self_distances)
 
 
 class _Clock:

@@ -36,7 +36,7 @@ def batch_problems(n: int = 100) -> list[Problem]:
         s = random_scene(SEED, i)
         problems.append(Problem(s.robot, s.levels, s.q0, s.obstacles, s.observers,
                                 dict(s.ik_options, mode=sik.MODES[i % 3],
-                                     qp_solver=("daqp", "proxsuite")),
+                                     solver=sik.SolverOptions(qp_solver=("daqp", "proxsuite"))),
                                 max_iterations=6))
     if n < 42:
         return problems

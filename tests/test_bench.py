@@ -13,6 +13,7 @@ import math
 
 import pytest
 
+import smoothik as sik
 from smoothik.bench import BenchOptions, case_names, results_json, run_bench
 from smoothik.bench.pink_ref import PINK_SOLVERS
 from smoothik.cli import main
@@ -146,7 +147,7 @@ def test_floor_records_the_level_qps_of_either_backend(order: tuple[str, str]) -
     from smoothik.scenes import get_scene
 
     setup = get_scene("pick-a-book").build()
-    record = record_floor(setup, "none", 40, qp_solver=order)
+    record = record_floor(setup, "none", 40, solver=sik.SolverOptions(qp_solver=order))
     backends = [item.backend for update in record.qps for item in update]
     assert backends, "pick-a-book solves bounded level QPs (joint limits bind)"
     # Which backend answers a level may differ between machines (rounding): only that each

@@ -92,7 +92,7 @@ def _record_scene(name: str, steps: int, mode: str) -> list[tuple[Any, ...]]:
 
     HierarchySolver.solve = spy  # type: ignore[method-assign]
     try:
-        run_scene(name, mode=mode, steps=steps, core="python")
+        run_scene(name, mode=mode, steps=steps, solver=sik.SolverOptions(core="python"))
     finally:
         HierarchySolver.solve = real  # type: ignore[method-assign]
     return problems
@@ -126,7 +126,7 @@ def test_both_cores_run_the_ill_posed_scenes_safely(name: str) -> None:
     either core the run keeps every pair out (1 mm), the feet fixed (1 µm) and the limits."""
     steps = min(25, get_scene(name).default_steps)
     for core_name in ("compiled", "python"):
-        run = run_scene(name, steps=steps, core=core_name)
+        run = run_scene(name, steps=steps, solver=sik.SolverOptions(core=core_name))
         robot = run.setup.robot
         lo, hi = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
         finite = (np.abs(lo) < 1e10) & (np.abs(hi) < 1e10)
@@ -143,8 +143,9 @@ def test_both_cores_run_the_ill_posed_scenes_safely(name: str) -> None:
 @pytest.mark.parametrize("name", ["pick-a-book", "chain-sphere"])
 def test_compiled_runs_keep_joint_limits_and_clearance(name: str) -> None:
     steps = 30
-    run_c = run_scene(name, steps=steps, core="compiled")
-    run_p = run_scene(name, steps=steps, core="python", qp_solver=EXACT_FIRST)
+    run_c = run_scene(name, steps=steps, solver=sik.SolverOptions(core="compiled"))
+    run_p = run_scene(name, steps=steps,
+                      solver=sik.SolverOptions(core="python", qp_solver=EXACT_FIRST))
     robot = run_c.setup.robot
     lo, hi = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
     finite = (np.abs(lo) < 1e10) & (np.abs(hi) < 1e10)  # URDF "no limit" is ±1.8e308
@@ -346,7 +347,7 @@ def test_unknown_core_names_are_rejected() -> None:
     with pytest.raises(UnknownName):
         HierarchySolver(core="fortran")
     with pytest.raises(UnknownName):
-        sik.IK(sik.load_robot("chain15"), core="fortran")
+        sik.IK(sik.load_robot("chain15"), solver=sik.SolverOptions(core="fortran"))
 
 
 # ------------------------------------------------------------------ installation
@@ -366,13 +367,14 @@ def test_without_the_extension_smoothik_warns_once_and_runs_the_python_core() ->
             warnings.simplefilter("always")
             robot = sik.load_robot("chain15")
             ik = sik.IK(robot, max_joint_step=0.1)
-            sik.IK(robot, core="compiled")
+            sik.IK(robot, solver=sik.SolverOptions(core="compiled"))
             levels = [sik.Level([sik.PositionTask("tip", [0.3, 0.4, 0.0])])]
             step = ik.step(np.full(robot.nq, 0.1), levels)
         missing = [w for w in caught if issubclass(w.category, core.CompiledCoreMissing)]
         assert len(missing) == 1, [str(w.message) for w in caught]
         assert ik.solver.core == "python"
-        ref = sik.IK(robot, max_joint_step=0.1, core="python").step(np.full(robot.nq, 0.1), levels)
+        ref = sik.IK(robot, max_joint_step=0.1, solver=sik.SolverOptions(core="python")).step(
+            np.full(robot.nq, 0.1), levels)
         assert np.array_equal(step.q, ref.q)
         print("OK")
     """)

@@ -17,11 +17,11 @@ import pytest
 
 import smoothik as sik
 from smoothik.geometry import ObstacleBatch, Sphere
+from smoothik.guard import approach_limits
 from smoothik.observers import (
     Observer,
     ObserverSet,
     _placements,
-    approach_limits,
     observe,
     observer_motion,
 )

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 import smoothik as sik
-from smoothik import two_pass
+from smoothik import guard
 from smoothik.correction import correct, correct_displacement
 from smoothik.errors import FrameNotFound, JointNotFound, OutsideLimits, UnknownName
 from smoothik.geometry import ObstacleBatch
+from smoothik.guard import approach_rows
 from smoothik.observers import (
     ObserverSet,
-    approach_rows,
     observe,
     observe_at,
     observer_motion,
@@ -54,7 +54,7 @@ def _user_residuals(ik: sik.IK, q: np.ndarray, levels, obstacles, dq: np.ndarray
     kin = ik.robot.compute_kinematics(q)
     stack = build_stack(levels, kin)
     stack, _ = correct_effectors(stack, ObstacleBatch(obstacles), linear, ik.mode == "hard")
-    return np.array([np.linalg.norm(blk[0] @ dq - blk[1]) for blk in stack.blocks])
+    return np.array([level.residual(dq) for level in stack.levels])
 
 
 @pytest.mark.parametrize("deep_checks", [2, 3])
@@ -67,7 +67,7 @@ def test_a_shortened_step_reports_what_was_applied(chain15, monkeypatch, deep_ch
     sphere = sik.Sphere([0.5, 0.35, 0.0], 0.2, zone=0.1)
     levels = _chain_levels(np.array([0.3, 0.8, 0.0]))
     ik = sik.IK(chain15, mode="hard", max_joint_step=0.1)
-    real_observe_at = two_pass.observe_at
+    real_observe_at = guard.observe_at
     checks = {"n": 0}
 
     def first_deep(*args, **kwargs):
@@ -78,7 +78,7 @@ def test_a_shortened_step_reports_what_was_applied(chain15, monkeypatch, deep_ch
         return type(state)(state.anchors, state.local_anchors, state.distances - 1.0,
                            state.normals)
 
-    monkeypatch.setattr(two_pass, "observe_at", first_deep)
+    monkeypatch.setattr(guard, "observe_at", first_deep)
     q = np.full(15, 0.05)
     shortened = 0
     for _ in range(5):
@@ -103,11 +103,11 @@ def test_a_step_given_up_reports_a_zero_step_and_checks_every_landing(chain15, m
     levels = _chain_levels(np.array([0.3, 0.8, 0.0]))
     ik = sik.IK(chain15, mode="hard", max_joint_step=0.1)
     counts = {"land": 0, "measure": 0}
-    real_land, real_observe_at = sik.IK._land, two_pass.observe_at
+    real_refine, real_observe_at = ik.refiner, guard.observe_at
 
-    def land(self, *args, **kwargs):
+    def refine(*args, **kwargs):  # called once per landing (the top level's refinement)
         counts["land"] += 1
-        return real_land(self, *args, **kwargs)
+        return real_refine(*args, **kwargs)
 
     def deep(*args, **kwargs):
         counts["measure"] += 1
@@ -115,8 +115,8 @@ def test_a_step_given_up_reports_a_zero_step_and_checks_every_landing(chain15, m
         return type(state)(state.anchors, state.local_anchors, state.distances - 1.0,
                            state.normals)
 
-    monkeypatch.setattr(sik.IK, "_land", land)
-    monkeypatch.setattr(two_pass, "observe_at", deep)
+    monkeypatch.setattr(ik, "refiner", refine)
+    monkeypatch.setattr(guard, "observe_at", deep)
     result = ik.step(q0, levels, [sphere], observers)
     assert result.step_scale == 0.0
     np.testing.assert_array_equal(result.q, q0)
@@ -126,7 +126,7 @@ def test_a_step_given_up_reports_a_zero_step_and_checks_every_landing(chain15, m
                                rtol=1e-12, atol=1e-15)
     # Every landing is measured once; at most the second-order retry and the halvings.
     assert counts["land"] == counts["measure"]
-    assert counts["land"] <= 2 + two_pass.MAX_STEP_HALVINGS
+    assert counts["land"] <= 2 + guard.MAX_STEP_HALVINGS
 
 
 # ---------------------------------------------------------- capsule observers' anchors
@@ -181,7 +181,7 @@ def test_the_second_order_retry_reads_its_pairs_from_the_rows(chain15):
     landed = observe_at(oset, chain15, chain15.integrate(q, dq), batch).distances.copy()
     i, k = int(rows.observer_index[3]), int(rows.obstacle_index[3])
     landed[i, k] -= 0.01  # one pair lost 1 cm against its linear prediction
-    tighter = two_pass._second_order_limits(rows, state, dq, landed)
+    tighter = guard._second_order_limits(rows, state, dq, landed)
     assert tighter is not None
     changed = np.flatnonzero(tighter.lower != rows.limits.lower)
     assert 3 in changed
@@ -230,7 +230,7 @@ def test_ik_passes_the_overlap_rule_down(chain15):
     levels = [sik.Level([sik.PositionTask("tip", tip + delta, gain=1.0, max_step=1.0)])]
     corrected = {}
     for rule in ("bounded", "paper"):
-        ik = sik.IK(chain15, max_joint_step=0.1, overlap=rule)
+        ik = sik.IK(chain15, max_joint_step=0.1, avoidance=sik.Avoidance(overlap=rule))
         (record,) = ik.step(q0, levels, spheres).corrected_effectors
         np.testing.assert_allclose(record.asked, delta, atol=1e-12)
         expected = correct_displacement(tip, delta, spheres, overlap=rule)  # type: ignore[arg-type]
@@ -238,7 +238,7 @@ def test_ik_passes_the_overlap_rule_down(chain15):
         corrected[rule] = record.corrected
     assert np.linalg.norm(corrected["bounded"] - corrected["paper"]) > 1e-4
     with pytest.raises(UnknownName, match="overlap"):
-        sik.IK(chain15, overlap="mean")
+        sik.Avoidance(overlap="mean")
 
 
 # ------------------------------------------------------------------- bad input
@@ -265,7 +265,8 @@ def test_recover_brings_a_joint_back_no_faster_than_the_step_bound(chain15):
     hi = float(chain15.upper_limits[2])
     q[2] = hi + 0.35
     levels = _chain_levels(np.array([0.5, 0.5, 0.0]))
-    ik = sik.IK(chain15, max_joint_step=0.1, outside_limits="recover")
+    ik = sik.IK(chain15, max_joint_step=0.1,
+                safeguards=sik.Safeguards(outside_limits="recover"))
     values = [q[2]]
     for _ in range(6):
         result = ik.step(q, levels)
@@ -276,7 +277,7 @@ def test_recover_brings_a_joint_back_no_faster_than_the_step_bound(chain15):
     assert values[-1] <= hi + 1e-12  # back within its limits
     assert np.diff(values).min() >= -0.1 - 1e-12  # never faster than the step bound
     with pytest.raises(UnknownName, match="outside_limits"):
-        sik.IK(chain15, outside_limits="clip")
+        sik.Safeguards(outside_limits="clip")
 
 
 def test_frame_placement_takes_a_name_and_unknown_names_are_explained(chain15):
@@ -328,7 +329,8 @@ def test_recover_next_to_an_obstacle_keeps_the_guard_solvable(chain15):
     u = (moved[i] - start[i]) / np.linalg.norm(moved[i] - start[i])
     ball = sik.Sphere(start[i] + u * (observers[i].shape.radius + 0.002 + 0.1), 0.1, zone=0.05)
     levels = [sik.Level([sik.PositionTask("tip", [0.5, 0.5, 0.0], max_step=0.02)])]
-    ik = sik.IK(chain15, max_joint_step=0.1, outside_limits="recover")
+    ik = sik.IK(chain15, max_joint_step=0.1,
+                safeguards=sik.Safeguards(outside_limits="recover"))
     result = ik.step(q, levels, [ball], observers)
     assert result.ok and result.outside_limits == ("joint_3",)
     assert result.dq[2] == pytest.approx(-0.1, abs=1e-12)  # the joint comes back at the bound

@@ -10,8 +10,8 @@ import pytest
 
 import smoothik as sik
 from smoothik.errors import InvalidInput, SmoothIKError
+from smoothik.guard import PENETRATION_TOL_M
 from smoothik.selfcollision import SelfPass
-from smoothik.two_pass import PENETRATION_TOL_M
 from smoothik.viscosity import linear
 
 
@@ -156,7 +156,8 @@ def test_talos_hands_across_the_body() -> None:
                                           max_step=0.02)]),
               sik.Level([sik.PostureTask(robot.q0, gain=0.05)])]
     for mode in ("none", "progressive"):
-        ik = sik.IK(robot, mode=mode, max_joint_step=0.05, qp_solver=("daqp", "proxsuite"))
+        ik = sik.IK(robot, mode=mode, max_joint_step=0.05,
+                    solver=sik.SolverOptions(qp_solver=("daqp", "proxsuite")))
         res = ik.solve(robot.q0, levels, max_iterations=40, self_collision=sc)
         if mode == "none":
             assert res.min_self_clearance < -0.01
@@ -202,4 +203,4 @@ def _tip_rhs(task: sik.PositionTask, kin: sik.Kinematics) -> np.ndarray:
     from smoothik.stack import build_stack
 
     stack = build_stack([sik.Level([task])], kin)
-    return np.asarray(stack.blocks[0][1])
+    return np.asarray(stack.levels[0].b)

@@ -246,8 +246,8 @@ def test_cli_unknown_scene_from_a_shell_has_no_traceback() -> None:
 # -- solver trouble is reported ----------------------------------------------------------------
 
 
-def _failing_ik(robot: sik.Robot, **kw: Any) -> sik.IK:
-    ik = sik.IK(robot, max_joint_step=0.001, **kw)
+def _failing_ik(robot: sik.Robot, on_failure: str = "raise") -> sik.IK:
+    ik = sik.IK(robot, max_joint_step=0.001, safeguards=sik.Safeguards(on_failure=on_failure))
     ik.solver.max_iter = 1  # proxsuite cannot converge in one iteration with bounds active
     ik.solver.fallback = False
     return ik
@@ -402,7 +402,8 @@ def test_sweep_scene_89_hard_update_is_solved(qp_solver: tuple[str, str], core: 
                                           max_step=0.02)]),
               sik.Level([sik.PostureTask(robot.q0, gain=0.05)])]
     ik = sik.IK(robot, mode="hard", max_joint_step=0.09517414777432223,
-                observer_motion="exact", promoted_rows="normal", qp_solver=qp_solver, core=core)
+                avoidance=sik.Avoidance(observer_motion="exact", promoted_rows="normal"),
+                solver=sik.SolverOptions(qp_solver=qp_solver, core=core))
     result = ik.step(np.array(Q_FAIL), levels, OBSTACLES_FAIL, human22_observers())
     assert result.ok
 

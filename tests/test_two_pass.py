@@ -109,7 +109,7 @@ def test_paper_policy_orders_hard_first_then_smooth_by_distance():
     assert [[p.observer.name for p in g] for g in groups] == [
         ["hard1", "hard2"], ["near"], ["mid"], ["far"]]
     blocks, placed = promoted_levels(groups)
-    assert [b[0].shape[0] for b in blocks] == [6, 3, 3, 3]
+    assert [b.A.shape[0] for b in blocks] == [6, 3, 3, 3]
     assert {p.observer.name: p.level for p in placed} == {
         "hard1": 0, "hard2": 0, "near": 1, "mid": 2, "far": 3}
 
@@ -133,7 +133,8 @@ def _chain_problem():
 @pytest.mark.parametrize("policy", ["paper", "single-level"])
 def test_promoted_levels_never_degrade_a_level_above(policy):
     robot, levels, obstacles, observers = _chain_problem()
-    ik = sik.IK(robot, mode="progressive", promotion=policy, max_joint_step=0.1)
+    ik = sik.IK(robot, mode="progressive", avoidance=sik.Avoidance(promotion=policy),
+                max_joint_step=0.1)
     q = robot.q0.copy()
     checked = 0
     for _ in range(150):
@@ -142,12 +143,13 @@ def test_promoted_levels_never_degrade_a_level_above(policy):
             # Re-solve the pass-2 stack truncated below each level: the full stack must reach
             # the same residual on that level (strict priority).
             kin = robot.compute_kinematics(q)
-            blocks, _ = promoted_levels(ik.policy(list(result.promoted)))
+            blocks, _ = promoted_levels(ik.avoidance.policy(list(result.promoted)))
             from smoothik.stack import build_stack, correct_effectors
 
             batch = ObstacleBatch(obstacles)
-            stack, _ = correct_effectors(build_stack(levels, kin), batch, ik.law, False)
-            full = tuple(blocks) + stack.blocks
+            stack, _ = correct_effectors(build_stack(levels, kin), batch, ik.avoidance.law,
+                                         False)
+            full = tuple(blocks) + stack.levels
             lower, upper = ik.limits.bounds(q)
             for k in range(1, len(full)):
                 alone = HierarchySolver().solve(full[:k], lower, upper, ik.damping)
@@ -188,19 +190,48 @@ def test_mode_none_ignores_obstacles():
 
 @pytest.mark.parametrize("kwargs, error", [
     ({"mode": "soft"}, UnknownName),
-    ({"observer_motion": "guess"}, UnknownName),
-    ({"promotion": "random"}, UnknownName),
-    ({"viscosity": "cubic"}, UnknownName),
     ({"damping": -1.0}, InvalidInput),
-    ({"max_passes": 0}, InvalidInput),
-    ({"on_failure": "ignore"}, UnknownName),
-    ({"promoted_rows": "tangent"}, UnknownName),
+    ({"damping": float("nan")}, InvalidInput),
     ({"max_joint_step": -0.1}, InvalidInput),
     ({"dt": 0.0}, InvalidInput),
+    ({"avoidance": "paper"}, InvalidInput),
+    ({"safeguards": {"guard": False}}, InvalidInput),
+    ({"solver": ("daqp",)}, InvalidInput),
 ])
 def test_bad_ik_options(chain15, kwargs, error):
     with pytest.raises(error):
         sik.IK(chain15, **kwargs)
+
+
+@pytest.mark.parametrize("group, kwargs, error", [
+    (sik.Avoidance, {"observer_motion": "guess"}, UnknownName),
+    (sik.Avoidance, {"promotion": "random"}, UnknownName),
+    (sik.Avoidance, {"viscosity": "cubic"}, UnknownName),
+    (sik.Avoidance, {"viscosity": 3.0}, InvalidInput),
+    (sik.Avoidance, {"overlap": "mean"}, UnknownName),
+    (sik.Avoidance, {"promoted_rows": "tangent"}, UnknownName),
+    (sik.Safeguards, {"on_failure": "ignore"}, UnknownName),
+    (sik.Safeguards, {"outside_limits": "clip"}, UnknownName),
+    (sik.Safeguards, {"guard": 1}, InvalidInput),
+    (sik.SolverOptions, {"qp_solver": ("daqp", "daqp")}, InvalidInput),
+    (sik.SolverOptions, {"qp_solver": ("cvxopt",)}, InvalidInput),
+    (sik.SolverOptions, {"eps_abs": 0.0}, InvalidInput),
+    (sik.SolverOptions, {"core": "fortran"}, UnknownName),
+])
+def test_bad_option_groups(group, kwargs, error):
+    """Each option group checks its fields once, when it is built."""
+    with pytest.raises(error):
+        group(**kwargs)
+
+
+def test_option_groups_resolve_names_once_and_compare_by_value():
+    smooth = sik.Avoidance(viscosity="smoothstep", promotion="single-level")
+    assert smooth.law is sik.viscosity.LAWS["smoothstep"]
+    assert smooth == sik.Avoidance(viscosity="smoothstep", promotion="single-level")
+    assert smooth != sik.Avoidance()
+    assert sik.SolverOptions(qp_solver="daqp").qp_solver == ("daqp",)
+    paper = sik.Safeguards.paper()
+    assert not paper.guard and not paper.refine_top_level
 
 
 def test_bad_step_inputs_leave_ik_usable(chain15):
@@ -227,7 +258,7 @@ def test_solver_failure_is_raised_or_flagged(chain15):
     with pytest.raises(SolverError) as info:
         strict.step(q0, levels)
     assert info.value.level == 0 and info.value.status
-    keep = sik.IK(chain15, max_joint_step=0.001, on_failure="keep")
+    keep = sik.IK(chain15, max_joint_step=0.001, safeguards=sik.Safeguards(on_failure="keep"))
     keep.solver.max_iter = 1
     keep.solver.fallback = False
     result = keep.step(q0, levels)
@@ -263,7 +294,8 @@ def _random_chain_case(robot, rng, observers):
 def test_approach_limits_are_the_linearised_distances(chain15, rng):
     """Each row predicts the change of its pair's distance to first order (central check on
     a small step), and Δq = 0 satisfies every row."""
-    from smoothik.observers import ObserverSet, approach_limits, observe, observe_at
+    from smoothik.guard import approach_limits
+    from smoothik.observers import ObserverSet, observe, observe_at
 
     observers = chain_observers()
     oset = ObserverSet.from_observers(chain15, observers)
@@ -296,7 +328,8 @@ def test_guard_keeps_random_chains_out_where_the_paper_alone_does_not(chain15, m
     worst = {}
     for guard in (False, True):
         rng = np.random.default_rng(3)
-        ik = sik.IK(chain15, mode=mode, max_joint_step=0.1, guard=guard)
+        ik = sik.IK(chain15, mode=mode, max_joint_step=0.1,
+                    safeguards=sik.Safeguards(guard=guard))
         worst[guard] = np.inf
         for _ in range(12):
             q, sphere = _random_chain_case(chain15, rng, observers)

@@ -28,6 +28,7 @@ from smoothik.bench.measure import Progress, Stats, interleave, runs_needed, upd
 from smoothik.bench.pink_ref import PinkRunner, level_costs_for, pink_available
 from smoothik.bench.runs import FloorRunner, SceneRunner, record_floor
 from smoothik.geometry import Cylinder, HalfSpace
+from smoothik.options import SolverOptions
 from smoothik.scenes import SceneSetup, get_scene
 from smoothik.scenes.humanoids import talos_observers
 from smoothik.scenes.talos import RIGHT_HAND, talos_reach_setup
@@ -87,14 +88,14 @@ def run_cores(opts: Any, progress: Progress) -> list[Any]:
     scene_runners: dict[tuple[str, str], SceneRunner] = {}
     for core in cores:
         for case, (build, mode, steps) in builders.items():
-            runner = SceneRunner(build(), mode, steps, core=core)
+            runner = SceneRunner(build(), mode, steps, solver=SolverOptions(core=core))
             scene_runners[case, core] = runner
             runners[f"{case}/{core}"] = runner
     # The floor: Pinocchio's kinematics and daqp's solves of the level QPs of the same run (the
     # Python core records them; daqp is the fastest exact solver of these QPs).
     talos_setup = talos.build()
-    record = record_floor(talos.build(), talos.default_mode, talos_steps, core="python",
-                          qp_solver=("daqp", "proxsuite"))
+    record = record_floor(talos.build(), talos.default_mode, talos_steps,
+                          solver=SolverOptions(qp_solver=("daqp", "proxsuite"), core="python"))
     floor = FloorRunner(talos_setup.robot, record, 1e-9, 300)
     runners["floor"] = floor
     pink: PinkRunner | None = None

@@ -28,6 +28,7 @@ from proxsuite import proxqp
 
 from smoothik import hierarchy
 from smoothik.hierarchy import _DAQP_OPTIONS, _PROXSUITE_EPS_FACTOR, _PROXSUITE_MAX_ITER_IN
+from smoothik.options import SolverOptions
 from smoothik.robot import Kinematics, Robot
 from smoothik.scenes.base import SceneSetup
 from smoothik.tasks import Level
@@ -239,7 +240,8 @@ def record_floor(setup: SceneSetup, mode: str, steps: int, **ik_overrides: Any) 
     replaced, for this run only, by a recording stand-in).
     """
     # The Python core: its level QPs are what the floor replays (the compiled core's are C++).
-    runner = SceneRunner(setup, mode, steps, **{"core": "python", **ik_overrides})
+    runner = SceneRunner(setup, mode, steps, **{"solver": SolverOptions(core="python"),
+                                                **ik_overrides})
     ik, robot = runner.ik, setup.robot
     seen: list[LevelQP] = []
     calls: list[tuple[np.ndarray, bool]] = []
@@ -254,9 +256,9 @@ def record_floor(setup: SceneSetup, mode: str, steps: int, **ik_overrides: Any) 
 
     original = robot.compute_kinematics
 
-    def recording(q: np.ndarray, *, with_com: bool = True) -> Kinematics:
+    def recording(q: np.ndarray, *, with_com: bool = True, validate: bool = True) -> Kinematics:
         calls.append((np.array(q, dtype=float), with_com))
-        return original(q, with_com=with_com)
+        return original(q, with_com=with_com, validate=validate)
 
     kin_per_update: list[tuple[KinematicsCall, ...]] = []
     qps_per_update: list[tuple[LevelQP, ...]] = []

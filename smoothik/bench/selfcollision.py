@@ -51,7 +51,7 @@ def _runners(name: str, steps: int) -> tuple[dict, dict]:
     steps_dq = [STEP_RAD * rng.uniform(-1.0, 1.0, robot.nv) for _ in range(steps)]
     kins = []
     for q in configs:  # each its own data: the views stay valid side by side
-        kins.append(Kinematics(robot, q, robot.model.createData(), False))
+        kins.append(Kinematics(robot, q, robot.model.createData(), False))  # never stale
 
     def measure() -> np.ndarray:
         out = np.empty(steps)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -17,6 +17,7 @@ import numpy as np
 from smoothik.errors import InvalidInput, UnknownName
 from smoothik.geometry import Obstacle, ObstacleBatch, obstacle_displacement
 from smoothik.observers import Observer, ObserverSet, observe
+from smoothik.options import Avoidance
 from smoothik.robot import Robot
 from smoothik.selfcollision import SelfCollision
 from smoothik.tasks.base import Level
@@ -170,6 +171,14 @@ class SceneRun:
         return out
 
 
+def make_ik(robot: Robot, mode: str, observer_motion: str, options: dict[str, Any]) -> IK:
+    """The IK of a scene run: its options, with ``observer_motion`` in their avoidance."""
+    options = dict(options)
+    avoidance = options.pop("avoidance", None) or Avoidance()
+    return IK(robot, mode=mode, avoidance=replace(avoidance, observer_motion=observer_motion),
+              **options)
+
+
 def _motion(before: Sequence[Obstacle], after: Sequence[Obstacle]) -> np.ndarray | None:
     """(K, 3) displacement of each obstacle over one update [m], None when none moved."""
     if len(before) != len(after):
@@ -224,9 +233,7 @@ def run_scene(
         raise InvalidInput("steps", steps, "an integer ≥ 1")
     setup = scene.build() if setup is None else setup
     robot = setup.robot
-    ik = IK(
-        robot, mode=mode, observer_motion=observer_motion, **{**setup.ik_options, **ik_overrides}
-    )
+    ik = make_ik(robot, mode, observer_motion, {**setup.ik_options, **ik_overrides})
     oset = ObserverSet.from_observers(robot, setup.observers)
     q = setup.q0.copy()
     trajectory = [q]

@@ -14,6 +14,7 @@ import numpy as np
 
 from smoothik.geometry import Capsule, Cylinder, HalfSpace, Sphere
 from smoothik.observers import Observer
+from smoothik.options import Avoidance
 from smoothik.robot import load_robot
 from smoothik.scenes.base import Scene, SceneRun, SceneSetup, register
 from smoothik.tasks import CoMTask, FrameTask, Level, PositionTask, PostureTask
@@ -82,7 +83,8 @@ def pick_a_book_setup(book: tuple[float, float, float] = BOOK_POSITION,
                       obstacles=lambda i: (wall,), observers=back_observers(),
                       # Promoted observers ask only their normal motion: asking pass 1's
                       # tangential motion too, above the feet, made the feet slide 3-4 mm.
-                      ik_options={"max_joint_step": 0.05, "promoted_rows": "normal"},
+                      ik_options={"max_joint_step": 0.05,
+                                  "avoidance": Avoidance(promoted_rows="normal")},
                       goal_task="reach book", obstacle_names=("wall",),
                       unreached_note=PICK_A_BOOK_NOTE,
                       metrics={"hand_to_book_m": _hand_to_book, "feet_drift_m": _feet_drift})
@@ -124,7 +126,8 @@ def _whole_body_reach(robot_name: str, q0: np.ndarray | None, feet: tuple[str, s
                       # Normal rows for promoted observers, as in pick-a-book: position rows
                       # pin pass 1's tangential motion above the feet (measured on G1: feet
                       # 2-17 cm off during the run with them, 1.7 µm without).
-                      ik_options={"max_joint_step": max_joint_step, "promoted_rows": "normal"},
+                      ik_options={"max_joint_step": max_joint_step,
+                                  "avoidance": Avoidance(promoted_rows="normal")},
                       goal_task="reach", obstacle_names=obstacle_names,
                       unreached_note=unreached_note,
                       metrics={"feet_drift_m": _feet_drift})

@@ -14,6 +14,7 @@ import warnings
 import numpy as np
 
 from smoothik.collision import observers_from_collision
+from smoothik.options import Avoidance, SolverOptions
 from smoothik.robot import Robot, load_robot
 from smoothik.scenes.base import Scene, SceneRun, SceneSetup, register
 from smoothik.selfcollision import SelfCollision
@@ -58,8 +59,8 @@ def _crossed_hands_setup(robot: Robot, q0: np.ndarray, feet: tuple[str, str],
         robot=robot, q0=q0, levels=lambda i, q: levels,
         # Normal rows for the promoted pairs, as in the other feet-fixed scenes: position rows
         # pin pass 1's tangential motion above the feet.
-        ik_options={"max_joint_step": 0.05, "promoted_rows": "normal",
-                    "qp_solver": ("daqp", "proxsuite")},
+        ik_options={"max_joint_step": 0.05, "avoidance": Avoidance(promoted_rows="normal"),
+                    "solver": SolverOptions(qp_solver=("daqp", "proxsuite"))},
         goal_task="left hand",
         metrics={"feet_drift_m": _feet_drift},
         unreached_note=("Expected: each target is inside the body; the hands stop at the "

@@ -8,6 +8,7 @@ the fraction ``gain`` of the error:  ``J Δq = −gain · e``.
 
 from __future__ import annotations
 
+import abc
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -91,8 +92,11 @@ class TaskRows:
 
 
 @dataclass(frozen=True)
-class Task:
+class Task(abc.ABC):
     """Base class of tasks: subclasses implement ``compute_error`` and ``compute_jacobian``.
+
+    A task that reads the centre of mass (``kin.com``, ``kin.com_jacobian``) says so with the
+    class attribute ``needs_com = True``: the update computes it only for such tasks.
 
     Attributes:
         weight: weight of the task's rows within their level (scalar or one per row, > 0).
@@ -103,6 +107,8 @@ class Task:
     """
 
     error_unit: ClassVar[str] = "m or rad"
+    #: Whether the task reads the centre of mass from the kinematics.
+    needs_com: ClassVar[bool] = False
     weight: float | Sequence[float] = field(default=1.0, kw_only=True)
     gain: float = field(default=1.0, kw_only=True)
     name: str = field(default="", kw_only=True)
@@ -120,13 +126,13 @@ class Task:
     def default_name(self) -> str:
         return type(self).__name__
 
+    @abc.abstractmethod
     def compute_error(self, kin: Kinematics) -> np.ndarray:
         """Task error ``e(q)`` (metres / radians); the task is met when it is zero."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def compute_jacobian(self, kin: Kinematics) -> np.ndarray:
         """Jacobian ``∂e/∂Δq`` (m, nv) at ``q`` (LOCAL_WORLD_ALIGNED for Cartesian tasks)."""
-        raise NotImplementedError
 
     def asked_step(self, error: np.ndarray) -> np.ndarray:
         """Right-hand side ``b = −gain · e``, clamped by the task's maximum step."""
@@ -189,6 +195,8 @@ class Level:
 
     tasks: tuple[Task, ...]
     name: str = ""
+    #: Whether a task of the level reads the centre of mass (see :attr:`Task.needs_com`).
+    needs_com: bool = field(default=False, init=False, compare=False)
 
     def __init__(self, tasks: Task | Sequence[Task], name: str = "") -> None:
         items = (tasks,) if isinstance(tasks, Task) else tuple(tasks)
@@ -197,3 +205,4 @@ class Level:
                 raise InvalidInput("tasks", t, "smoothik tasks (FrameTask, PositionTask, ...)")
         object.__setattr__(self, "tasks", items)
         object.__setattr__(self, "name", name or " + ".join(t.name for t in items))
+        object.__setattr__(self, "needs_com", any(t.needs_com for t in items))

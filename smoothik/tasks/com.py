@@ -27,6 +27,7 @@ class CoMTask(Task):
     """
 
     error_unit: ClassVar[str] = "m"
+    needs_com: ClassVar[bool] = True
     target: Any
     axes: str = "xyz"
     max_step: float = field(default=0.05, kw_only=True)

@@ -1,0 +1,109 @@
+"""Refinement of the highest user level after integrating (beyond the paper).
+
+A step ``Δq`` is solved at first order: the highest level's error was meant to become
+``e(q) + J(q) Δq``, and integration misses that by ``O(|Δq|²)`` — a "fixed" foot drifts a
+little at every update. :class:`Refiner` corrects it with one Newton step at the new
+configuration ``q'``: ``δ`` solves ``J(q') δ = e_meant − e(q')`` (damped least squares within
+the joint bounds at ``q'``, and within the guard rows there) and ``q' ← q' ⊕ δ``.
+Switched by :attr:`smoothik.Safeguards.refine_top_level`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from smoothik.geometry import ObstacleBatch
+from smoothik.guard import approach_limits
+from smoothik.hierarchy import HierarchySolver
+from smoothik.limits import JointLimits
+from smoothik.observers import ObserverSet, observe
+from smoothik.problem import HierarchyProblem, LevelRows
+from smoothik.robot import Kinematics, Robot
+from smoothik.tasks.base import Level
+
+__all__ = ["Refiner", "TopLevel"]
+
+# A miss below this [m or rad] is rounding: no correction is solved.
+_MISS_TOL = 1e-12
+
+
+@dataclass(frozen=True)
+class TopLevel:
+    """The highest user level with its stacked error and Jacobian at the update's ``q``.
+
+    Attributes:
+        level: the level.
+        error: its tasks' errors, stacked [m or rad].
+        jacobian: their Jacobians, stacked (m, nv).
+    """
+
+    level: Level
+    error: np.ndarray
+    jacobian: np.ndarray
+
+    @classmethod
+    def highest(cls, levels: Sequence[Level], kin: Kinematics) -> TopLevel:
+        """The highest level with tasks (empty levels are skipped, as the solver does)."""
+        level = next(lv for lv in levels if lv.tasks)  # validate_levels: one has tasks
+        return cls(level, np.concatenate([t.compute_error(kin) for t in level.tasks]),
+                   np.vstack([t.compute_jacobian(kin) for t in level.tasks]))
+
+
+@dataclass(frozen=True)
+class Refiner:
+    """One Newton step on the highest user level after integrating.
+
+    Attributes:
+        robot: the robot.
+        limits: its joint limits and step bounds.
+        solver: the level solver.
+        damping: Tikhonov damping of the correction [1/(unit of Δq)²].
+    """
+
+    robot: Robot
+    limits: JointLimits
+    solver: HierarchySolver
+    damping: float
+
+    def __call__(self, top: TopLevel, q_next: np.ndarray, dq: np.ndarray,
+                 pairs: tuple[ObserverSet, ObstacleBatch] | None = None) -> np.ndarray:
+        """``q_next`` corrected so that ``top`` ends where ``dq`` meant it to.
+
+        Args:
+            top: the highest level at the update's ``q``.
+            q_next: ``q ⊕ dq``.
+            dq: the step applied [rad or m].
+            pairs: the observers and obstacles whose guard rows the correction keeps too
+                (None: no guard).
+
+        Returns:
+            The corrected configuration (``q_next`` itself when the miss is rounding).
+        """
+        tasks = top.level.tasks
+        meant = top.error + top.jacobian @ dq
+        kin_next = self.robot.compute_kinematics(q_next, with_com=top.level.needs_com,
+                                               validate=False)
+        miss = meant - np.concatenate([t.compute_error(kin_next) for t in tasks])
+        if float(np.max(np.abs(miss), initial=0.0)) < _MISS_TOL:
+            return q_next
+        A = np.vstack([t.compute_jacobian(kin_next) for t in tasks])
+        lower, upper = self.limits.bounds(q_next)
+        # A joint still outside its limits at q' is being brought back at the step bound
+        # already (Safeguards.outside_limits="recover"): the correction may not move it by
+        # another step.
+        outside = self.limits.outside_v(q_next)
+        if outside.size:
+            lower[outside] = upper[outside] = 0.0
+        inequalities = None
+        if pairs is not None:  # the correction may not push an observer in either
+            oset, batch = pairs
+            inequalities = approach_limits(oset, kin_next, observe(oset, kin_next, batch), batch)
+            if inequalities is not None:
+                inequalities = inequalities.held_at(np.minimum(np.maximum(0.0, lower), upper))
+        problem = HierarchyProblem((LevelRows(A, miss),), lower, upper, self.damping,
+                                   inequalities)
+        delta = self.solver.solve_problem(problem).x
+        return self.robot.integrate(q_next, delta)
