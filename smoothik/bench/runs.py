@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from types import SimpleNamespace
 from typing import Any
 from unittest import mock
@@ -240,8 +240,10 @@ def record_floor(setup: SceneSetup, mode: str, steps: int, **ik_overrides: Any) 
     replaced, for this run only, by a recording stand-in).
     """
     # The Python core: its level QPs are what the floor replays (the compiled core's are C++).
-    runner = SceneRunner(setup, mode, steps, **{"solver": SolverOptions(core="python"),
-                                                **ik_overrides})
+    # The floor replays the Python core's level QPs: the Python core unless one is named.
+    solver = ik_overrides.pop("solver", None) or SolverOptions()
+    runner = SceneRunner(setup, mode, steps, solver=replace(solver, core=solver.core or "python"),
+                         **ik_overrides)
     ik, robot = runner.ik, setup.robot
     seen: list[LevelQP] = []
     calls: list[tuple[np.ndarray, bool]] = []
