@@ -18,7 +18,7 @@ import numpy as np
 from smoothik.context import UpdateContext
 from smoothik.correction import OverlapRule, correct
 from smoothik.errors import InvalidInput, UnknownName
-from smoothik.geometry import Obstacle, ObstacleBatch
+from smoothik.geometry import ObstacleBatch
 from smoothik.observers import (
     Observer,
     ObserverMotion,
@@ -43,7 +43,6 @@ class Promotion:
     Attributes:
         observer: the observer.
         obstacle_index: index (in the update's obstacles) of the closest obstacle it would reach.
-        obstacle: that obstacle.
         distance: signed distance to it now [m].
         end_distance: signed distance at the end of its uncorrected displacement [m].
         state: ``"hard"`` (would end inside an obstacle) or ``"zone"`` (inside a smooth zone).
@@ -56,7 +55,6 @@ class Promotion:
 
     observer: Observer
     obstacle_index: int
-    obstacle: Obstacle
     distance: float
     end_distance: float
     state: str
@@ -208,7 +206,6 @@ def find_promotions(
             Promotion(
                 observer=oset.observers[i],
                 obstacle_index=k,
-                obstacle=obstacles.obstacles[k],
                 distance=float(state.distances[i, k]),
                 end_distance=float(d_end[i, k]),
                 state=result.state,

@@ -31,17 +31,12 @@ ViscosityLaw: TypeAlias = Callable[[NDArray[np.float64], "NDArray[np.float64] | 
 def linear(d: ArrayLike, D: ArrayLike) -> NDArray[np.float64]:
     """Linear viscosity ``η = clip(1 − d/D, 0, 1)`` (the default law, docs/design.md §3).
 
-    Parameters
-    ----------
-    d : array_like
-        Signed distance [m] of the displacement's end point to the obstacle.
-    D : array_like
-        Zone thickness [m], ``> 0`` (broadcast against ``d``).
+    Args:
+        d: signed distance [m] of the displacement's end point to the obstacle.
+        D: zone thickness [m], ``> 0`` (broadcast against ``d``).
 
-    Returns
-    -------
-    ndarray (a numpy scalar for scalar inputs)
-        ``η ∈ [0, 1]``: 1 for ``d ≤ 0``, 0 for ``d ≥ D``.
+    Returns:
+        ``η ∈ [0, 1]``: 1 for ``d ≤ 0``, 0 for ``d ≥ D`` (a numpy scalar for scalar inputs).
     """
     s = 1.0 - np.divide(d, D)
     return np.minimum(np.maximum(s, 0.0), 1.0)
@@ -64,12 +59,9 @@ LAWS: dict[str, ViscosityLaw] = {"linear": linear, "smoothstep": smoothstep}
 def get_law(name_or_callable: str | ViscosityLaw) -> ViscosityLaw:
     """The viscosity law named ``name_or_callable`` (a key of :data:`LAWS`), or the callable itself.
 
-    Raises
-    ------
-    UnknownName
-        For a string that is not a key of :data:`LAWS`.
-    InvalidInput
-        For anything that is neither a string nor a callable.
+    Raises:
+        UnknownName: for a string that is not a key of :data:`LAWS`.
+        InvalidInput: for anything that is neither a string nor a callable.
     """
     if isinstance(name_or_callable, str):
         try:

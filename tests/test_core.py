@@ -8,6 +8,7 @@ it was measured 9e-4 away from both exact answers on one level with damping-only
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import shutil
 import subprocess
@@ -77,24 +78,31 @@ def _compare(problem: tuple[Any, ...], dq_tol: float, relative: bool) -> None:
 # ------------------------------------------------------------------ every scene
 
 
+def _scene_solver(name: str, **changes: Any) -> sik.SolverOptions:
+    """The scene's own solver options (its QP order, say) with ``changes``."""
+    own = get_scene(name).build().ik_options.get("solver") or sik.SolverOptions()
+    return dataclasses.replace(own, **changes)
+
+
 def _record_scene(name: str, steps: int, mode: str) -> list[tuple[Any, ...]]:
     """The level problems a Python-core run of the scene solves, as given to the solver."""
     problems: list[tuple[Any, ...]] = []
-    real = HierarchySolver.solve
+    real = HierarchySolver.solve_problem
 
-    def spy(self: HierarchySolver, levels: Any, lower: Any = None, upper: Any = None,
-            damping: float = 1e-8, inequalities: Any = None) -> Any:
+    def spy(self: HierarchySolver, problem: sik.HierarchyProblem, **kwargs: Any) -> Any:
         problems.append((
-            [tuple(np.array(part) for part in level) for level in levels],
-            None if lower is None else np.array(lower), None if upper is None else np.array(upper),
-            damping, inequalities, self.eps_abs))
-        return real(self, levels, lower, upper, damping, inequalities)
+            [(np.array(level.A), np.array(level.b), np.array(level.w))
+             for level in problem.levels],
+            None if problem.lower is None else np.array(problem.lower),
+            None if problem.upper is None else np.array(problem.upper),
+            problem.damping, problem.inequalities, self.eps_abs))
+        return real(self, problem, **kwargs)
 
-    HierarchySolver.solve = spy  # type: ignore[method-assign]
+    HierarchySolver.solve_problem = spy  # type: ignore[method-assign]
     try:
-        run_scene(name, mode=mode, steps=steps, solver=sik.SolverOptions(core="python"))
+        run_scene(name, mode=mode, steps=steps, solver=_scene_solver(name, core="python"))
     finally:
-        HierarchySolver.solve = real  # type: ignore[method-assign]
+        HierarchySolver.solve_problem = real  # type: ignore[method-assign]
     return problems
 
 
@@ -126,7 +134,7 @@ def test_both_cores_run_the_ill_posed_scenes_safely(name: str) -> None:
     either core the run keeps every pair out (1 mm), the feet fixed (1 µm) and the limits."""
     steps = min(25, get_scene(name).default_steps)
     for core_name in ("compiled", "python"):
-        run = run_scene(name, steps=steps, solver=sik.SolverOptions(core=core_name))
+        run = run_scene(name, steps=steps, solver=_scene_solver(name, core=core_name))
         robot = run.setup.robot
         lo, hi = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
         finite = (np.abs(lo) < 1e10) & (np.abs(hi) < 1e10)
@@ -143,9 +151,9 @@ def test_both_cores_run_the_ill_posed_scenes_safely(name: str) -> None:
 @pytest.mark.parametrize("name", ["pick-a-book", "chain-sphere"])
 def test_compiled_runs_keep_joint_limits_and_clearance(name: str) -> None:
     steps = 30
-    run_c = run_scene(name, steps=steps, solver=sik.SolverOptions(core="compiled"))
+    run_c = run_scene(name, steps=steps, solver=_scene_solver(name, core="compiled"))
     run_p = run_scene(name, steps=steps,
-                      solver=sik.SolverOptions(core="python", qp_solver=EXACT_FIRST))
+                      solver=_scene_solver(name, core="python", qp_solver=EXACT_FIRST))
     robot = run_c.setup.robot
     lo, hi = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
     finite = (np.abs(lo) < 1e10) & (np.abs(hi) < 1e10)  # URDF "no limit" is ±1.8e308

@@ -142,9 +142,12 @@ def _talos() -> sik.Robot:
 
 
 def test_talos_hands_across_the_body() -> None:
-    """Feet fixed, CoM kept, each hand asked to the other side of the torso."""
+    """Feet fixed, CoM kept, each hand asked to the other side of the torso.  The pairs go
+    below the feet level (``below_levels=1``): above it, as the paper places promoted
+    effectors, they may move the feet (6 mm here; this test compared the feet with stale
+    kinematics, the same data, until reading stale kinematics raised)."""
     robot = _talos()
-    sc = sik.SelfCollision(sik.observers_from_collision(robot), zone=0.05)
+    sc = sik.SelfCollision(sik.observers_from_collision(robot), zone=0.05, below_levels=1)
     kin = robot.compute_kinematics(robot.q0)
     torso = kin.frame_placement("torso_2_link").translation
     feet = [sik.FrameTask(f, kin.frame_placement(f)) for f in ("left_sole_link",
@@ -164,8 +167,8 @@ def test_talos_hands_across_the_body() -> None:
             continue
         assert res.min_self_clearance >= -1e-3
         end = robot.compute_kinematics(res.q)
-        for f in ("left_sole_link", "right_sole_link"):
-            drift = end.frame_placement(f).translation - kin.frame_placement(f).translation
+        for foot in feet:  # the feet where they were at q0 (the tasks' targets)
+            drift = end.frame_placement(foot.frame).translation - foot.target.translation
             assert np.linalg.norm(drift) < 1e-3
 
 

@@ -97,7 +97,7 @@ def test_joint_limits_hold_over_1000_random_steps(robot_name, request, rng):
 
 def _promotion(name: str, state: str, end_distance: float) -> Promotion:
     obs = sik.Observer("tip", sik.Sphere([0, 0, 0], 0.01), name=name)
-    return Promotion(obs, 0, sik.Sphere([0, 0, 0], 0.1), end_distance + 0.01, end_distance,
+    return Promotion(obs, 0, end_distance + 0.01, end_distance,
                      state, np.zeros(3), np.zeros(3), jacobian=np.eye(3, 5))
 
 
