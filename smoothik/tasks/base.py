@@ -165,20 +165,33 @@ class Task(abc.ABC):
             raise ShapeMismatch(f"rows of task {self.name!r}",
                                 {"error": error.shape, "jacobian": A.shape},
                                 f"an error of m values and an (m, nv={nv}) Jacobian")
-        if not (np.isfinite(error).all() and np.isfinite(A).all()):
+        # One reduction each: a NaN or inf makes the sum non-finite (as may an overflow of
+        # finite values, which the exact check below then clears).
+        if not math.isfinite(float(error.sum()) + float(A.sum())) and not (
+                np.isfinite(error).all() and np.isfinite(A).all()):
             bad, what = (error, "error") if not np.isfinite(error).all() else (A, "jacobian")
             raise InvalidInput(f"{what} of task {self.name!r}", bad,
                                "finite values (no NaN or inf)")
-        try:
-            w = np.broadcast_to(np.asarray(self.weight, dtype=float), error.shape)
-        except ValueError:
-            raise InvalidInput("weight", self.weight, f"a scalar or {error.size} weights "
-                               f"(task {self.name!r})") from None
+        w = self._row_weights(error.size)
         b = np.asarray(self.asked_step(error), dtype=float)
         if b.shape != error.shape:
             raise ShapeMismatch(f"asked step of task {self.name!r}", b.shape,
                                 f"shape {error.shape} like its error")
         return TaskRows(A, b, w, self.effector(kin))
+
+    def _row_weights(self, rows: int) -> np.ndarray:
+        """(rows,) weight of each row, from ``weight`` (checked when the task was built)."""
+        weights = self.__dict__.get("_weights")
+        if weights is None:  # once per task: a frozen field, so the array never changes
+            weights = np.asarray(self.weight, dtype=float)
+            weights.setflags(write=False)
+            object.__setattr__(self, "_weights", weights)
+        if weights.ndim == 0 or weights.size == 1:
+            return np.full(rows, float(weights.reshape(-1)[0]))
+        if weights.shape != (rows,):
+            raise InvalidInput("weight", self.weight, f"a scalar or {rows} weights "
+                               f"(task {self.name!r})")
+        return weights
 
     def check_weight_size(self, rows: int) -> None:
         w = np.asarray(self.weight, dtype=float)
