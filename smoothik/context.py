@@ -15,7 +15,7 @@ import numpy as np
 
 from smoothik.errors import InvalidInput
 from smoothik.geometry import ObstacleBatch
-from smoothik.observers import ObserverSet, ObserverState, observe
+from smoothik.observers import ObserverSet, ObserverState, observe, placements
 from smoothik.robot import Kinematics
 from smoothik.selfcollision import SelfCollision, SelfPass
 from smoothik.tasks.base import Level
@@ -69,12 +69,14 @@ class UpdateContext:
                 mode: str, outside_limits: tuple[str, ...]) -> UpdateContext:
         """Measure every pair at the configuration of ``kin`` (inputs already validated)."""
         avoid = mode != "none"
-        state = observe(observers, kin, obstacles)
+        frames = placements(observers, kin)
+        state = observe(observers, kin, obstacles, frames)
         start_distances = None
         if avoid and obstacle_motion is not None and len(observers):
+            # The same placements, against the obstacles where they were.
             before = ObstacleBatch([o.translated(-dx) for o, dx in
                                     zip(obstacles.obstacles, obstacle_motion, strict=True)])
-            start_distances = observe(observers, kin, before).distances
+            start_distances = observe(observers, kin, before, frames).distances
         self_pass = SelfPass(self_collision, kin) if self_collision is not None else None
         return cls(kin.q, kin, levels, bounds[0], bounds[1], obstacles, observers, state,
                    obstacle_motion, start_distances, self_pass, avoid, mode == "hard",

@@ -181,9 +181,16 @@ def _measure(
     return ObserverState(anchors, local, dist, normals)
 
 
-def observe(oset: ObserverSet, kin: Kinematics, obstacles: ObstacleBatch) -> ObserverState:
-    """Every observer–obstacle pair at the configuration of ``kin``."""
-    R, p = _placements(oset, kin.data.oMf)
+def placements(oset: ObserverSet, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
+    """Rotations (N, 3, 3) and positions (N, 3) [m] of the observers' frames at ``kin``."""
+    return _placements(oset, kin.data.oMf)
+
+
+def observe(oset: ObserverSet, kin: Kinematics, obstacles: ObstacleBatch,
+            at: tuple[np.ndarray, np.ndarray] | None = None) -> ObserverState:
+    """Every observer–obstacle pair at the configuration of ``kin`` (``at``: the frames'
+    :func:`placements` there, when already read)."""
+    R, p = _placements(oset, kin.data.oMf) if at is None else at
     return _measure(oset, obstacles, R, p)
 
 
