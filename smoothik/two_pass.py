@@ -264,39 +264,43 @@ class IK:
             The :class:`StepResult`: the new configuration and what each stage did.
         """
         clock = _Clock()
+        # Kinematics at q, every pair measured once.
         ctx = self._context(q, levels, obstacles, observers, obstacle_motion, self_collision)
         clock.lap("kinematics")
+        # Pass 1: the user's levels, their effectors' displacements corrected.
         first_problem, corrected, rows = self._first_pass(ctx)
+        problems = [first_problem]
         clock.lap("tasks")
-        second: SecondPass | None = None
+        second = None
+        pass2: SecondPass | None = None
         try:
-            first = solution = self.solver.solve_problem(first_problem, trusted=True)
+            first = self.solver.solve_problem(first_problem, trusted=True)
             clock.lap("pass1")
+            # Observers: those Δθ₁ would take into a zone or an obstacle are promoted.
             promoted, self_promoted = promotions_after(ctx, first.x, self.avoidance)
             clock.lap("observers")
+            # Pass 2: the promoted observers as effectors above the user's levels.
             if promoted or self_promoted:
                 below = self_collision.below_levels if self_collision is not None else 0
-                second = second_pass(first_problem, promoted, self_promoted, self.avoidance,
-                                     below)
-                solution = self.solver.solve_problem(second.problem, trusted=True)
+                pass2 = second_pass(first_problem, promoted, self_promoted, self.avoidance,
+                                    below)
+                problems.append(pass2.problem)
+                second = self.solver.solve_problem(pass2.problem, trusted=True)
                 clock.lap("pass2")
         except SolverError as failure:
             if self.safeguards.on_failure == "raise":
                 raise
             return _failed(ctx, corrected, failure, clock.done())
-        problem = second.problem if second is not None else first_problem
-        landing = self._land(ctx, problem, solution, rows)
+        # Landing: q ⊕ Δθ, the top level refined, the real clearances checked.
+        landing = self._land(ctx, problems[-1], second if second is not None else first, rows)
         clock.lap("integrate")
-        user_levels = second.user_levels if second is not None else range(len(ctx.levels))
+        user_levels = list(pass2.user_levels if pass2 else range(len(ctx.levels)))
         return StepResult(
-            landing.q, landing.dq, landing.solution, first,
-            solution if second is not None else None,
-            second.promoted if second is not None else (), corrected, ctx.state.distances,
-            landing.solution.residuals[list(user_levels)], clock.done(),
-            step_scale=landing.scale, outside_limits=ctx.outside_limits,
-            self_distances=ctx.self_distances, self_promoted=tuple(self_promoted),
-            problems=(first_problem,) if second is None else (first_problem, second.problem),
-        )
+            landing.q, landing.dq, landing.solution, first, second,
+            pass2.promoted if pass2 else (), corrected, ctx.state.distances,
+            landing.solution.residuals[user_levels], clock.done(), step_scale=landing.scale,
+            outside_limits=ctx.outside_limits, self_distances=ctx.self_distances,
+            self_promoted=tuple(self_promoted), problems=tuple(problems))
 
     def build_problem(
         self,
