@@ -195,8 +195,7 @@ def _obstacles(robot: Robot, q0: np.ndarray, levels: Sequence[Level], oset: Obse
                rng: np.random.Generator) -> tuple[Obstacle, ...]:
     """1–10 obstacles near observers or near the way to a goal, none touching an observer."""
     kin = robot.compute_kinematics(q0)
-    anchors = [kin.point_position(int(fid), np.array(o.shape.center if isinstance(o.shape, (
-        Sphere, Cylinder)) else 0.5 * (o.shape.a + o.shape.b)))
+    anchors = [kin.point_position(int(fid), np.array(o.shape.center))
         for fid, o in zip(oset.frame_ids, oset.observers, strict=True)]
     goals = [(kin.point_position(robot.frame_id(t.frame), t.local_point), t.target)
              for lv in levels for t in lv.tasks if isinstance(t, PositionTask)]

@@ -56,8 +56,10 @@ import daqp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from smoothik import geometry, viscosity
+from smoothik import viscosity
 from smoothik.errors import InvalidInput, UnknownName
+from smoothik.geometry import MovingObstacle, Obstacle, sphere_distances
+from smoothik.geometry.checks import finite_scalar, vector3
 from smoothik.viscosity import ViscosityLaw
 
 FloatArray: TypeAlias = NDArray[np.float64]
@@ -348,7 +350,7 @@ def _checked_law_output(value: object, zone_hit: NDArray[np.bool_], n_obs: int) 
 def correct_displacement(
     point: ArrayLike,
     delta: ArrayLike,
-    obstacles: geometry.Obstacle | Sequence[geometry.Obstacle],
+    obstacles: Obstacle | Sequence[Obstacle],
     law: ViscosityLaw | str = viscosity.linear,
     *,
     radius: float = 0.0,
@@ -383,15 +385,15 @@ def correct_displacement(
     ndarray, shape (3,)
         The corrected displacement (a new array).
     """
-    p = geometry._vec3(point, "point")
-    dlt = geometry._vec3(delta, "delta")
-    r = geometry._scalar(radius, "radius", minimum=0.0)
+    p = vector3(point, "point")
+    dlt = vector3(delta, "delta")
+    r = finite_scalar(radius, "radius", minimum=0.0)
     eta_law = viscosity.get_law(law)
     check_overlap(overlap)
-    if isinstance(obstacles, geometry.MovingObstacle):
+    if isinstance(obstacles, MovingObstacle):
         raise _bad("obstacles", obstacles, "obstacles at one instant (use MovingObstacle.at(t))")
-    if isinstance(obstacles, geometry._OBSTACLE_TYPES):
-        obs: list[geometry.Obstacle] = [obstacles]
+    if isinstance(obstacles, Obstacle):
+        obs: list[Obstacle] = [obstacles]
     else:
         try:
             obs = list(obstacles)
@@ -399,7 +401,7 @@ def correct_displacement(
             raise _bad("obstacles", obstacles, "an obstacle or a sequence of obstacles") from None
     if not obs:
         return np.array(dlt)
-    distance, normal = geometry.sphere_distances(obs, np.stack((p, p + dlt)), r)
+    distance, normal = sphere_distances(obs, np.stack((p, p + dlt)), r)
     zone = np.array([o.zone for o in obs])
     result = correct(dlt, distance[0], distance[1], normal[1], zone, eta_law,
                      hard_only=hard_only, overlap=overlap)

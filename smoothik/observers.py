@@ -20,8 +20,6 @@ import numpy as np
 
 from smoothik.errors import InvalidInput, UnknownName
 from smoothik.geometry import (
-    Capsule,
-    Cylinder,
     DistanceQuery,
     ObserverShape,
     ObstacleBatch,
@@ -59,7 +57,7 @@ class Observer:
     name: str = ""
 
     def __post_init__(self) -> None:
-        if not isinstance(self.shape, (Sphere, Capsule, Cylinder)):
+        if not isinstance(self.shape, ObserverShape):
             raise InvalidInput("shape", self.shape, "a Sphere, Capsule or Cylinder")
         if not isinstance(self.frame, str) or not self.frame:
             raise InvalidInput("frame", self.frame, "a frame name")

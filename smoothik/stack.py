@@ -14,15 +14,7 @@ import numpy as np
 
 from smoothik.correction import OverlapRule, correct
 from smoothik.errors import EmptyStack, InvalidInput
-from smoothik.geometry import (
-    Capsule,
-    Cylinder,
-    HalfSpace,
-    MovingObstacle,
-    Obstacle,
-    ObstacleBatch,
-    Sphere,
-)
+from smoothik.geometry import MovingObstacle, Obstacle, ObstacleBatch
 from smoothik.problem import LevelRows
 from smoothik.robot import Kinematics
 from smoothik.tasks.base import Level, Task
@@ -65,13 +57,13 @@ def validate_obstacles(obstacles: Sequence[Obstacle] | Obstacle) -> tuple[Obstac
 
     A :class:`~smoothik.MovingObstacle` must be resolved first with ``.at(t)``.
     """
-    if isinstance(obstacles, (Sphere, Capsule, Cylinder, HalfSpace)):
+    if isinstance(obstacles, Obstacle):
         return (obstacles,)
     items = tuple(obstacles)
     for o in items:
         if isinstance(o, MovingObstacle):
             raise InvalidInput("obstacles", o, "static obstacles: call .at(t) on a moving one")
-        if not isinstance(o, (Sphere, Capsule, Cylinder, HalfSpace)):
+        if not isinstance(o, Obstacle):
             raise InvalidInput("obstacles", o, "Sphere, Capsule, Cylinder or HalfSpace objects")
     return items
 

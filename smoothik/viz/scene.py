@@ -29,7 +29,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from smoothik.errors import MissingExtra
+from smoothik.errors import InvalidInput, MissingExtra
 from smoothik.geometry import (
     Capsule,
     Cylinder,
@@ -37,8 +37,8 @@ from smoothik.geometry import (
     ObserverShape,
     Obstacle,
     Sphere,
-    _vec3,
 )
+from smoothik.geometry.checks import vector3 as _vec3
 from smoothik.observers import Observer
 from smoothik.robot import Robot
 from smoothik.scenes.base import SceneRun
@@ -210,7 +210,9 @@ def _obstacle_reference(o: Obstacle) -> np.ndarray:
         return np.asarray(o.center)
     if isinstance(o, Capsule):
         return np.asarray(o.a)
-    return np.asarray(o.normal) * o.offset
+    if isinstance(o, HalfSpace):
+        return np.asarray(o.normal) * o.offset
+    raise InvalidInput("obstacle", o, "a Sphere, Capsule, Cylinder or HalfSpace")
 
 
 def _three_position_quaternion(T: np.ndarray) -> tuple[list[float], list[float]]:
