@@ -8,7 +8,8 @@ and declares:
   normals of N points to K obstacles of its kind at once, from their packed parameters;
 * its **batch packing**, :meth:`Obstacle.pack`: the parameters of K obstacles of its kind as a
   tuple of arrays, built once per :class:`~smoothik.geometry.ObstacleBatch`;
-* its **coal shape**, :meth:`Obstacle.to_coal`, for observers that are not spheres;
+* its **coal shape**, :meth:`Obstacle.coal_shape` (cached by :meth:`Obstacle.to_coal`), for
+  observers that are not spheres;
 * how it moves: :meth:`Obstacle.translated` and :meth:`Obstacle.displacement_to`.
 
 Only the batched kernel exists: a single obstacle is a batch of one.  For a convex obstacle the
@@ -95,8 +96,22 @@ class Obstacle(abc.ABC):
         """
 
     @abc.abstractmethod
+    def coal_shape(self) -> tuple[coal.CollisionGeometry, coal.Transform3s]:
+        """A new ``coal`` geometry of this shape and its placement.
+
+        The placement is in the world for an obstacle, in the link frame for an observer.
+        Callers use :meth:`to_coal`, which builds it once.
+        """
+
     def to_coal(self) -> tuple[coal.CollisionGeometry, coal.Transform3s]:
-        """The cached ``coal`` geometry and its world placement (shared: do not mutate)."""
+        """:meth:`coal_shape`, built on first use and cached (shared: do not mutate)."""
+        try:
+            cached: tuple[coal.CollisionGeometry, coal.Transform3s] = self.__dict__["_coal_cache"]
+            return cached
+        except KeyError:
+            built = self.coal_shape()
+            object.__setattr__(self, "_coal_cache", built)  # the shapes are frozen
+            return built
 
     def _compared(self) -> tuple[Any, ...]:
         return tuple(

@@ -86,7 +86,6 @@ class Sphere(Obstacle):
     center: FloatArray
     radius: float
     zone: float = 0.05
-    _coal: tuple[Any, Any] = field(init=False, repr=False, compare=False)
 
     if TYPE_CHECKING:  # the generated __init__, typed for callers (accepts array-likes)
 
@@ -96,8 +95,6 @@ class Sphere(Obstacle):
         object.__setattr__(self, "center", vector3(self.center, "Sphere.center"))
         object.__setattr__(self, "radius", _radius(self.radius, "Sphere"))
         object.__setattr__(self, "zone", _zone(self.zone, "Sphere"))
-        geom = coal.Sphere(self.radius)
-        object.__setattr__(self, "_coal", (geom, coal.Transform3s(np.eye(3), self.center)))
 
     @classmethod
     def pack(cls, items: Sequence[Self]) -> Packed:
@@ -125,9 +122,9 @@ class Sphere(Obstacle):
         """``moved.center − center`` [m]."""
         return np.asarray(moved.center - self.center, dtype=np.float64)
 
-    def to_coal(self) -> tuple[coal.CollisionGeometry, coal.Transform3s]:
-        """The cached ``coal.Sphere`` and its placement (shared: do not mutate)."""
-        return self._coal
+    def coal_shape(self) -> tuple[coal.CollisionGeometry, coal.Transform3s]:
+        """A ``coal.Sphere`` placed at the centre."""
+        return coal.Sphere(self.radius), coal.Transform3s(np.eye(3), self.center)
 
 
 @dataclass(frozen=True, eq=False)
@@ -145,7 +142,6 @@ class Capsule(Obstacle):
     b: FloatArray
     radius: float
     zone: float = 0.05
-    _coal: tuple[Any, Any] = field(init=False, repr=False, compare=False)
     _axis: FloatArray = field(init=False, repr=False, compare=False)
     _length2: float = field(init=False, repr=False, compare=False)
     _perp: FloatArray = field(init=False, repr=False, compare=False)
@@ -161,17 +157,19 @@ class Capsule(Obstacle):
         object.__setattr__(self, "b", vector3(self.b, "Capsule.b"))
         object.__setattr__(self, "radius", _radius(self.radius, "Capsule"))
         object.__setattr__(self, "zone", _zone(self.zone, "Capsule"))
+        ab, length, unit = self._segment()
+        object.__setattr__(self, "_axis", readonly(ab))
+        object.__setattr__(self, "_length2", length * length)
+        object.__setattr__(self, "_perp", _perpendicular(unit) if length > 0.0 else _X_AXIS)
+
+    def _segment(self) -> tuple[FloatArray, float, FloatArray]:
+        """``b − a`` [m], its length [m] (0 below :data:`MIN_SEGMENT_LENGTH`) and its unit
+        direction (``+z`` for a point)."""
         ab = self.b - self.a
         length = float(np.linalg.norm(ab))
         if length < MIN_SEGMENT_LENGTH:
             length = 0.0  # a (numerically) zero-length segment is a point: the capsule a sphere
-        unit = ab / length if length > 0.0 else np.array([0.0, 0.0, 1.0])
-        object.__setattr__(self, "_axis", readonly(ab))
-        object.__setattr__(self, "_length2", length * length)
-        object.__setattr__(self, "_perp", _perpendicular(unit) if length > 0.0 else _X_AXIS)
-        geom = coal.Capsule(self.radius, length)
-        tf = coal.Transform3s(_rotation_z_to(unit), 0.5 * (self.a + self.b))
-        object.__setattr__(self, "_coal", (geom, tf))
+        return ab, length, ab / length if length > 0.0 else np.array([0.0, 0.0, 1.0])
 
     @property
     def center(self) -> FloatArray:
@@ -208,9 +206,11 @@ class Capsule(Obstacle):
         """``moved.a − a`` [m]."""
         return np.asarray(moved.a - self.a, dtype=np.float64)
 
-    def to_coal(self) -> tuple[coal.CollisionGeometry, coal.Transform3s]:
-        """The cached ``coal.Capsule`` (local z, full length ``|b − a|``) and its placement."""
-        return self._coal
+    def coal_shape(self) -> tuple[coal.CollisionGeometry, coal.Transform3s]:
+        """A ``coal.Capsule`` (local z, full length ``|b − a|``) placed at the midpoint."""
+        _, length, unit = self._segment()
+        return (coal.Capsule(self.radius, length),
+                coal.Transform3s(_rotation_z_to(unit), 0.5 * (self.a + self.b)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -230,7 +230,6 @@ class Cylinder(Obstacle):
     radius: float
     length: float
     zone: float = 0.05
-    _coal: tuple[Any, Any] = field(init=False, repr=False, compare=False)
     _perp: FloatArray = field(init=False, repr=False, compare=False)
 
     if TYPE_CHECKING:  # the generated __init__, typed for callers (accepts array-likes)
@@ -253,9 +252,6 @@ class Cylinder(Obstacle):
         )
         object.__setattr__(self, "zone", _zone(self.zone, "Cylinder"))
         object.__setattr__(self, "_perp", _perpendicular(self.axis))
-        geom = coal.Cylinder(self.radius, self.length)
-        tf = coal.Transform3s(_rotation_z_to(self.axis), self.center)
-        object.__setattr__(self, "_coal", (geom, tf))
 
     @classmethod
     def pack(cls, items: Sequence[Self]) -> Packed:
@@ -298,9 +294,10 @@ class Cylinder(Obstacle):
         """``moved.center − center`` [m]."""
         return np.asarray(moved.center - self.center, dtype=np.float64)
 
-    def to_coal(self) -> tuple[coal.CollisionGeometry, coal.Transform3s]:
-        """The cached ``coal.Cylinder`` (local z, full length) and its placement."""
-        return self._coal
+    def coal_shape(self) -> tuple[coal.CollisionGeometry, coal.Transform3s]:
+        """A ``coal.Cylinder`` (local z, full length) placed at the centre along the axis."""
+        return (coal.Cylinder(self.radius, self.length),
+                coal.Transform3s(_rotation_z_to(self.axis), self.center))
 
 
 @dataclass(frozen=True, eq=False)
@@ -318,7 +315,6 @@ class HalfSpace(Obstacle):
     normal: FloatArray
     offset: float
     zone: float = 0.05
-    _coal: tuple[Any, Any] = field(init=False, repr=False, compare=False)
 
     if TYPE_CHECKING:  # the generated __init__, typed for callers (accepts array-likes)
 
@@ -330,8 +326,6 @@ class HalfSpace(Obstacle):
             self, "offset", finite_scalar(self.offset, "HalfSpace.offset", minimum=None)
         )
         object.__setattr__(self, "zone", _zone(self.zone, "HalfSpace"))
-        geom = coal.Halfspace(np.array(self.normal), self.offset)
-        object.__setattr__(self, "_coal", (geom, coal.Transform3s()))
 
     @classmethod
     def pack(cls, items: Sequence[Self]) -> Packed:
@@ -355,9 +349,9 @@ class HalfSpace(Obstacle):
         part that changes a half-space."""
         return (moved.offset - self.offset) * self.normal
 
-    def to_coal(self) -> tuple[coal.CollisionGeometry, coal.Transform3s]:
-        """The cached ``coal.Halfspace(n, d)`` (``n·x ≤ d``) and the identity placement."""
-        return self._coal
+    def coal_shape(self) -> tuple[coal.CollisionGeometry, coal.Transform3s]:
+        """A ``coal.Halfspace(n, d)`` (``n·x ≤ d``) and the identity placement."""
+        return coal.Halfspace(np.array(self.normal), self.offset), coal.Transform3s()
 
 
 ObserverShape: TypeAlias = Sphere | Capsule | Cylinder
