@@ -113,6 +113,16 @@ class Obstacle(abc.ABC):
             object.__setattr__(self, "_coal_cache", built)  # the shapes are frozen
             return built
 
+    def packed(self) -> Packed:
+        """``pack([self])``, built on first use and cached: this obstacle as a batch of one."""
+        try:
+            cached: Packed = self.__dict__["_packed_cache"]
+            return cached
+        except KeyError:
+            built = type(self).pack([self])
+            object.__setattr__(self, "_packed_cache", built)  # the shapes are frozen
+            return built
+
     def _compared(self) -> tuple[Any, ...]:
         return tuple(
             getattr(self, f.name)

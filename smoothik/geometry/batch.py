@@ -152,9 +152,9 @@ class ObstacleBatch:
 def point_distances(obstacle: Obstacle, points: ArrayLike) -> PointProximity:
     """Closed-form signed distances of points to one obstacle (docs/design.md §2).
 
-    The obstacle's kernel on a batch of one (the closed forms are listed in
-    :mod:`smoothik.geometry.shapes`).  Inside the obstacle the distance is negative and the
-    normal still points outward.
+    The obstacle's kernel on a batch of one, :meth:`~smoothik.geometry.base.Obstacle.packed`
+    (the closed forms are listed in :mod:`smoothik.geometry.shapes`).  Inside the obstacle the
+    distance is negative and the normal still points outward.
 
     Args:
         obstacle: the obstacle (world frame).
@@ -166,10 +166,10 @@ def point_distances(obstacle: Obstacle, points: ArrayLike) -> PointProximity:
     Raises:
         InvalidInput: ``obstacle`` is not an obstacle, or ``points`` not finite (N, 3).
     """
-    batch = ObstacleBatch((check_obstacle(obstacle),))
+    o = check_obstacle(obstacle)
     p = points3(points)
-    d, n = batch.sphere_distances(p)
-    d, n = d[:, 0], n[:, 0]
+    d, n = type(o).kernel(p, o.packed())
+    d, n = d[:, 0], np.array(n[:, 0])  # a fresh writable normal (a broadcast for half-spaces)
     return PointProximity(d, n, p - d[:, None] * n)
 
 
