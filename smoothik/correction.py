@@ -59,7 +59,7 @@ from numpy.typing import ArrayLike, NDArray
 from smoothik import viscosity
 from smoothik.errors import InvalidInput, UnknownName
 from smoothik.geometry import MovingObstacle, Obstacle, sphere_distances
-from smoothik.geometry.checks import finite_scalar, vector3
+from smoothik.geometry.checks import finite_scalar, readonly, vector3
 from smoothik.viscosity import ViscosityLaw
 
 FloatArray: TypeAlias = NDArray[np.float64]
@@ -86,7 +86,11 @@ OverlapRule: TypeAlias = Literal["bounded", "paper"]
 
 
 def check_overlap(overlap: object) -> OverlapRule:
-    """``overlap`` if it names an overlap rule of :data:`OVERLAP_RULES`, else UnknownName."""
+    """``overlap`` if it names an overlap rule of :data:`OVERLAP_RULES`.
+
+    Raises:
+        UnknownName: it does not.
+    """
     if overlap not in OVERLAP_RULES:
         raise UnknownName("overlap", str(overlap), OVERLAP_RULES)
     return overlap  # type: ignore[return-value]
@@ -96,23 +100,18 @@ def check_overlap(overlap: object) -> OverlapRule:
 class Correction:
     """The outcome of :func:`correct` (docs/design.md §3).
 
-    Attributes
-    ----------
-    delta : ndarray, shape (3,)
-        Corrected displacement [m] (read-only).
-    state : {"free", "zone", "hard"}
-        ``"hard"`` if any obstacle had the end point inside it, else ``"zone"`` if any zone
-        damped the displacement, else ``"free"`` (``delta`` is then the asked displacement).
-    eta : ndarray, shape (K,)
-        Viscosity applied per obstacle: 1 for a hard collision, ``law(d', D)`` for a zone, 0
-        where nothing was applied (read-only).
-    closest : int
-        Index of the acting obstacle (``eta > 0``) with the smallest end distance; -1 if free.
-    end_distance : ndarray, shape (K,)
-        Signed end distances ``d'`` [m] of the uncorrected end point (read-only copy).
-    pushes : int
-        Safety bounds made active after averaging (0 in the paper's cases; see the module
-        docstring): active bounds of the projection, or pushes of the last resort.
+    Attributes:
+        delta: (3,) corrected displacement [m] (read-only).
+        state: ``"hard"`` if any obstacle had the end point inside it, else ``"zone"`` if any
+            zone damped the displacement, else ``"free"`` (``delta`` is then the asked one).
+        eta: (K,) viscosity applied per obstacle: 1 for a hard collision, ``law(d', D)`` for a
+            zone, 0 where nothing was applied (read-only).
+        closest: index of the acting obstacle (``eta > 0``) with the smallest end distance;
+            -1 if free.
+        end_distance: (K,) signed end distances ``d'`` [m] of the uncorrected end point
+            (read-only copy).
+        pushes: safety bounds made active after averaging (0 in the paper's cases; see the
+            module docstring): active bounds of the projection, or pushes of the last resort.
     """
 
     delta: FloatArray
@@ -121,11 +120,6 @@ class Correction:
     closest: int
     end_distance: FloatArray
     pushes: int = 0
-
-
-def _readonly(arr: FloatArray) -> FloatArray:
-    arr.setflags(write=False)
-    return arr
 
 
 def _bad(name: str, value: object, expected: str) -> InvalidInput:
@@ -148,39 +142,28 @@ def correct(
     Vectorised over the obstacles (no Python loop over them); see the module docstring for the
     rules, the weighted average and the safety projections.
 
-    Parameters
-    ----------
-    delta : array_like, shape (3,)
-        Desired displacement ``Δ`` [m].
-    start_distance : array_like, shape (K,)
-        Signed distances ``d0`` [m] of the start point to each obstacle.
-    end_distance : array_like, shape (K,)
-        Signed distances ``d'`` [m] of the end point ``p + Δ``.
-    end_normal : array_like, shape (K, 3)
-        Unit normals at the end point, from each obstacle toward the point.
-    zone : array_like, shape (K,) or scalar
-        Zone thicknesses ``D`` [m], ``> 0``.
-    law : ViscosityLaw
-        ``η(d', D)``, vectorised (default :func:`smoothik.viscosity.linear`).  Custom laws are
-        checked to return values in ``[0, 1]`` where they are used.
-    hard_only : bool
-        Apply only the hard branch (the product's ``hard`` mode): zones are ignored.
-    overlap : {"bounded", "paper"}
-        How several acting obstacles combine: ``"paper"`` is exactly the viscosity-weighted
-        average ``Σ η_k Δc_k / Σ η_k``; ``"bounded"`` (default) projects it onto the safety
-        bounds of the module docstring when it violates them (with one obstacle both agree).
+    Args:
+        delta: (3,) desired displacement ``Δ`` [m].
+        start_distance: (K,) signed distances ``d0`` [m] of the start point to each obstacle.
+        end_distance: (K,) signed distances ``d'`` [m] of the end point ``p + Δ``.
+        end_normal: (K, 3) unit normals at the end point, from each obstacle toward the point.
+        zone: (K,) or scalar zone thicknesses ``D`` [m], ``> 0``.
+        law: ``η(d', D)``, vectorised (default :func:`smoothik.viscosity.linear`).  Custom
+            laws are checked to return values in ``[0, 1]`` where they are used.
+        hard_only: apply only the hard branch (the product's ``hard`` mode): zones are
+            ignored.
+        overlap: how several acting obstacles combine: ``"paper"`` is exactly the
+            viscosity-weighted average ``Σ η_k Δc_k / Σ η_k``; ``"bounded"`` (default)
+            projects it onto the safety bounds of the module docstring when it violates them
+            (with one obstacle both agree).
 
-    Returns
-    -------
-    Correction
+    Returns:
+        The corrected displacement [m], its state, the viscosities and the end distances [m].
 
-    Raises
-    ------
-    InvalidInput
-        Wrong shapes, non-finite values, ``zone ≤ 0``, or a custom law returning values outside
-        ``[0, 1]``.
-    UnknownName
-        ``overlap`` is not one of :data:`OVERLAP_RULES`.
+    Raises:
+        InvalidInput: wrong shapes, non-finite values, ``zone ≤ 0``, or a custom law
+            returning values outside ``[0, 1]``.
+        UnknownName: ``overlap`` is not one of :data:`OVERLAP_RULES`.
     """
     if overlap != "bounded":
         check_overlap(overlap)
@@ -247,8 +230,8 @@ def correct(
     state: CorrectionState = "hard" if d1[d1.argmin()] < 0.0 else "zone"
     closest = int(np.where(acting, d1, np.inf).argmin())
     if overlap == "paper":
-        return Correction(_readonly(dlt + shift), state, _readonly(eta), closest,
-                          _readonly(d1.copy()))
+        return Correction(readonly(dlt + shift), state, readonly(eta), closest,
+                          readonly(d1.copy()))
 
     # Safety beyond the paper: the shift must keep n_k·shift ≥ bound_k for every obstacle.
     # -d'_k: out of every obstacle (linearly predicted); and, for the zones that hold the end
@@ -263,7 +246,7 @@ def correct(
     if (nrm.dot(shift) - bound).min() < -SAFETY_TOLERANCE:
         shift, pushes = _safe_shift(shift, nrm, bound, out_bound)
     return Correction(
-        _readonly(dlt + shift), state, _readonly(eta), closest, _readonly(d1.copy()), pushes
+        readonly(dlt + shift), state, readonly(eta), closest, readonly(d1.copy()), pushes
     )
 
 
@@ -317,7 +300,7 @@ def _safe_shift(shift: FloatArray, nrm: FloatArray, bound: FloatArray, out_bound
 
 def _free(dlt: FloatArray, d1: FloatArray) -> Correction:
     return Correction(
-        _readonly(dlt.copy()), "free", _readonly(np.zeros(d1.shape[0])), -1, _readonly(d1.copy())
+        readonly(dlt.copy()), "free", readonly(np.zeros(d1.shape[0])), -1, readonly(d1.copy())
     )
 
 
@@ -359,31 +342,26 @@ def correct_displacement(
 ) -> NDArray[np.float64]:
     """The corrected displacement [m] of a point, or of a sphere around it (docs/design.md §3).
 
-    A pure function: the start and end distances and the end normals are computed with the
-    closed forms of :func:`smoothik.geometry.point_distances` (minus ``radius``), then
-    :func:`correct` is applied.
+    A pure function: the start and end distances and the end normals are the obstacles'
+    closed-form kernels (:func:`smoothik.geometry.sphere_distances`, the ball of ``radius``
+    about the point), then :func:`correct` is applied.
 
-    Parameters
-    ----------
-    point : array_like, shape (3,)
-        Current position [m] (world frame).
-    delta : array_like, shape (3,)
-        Desired displacement [m].
-    obstacles : Obstacle or sequence of Obstacle
-        World-frame obstacles; an empty sequence leaves ``delta`` unchanged.
-    law : ViscosityLaw or str
-        Viscosity law or its name in :data:`smoothik.viscosity.LAWS`.
-    radius : float
-        Radius [m] of the sphere centred on ``point``, ``>= 0`` (0 for a point).
-    hard_only : bool
-        Only push end points out of obstacles; ignore the zones.
-    overlap : {"bounded", "paper"}
-        The overlap rule of :func:`correct` (``"paper"``: the weighted average alone).
+    Args:
+        point: (3,) current position [m] (world frame).
+        delta: (3,) desired displacement [m].
+        obstacles: world-frame obstacles; an empty sequence leaves ``delta`` unchanged.
+        law: viscosity law or its name in :data:`smoothik.viscosity.LAWS`.
+        radius: radius [m] of the ball centred on ``point``, ``>= 0`` (0 for a point).
+        hard_only: only push end points out of obstacles; ignore the zones.
+        overlap: the overlap rule of :func:`correct` (``"paper"``: the weighted average alone).
 
-    Returns
-    -------
-    ndarray, shape (3,)
-        The corrected displacement (a new array).
+    Returns:
+        (3,) the corrected displacement [m] (a new array).
+
+    Raises:
+        InvalidInput: a non-finite point or displacement, ``radius < 0``, a moving obstacle
+            (resolve it with ``.at(t)``) or anything that is not an obstacle.
+        UnknownName: an unknown law or overlap rule.
     """
     p = vector3(point, "point")
     dlt = vector3(delta, "delta")
