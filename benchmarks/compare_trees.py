@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import statistics
 import subprocess
 import sys
@@ -28,9 +29,11 @@ def _bench(tree: Path, cases: list[str]) -> dict[str, float]:
     out = subprocess.run([sys.executable, "-m", "smoothik.cli", "bench", *cases, "--repeat", "1",
                           "--json"], env=env, cwd=tree, capture_output=True, text=True,
                          check=True).stdout
-    start = out.index("\n[")  # the JSON list follows the table
+    start = re.search(r"^\[", out, re.MULTILINE)  # the JSON list (after the table, if any)
+    if start is None:
+        raise RuntimeError(f"no JSON in the output of the bench of {tree}:\n{out}")
     return {f"{row['case']} {row['mode']}": float(row["update_us"]["median"])
-            for row in json.loads(out[start:])}
+            for row in json.loads(out[start.start():])}
 
 
 def main() -> None:
