@@ -13,7 +13,15 @@ Quick start::
 from smoothik import batch, errors, viscosity
 from smoothik.collision import observers_from_collision
 from smoothik.correction import correct_displacement
-from smoothik.geometry import Capsule, Cylinder, HalfSpace, MovingObstacle, Sphere, moving
+from smoothik.geometry import (
+    Capsule,
+    Cylinder,
+    HalfSpace,
+    MovingObstacle,
+    Obstacle,
+    Sphere,
+    moving,
+)
 from smoothik.hierarchy import HierarchySolution, HierarchySolver, solve_hierarchy
 from smoothik.observers import Observer
 from smoothik.options import Avoidance, Safeguards, SolverOptions
@@ -65,6 +73,7 @@ __all__ = [
     "LinearInequalities",
     "MovingObstacle",
     "Observer",
+    "Obstacle",
     "OrientationTask",
     "PositionTask",
     "PostureTask",
