@@ -33,6 +33,7 @@ from smoothik.errors import InvalidInput, UnknownName
 from smoothik.geometry import Capsule, Cylinder, HalfSpace, Obstacle, ObstacleBatch, Sphere
 from smoothik.observers import Observer, ObserverSet, observe_at
 from smoothik.robot import Robot, load_robot
+from smoothik.scenes.base import SceneSetup, scene_updates
 from smoothik.tasks import CoMTask, FrameTask, Level, PositionTask, PostureTask
 from smoothik.two_pass import IK, MODES
 
@@ -94,6 +95,13 @@ class RandomScene:
     obstacles: tuple[Obstacle, ...]
     observers: tuple[Observer, ...]
     ik_options: dict[str, Any] = field(default_factory=dict)
+
+    def setup(self) -> SceneSetup:
+        """The scene as a :class:`~smoothik.scenes.SceneSetup` (static levels and obstacles),
+        for the scene loop :func:`~smoothik.scenes.base.scene_updates`."""
+        levels, obstacles = self.levels, self.obstacles
+        return SceneSetup(robot=_robot(self.robot), q0=self.q0, levels=lambda i, q: levels,
+                          obstacles=lambda i: obstacles, observers=self.observers)
 
     def describe(self) -> str:
         """A short line: robot, obstacles, goals."""
@@ -446,12 +454,12 @@ def run_scene_checks(scene: RandomScene, mode: str, updates: int,
                                   detail, value))
 
     tally.add("runs")
-    q = scene.q0.copy()
     penetrated = False
     t0 = time.perf_counter()
+    loop = scene_updates(scene.setup(), ik, updates)
     for i in range(updates):
         try:
-            result = ik.step(q, scene.levels, scene.obstacles, scene.observers)
+            result = next(loop).result
         except Exception as exc:  # noqa: BLE001 - the sweep reports every escape
             tally.add("updates")
             tally.add("exceptions")

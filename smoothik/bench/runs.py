@@ -1,8 +1,9 @@
 """Timed smoothik runs of a scene setup, and the bare floor of the same run.
 
 :class:`SceneRunner` replays a :class:`~smoothik.scenes.SceneSetup` for a fixed number of
-updates from its start, timing every :meth:`IK.step <smoothik.IK.step>` — the same loop as
-:func:`smoothik.scenes.run_scene`, minus the bookkeeping between updates.
+updates from its start, timing every :meth:`IK.step <smoothik.IK.step>` — the loop of
+:func:`smoothik.scenes.run_scene` (:func:`~smoothik.scenes.base.scene_updates`), minus the
+bookkeeping between updates.
 
 :func:`record_floor` runs the same updates once more with instruments that note what the run
 needs from its two libraries: every kinematics evaluation (configuration, CoM or not, the
@@ -29,7 +30,7 @@ from proxsuite import proxqp
 from smoothik import hierarchy
 from smoothik.hierarchy import _DAQP_OPTIONS, _PROXSUITE_EPS_FACTOR, _PROXSUITE_MAX_ITER_IN
 from smoothik.robot import Kinematics, Robot
-from smoothik.scenes.base import SceneSetup
+from smoothik.scenes.base import SceneSetup, scene_updates
 from smoothik.tasks import Level
 from smoothik.two_pass import IK, StepResult, task_errors
 
@@ -87,18 +88,12 @@ class SceneRunner:
         return _with_obstacles_and_observers(self.setup)
 
     def __call__(self) -> np.ndarray:
-        setup, ik = self.setup, self.ik
-        q = setup.q0.copy()
-        record = RunRecord(trajectory=[q])
+        record = RunRecord(trajectory=[self.setup.q0.copy()])
         times = np.empty(self.steps)
-        for i in range(self.steps):
-            levels = setup.levels(i, q)
-            obstacles = setup.obstacles(i + 1)
-            t0 = time.perf_counter()
-            result = ik.step(q, levels, obstacles, setup.observers)
-            times[i] = time.perf_counter() - t0
-            q = result.q
-            record.trajectory.append(q)
+        for update in scene_updates(self.setup, self.ik, self.steps):
+            result = update.result
+            times[update.index] = update.step_s
+            record.trajectory.append(result.q)
             record.stage_s.append(dict(result.timings))
             record.promoted.append(len(result.promoted))
             record.qp_solves.append(_qp_levels(result))
@@ -260,18 +255,16 @@ def record_floor(setup: SceneSetup, mode: str, steps: int, **ik_overrides: Any) 
 
     kin_per_update: list[tuple[KinematicsCall, ...]] = []
     qps_per_update: list[tuple[LevelQP, ...]] = []
-    q = setup.q0.copy()
+    def reset() -> None:  # each update notes its own calls and solves
+        calls.clear()
+        seen.clear()
+
     robot.compute_kinematics = recording  # type: ignore[method-assign]
     try:
         with mock.patch.object(hierarchy, "proxqp", _RecordingProxQP(seen)), \
                 mock.patch.object(hierarchy, "_daqp_level", recording_daqp):
-            for i in range(steps):
-                levels = setup.levels(i, q)
-                obstacles = setup.obstacles(i + 1)
-                calls.clear()
-                seen.clear()
-                result = ik.step(q, levels, obstacles, setup.observers)
-                q = result.q
+            for update in scene_updates(setup, ik, steps, before_step=reset):
+                levels, obstacles = update.levels, update.obstacles
                 all_frames = set(_frames_of(levels, robot))
                 if mode != "none" and len(obstacles):
                     all_frames |= {robot.frame_id(o.frame) for o in setup.observers}

@@ -10,10 +10,12 @@ from smoothik.scenes.base import (
     Scene,
     SceneRun,
     SceneSetup,
+    SceneUpdate,
     get_scene,
     register,
     run_scene,
     scene_names,
+    scene_updates,
 )
 
 DEFAULT_SCENE = "pick-a-book"
@@ -23,8 +25,10 @@ __all__ = [
     "Scene",
     "SceneRun",
     "SceneSetup",
+    "SceneUpdate",
     "get_scene",
     "register",
     "run_scene",
     "scene_names",
+    "scene_updates",
 ]

@@ -3,12 +3,17 @@
 A :class:`Scene` is a named recipe; :func:`run_scene` runs it in one avoidance mode and
 returns a :class:`SceneRun` with the measured outcomes (task errors, clearances, update times)
 that the CLI prints and the tests check.
+
+:func:`scene_updates` is the one scene loop: it steps a :class:`SceneSetup` with an
+:class:`~smoothik.IK` and yields one :class:`SceneUpdate` per update.  :func:`run_scene`,
+``smoothik check`` (:mod:`smoothik.check`) and ``smoothik bench``
+(:class:`smoothik.bench.runs.SceneRunner`) all consume it, each measuring what it needs.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -20,7 +25,7 @@ from smoothik.observers import Observer, ObserverSet, observe
 from smoothik.robot import Robot
 from smoothik.selfcollision import SelfCollision
 from smoothik.tasks.base import Level
-from smoothik.two_pass import IK, MODES, task_errors
+from smoothik.two_pass import IK, MODES, StepResult, task_errors
 
 
 @dataclass
@@ -205,6 +210,70 @@ def get_scene(name: str) -> Scene:
         raise UnknownName("scene", name, tuple(_REGISTRY)) from None
 
 
+@dataclass(frozen=True)
+class SceneUpdate:
+    """One update of :func:`scene_updates`: what went into :meth:`IK.step <smoothik.IK.step>`
+    and what came out.
+
+    Attributes:
+        index: the update's index (0 = the first).
+        q: configuration before the update (size nq).
+        levels: the user's levels the update was asked (``setup.levels(index, q)``).
+        obstacles: the obstacles where they are when the update lands
+            (``setup.obstacles(index + 1)``).
+        obstacle_motion: (K, 3) displacement of each obstacle over the update [m], None when
+            none moved.
+        result: the update's :class:`~smoothik.StepResult` (``result.q`` is the next ``q``).
+        step_s: wall time of the ``IK.step`` call alone [s].
+    """
+
+    index: int
+    q: np.ndarray
+    levels: Sequence[Level]
+    obstacles: Sequence[Obstacle]
+    obstacle_motion: np.ndarray | None
+    result: StepResult
+    step_s: float
+
+
+def scene_updates(setup: SceneSetup, ik: IK, steps: int, *,
+                  before_step: Callable[[], None] | None = None) -> Iterator[SceneUpdate]:
+    """Step ``setup`` from ``setup.q0`` for ``steps`` updates; yield each as a
+    :class:`SceneUpdate`.
+
+    Update ``i`` asks ``setup.levels(i, q)`` and plans against the obstacles as they will be
+    when it lands, ``setup.obstacles(i + 1)``, with their motion since ``setup.obstacles(i)``
+    (a moving obstacle is known to the controller, as a tracked obstacle would be) and the
+    setup's self-collision pairs.  Only the ``IK.step`` call is timed.  An exception of
+    ``IK.step`` propagates to the consumer (and ends the loop); a consumer may stop early.
+
+    Args:
+        setup: the scene setup.
+        ik: the IK that steps it (its mode and options are the caller's).
+        steps: number of updates, ≥ 0.
+        before_step: called right before each ``IK.step`` call (instruments that count what
+            one update does reset themselves there).
+
+    Yields:
+        One :class:`SceneUpdate` per update, in order.
+    """
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
+        raise InvalidInput("steps", steps, "an integer ≥ 0")
+    q = setup.q0.copy()
+    for i in range(steps):
+        levels = setup.levels(i, q)
+        obstacles = setup.obstacles(i + 1)
+        motion = _motion(setup.obstacles(i), obstacles)
+        if before_step is not None:
+            before_step()
+        t0 = time.perf_counter()
+        result = ik.step(q, levels, obstacles, setup.observers, obstacle_motion=motion,
+                         self_collision=setup.self_collision)
+        step_s = time.perf_counter() - t0
+        yield SceneUpdate(i, q, levels, obstacles, motion, result, step_s)
+        q = result.q
+
+
 def run_scene(
     name: str | Scene,
     *,
@@ -241,23 +310,16 @@ def run_scene(
     residuals = []
     sc = setup.self_collision
     self_clearance = [sc.distances(robot, q).min_clearance] if sc is not None else []
-    for i in range(steps):
-        levels = setup.levels(i, q)
-        errors.append(task_errors(levels, robot.compute_kinematics(q)))
-        # Each update plans against the obstacles as they will be when it lands (i + 1): a
-        # moving obstacle is known to the controller, as a tracked obstacle would be.
-        obstacles = setup.obstacles(i + 1)
-        motion = _motion(setup.obstacles(i), obstacles)
-        t0 = time.perf_counter()
-        result = ik.step(q, levels, obstacles, setup.observers, obstacle_motion=motion,
-                         self_collision=sc)
-        update_s.append(time.perf_counter() - t0)
+    for update in scene_updates(setup, ik, steps):
+        result = update.result
+        errors.append(task_errors(update.levels, robot.compute_kinematics(update.q)))
+        update_s.append(update.step_s)
         promoted.append(len(result.promoted))
         promoted_ids.append(tuple(sorted(index[id(p.observer)] for p in result.promoted)))
         residuals.append(result.user_residuals)
         q = result.q
         trajectory.append(q)
-        state = observe(oset, robot.compute_kinematics(q), ObstacleBatch(obstacles))
+        state = observe(oset, robot.compute_kinematics(q), ObstacleBatch(update.obstacles))
         clearance.append(state.min_clearance())
         pair_clearance = np.minimum(pair_clearance, state.distances)
         if sc is not None:
