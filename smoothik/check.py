@@ -23,7 +23,8 @@ from __future__ import annotations
 
 import functools
 import time
-from collections.abc import Callable, Sequence
+import warnings
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -31,11 +32,13 @@ import numpy as np
 
 from smoothik.errors import InvalidInput, UnknownName
 from smoothik.geometry import Capsule, Cylinder, HalfSpace, Obstacle, ObstacleBatch, Sphere
+from smoothik.limits import JointLimits
 from smoothik.observers import Observer, ObserverSet, observe_at
 from smoothik.robot import Robot, load_robot
 from smoothik.scenes.base import SceneSetup, scene_updates
+from smoothik.selfcollision import SelfCollision
 from smoothik.tasks import CoMTask, FrameTask, Level, PositionTask, PostureTask
-from smoothik.two_pass import IK, MODES
+from smoothik.two_pass import IK, MODES, StepResult, task_errors
 
 #: Robots the sweep draws from.
 ROBOTS = ("chain15", "talos", "human22")
@@ -85,6 +88,8 @@ class RandomScene:
         obstacles: 1–10 static obstacles, none touching an observer at ``q0``.
         observers: observers on the robot.
         ik_options: keyword arguments of :class:`~smoothik.IK` (besides ``mode``).
+        self_collision: the self-collision pairs of a self-collision scene
+            (:func:`random_self_scene`), None otherwise.
     """
 
     seed: int
@@ -95,13 +100,15 @@ class RandomScene:
     obstacles: tuple[Obstacle, ...]
     observers: tuple[Observer, ...]
     ik_options: dict[str, Any] = field(default_factory=dict)
+    self_collision: SelfCollision | None = None
 
     def setup(self) -> SceneSetup:
         """The scene as a :class:`~smoothik.scenes.SceneSetup` (static levels and obstacles),
         for the scene loop :func:`~smoothik.scenes.base.scene_updates`."""
         levels, obstacles = self.levels, self.obstacles
         return SceneSetup(robot=_robot(self.robot), q0=self.q0, levels=lambda i, q: levels,
-                          obstacles=lambda i: obstacles, observers=self.observers)
+                          obstacles=lambda i: obstacles, observers=self.observers,
+                          self_collision=self.self_collision)
 
     def describe(self) -> str:
         """A short line: robot, obstacles, goals."""
@@ -337,6 +344,15 @@ class ModeCounts:
         }
 
 
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
+def _incident_dicts(incidents: Sequence[Incident]) -> list[dict[str, Any]]:
+    """The incidents as JSON objects (a NaN value as null)."""
+    return [vars(i) | {"value": _finite_or_none(i.value)} for i in incidents]
+
+
 @dataclass(frozen=True)
 class CheckReport:
     """The outcome of :func:`run_check`.
@@ -386,8 +402,7 @@ class CheckReport:
             "modes": {m.mode: m.as_dict() for m in self.modes},
             "failures": self.failures, "ok": self.ok, "seconds": self.seconds,
             "seconds_per_scene": self.seconds / max(self.scenes, 1),
-            "incidents": [vars(i) | {"value": i.value if np.isfinite(i.value) else None}
-                          for i in self.incidents],
+            "incidents": _incident_dicts(self.incidents),
         }
 
     def text(self) -> str:
@@ -417,25 +432,95 @@ class CheckReport:
         return "\n".join(lines)
 
 
-class _Tally:
-    """Mutable counts of one mode while the sweep runs."""
+#: What the obstacle sweep counts per mode (besides the worst clearance).
+_CHECK_KEYS = ("runs", "updates", "penetrations", "penetrating_runs", "limit_violations",
+               "non_finite", "bad_distances", "solver_failures", "exceptions",
+               "shortened_steps", "seconds")
+#: What the self-collision sweep counts per mode (besides the worst clearance).
+_SELF_KEYS = ("runs", "updates", "self_penetrations", "self_penetrating_runs", "unreached",
+              "limit_violations", "non_finite", "bad_distances", "solver_failures",
+              "exceptions", "shortened_steps", "seconds", "worst_feet_error_m")
+#: Counts that are seconds or metres, not integers.
+_REAL_KEYS = ("seconds", "worst_feet_error_m")
 
-    def __init__(self, mode: str) -> None:
+
+class _Tally:
+    """Mutable counts of one mode while a sweep runs."""
+
+    def __init__(self, mode: str, keys: Sequence[str] = _CHECK_KEYS) -> None:
         self.mode = mode
-        self.counts: dict[str, float] = {k: 0 for k in (
-            "runs", "updates", "penetrations", "penetrating_runs", "limit_violations",
-            "non_finite", "bad_distances", "solver_failures", "exceptions", "shortened_steps",
-            "seconds")}
+        self.counts: dict[str, float] = {k: 0 for k in keys}
         self.worst = float("inf")
 
     def add(self, key: str, amount: float = 1) -> None:
         self.counts[key] += amount
 
-    def freeze(self) -> ModeCounts:
+    def most(self, key: str, value: float) -> None:
+        """Keep the largest value seen under ``key``."""
+        self.counts[key] = max(self.counts[key], value)
+
+    def _split(self) -> tuple[dict[str, int], dict[str, float]]:
         c = self.counts
-        ints = {k: int(v) for k, v in c.items() if k != "seconds"}
-        return ModeCounts(self.mode, worst_clearance_m=self.worst, seconds=float(c["seconds"]),
+        return ({k: int(v) for k, v in c.items() if k not in _REAL_KEYS},
+                {k: float(v) for k, v in c.items() if k in _REAL_KEYS})
+
+    def freeze(self) -> ModeCounts:
+        ints, reals = self._split()
+        return ModeCounts(self.mode, worst_clearance_m=self.worst, seconds=reals["seconds"],
                           **ints)
+
+    def freeze_self(self) -> SelfModeCounts:
+        ints, reals = self._split()
+        return SelfModeCounts(self.mode, worst_self_clearance_m=self.worst,
+                              worst_feet_error_m=reals["worst_feet_error_m"],
+                              seconds=reals["seconds"], **ints)
+
+
+def _checked_updates(scene: RandomScene, mode: str, updates: int, tally: _Tally,
+                     incident: Callable[..., None]) -> Iterator[tuple[int, np.ndarray]]:
+    """The checks every sweep makes after every update, on the scene loop
+    (:func:`~smoothik.scenes.base.scene_updates`): what raised, solver failures, non-finite
+    values (each ends the run), shortened steps and joint-limit excursions (counted).  Yields
+    ``(update index, q after it)`` for the caller's own distance checks."""
+    robot = _robot(scene.robot)
+    ik = IK(robot, mode=mode, on_failure="keep", **scene.ik_options)
+    limits = JointLimits.from_robot(robot)
+    loop = scene_updates(scene.setup(), ik, updates)
+    for i in range(updates):
+        try:
+            result: StepResult = next(loop).result
+        except Exception as exc:  # noqa: BLE001 - the sweep reports every escape
+            tally.add("updates")
+            tally.add("exceptions")
+            incident(i, "exception", f"{type(exc).__name__}: {exc}")
+            return
+        tally.add("updates")
+        if not result.ok:
+            tally.add("solver_failures")
+            incident(i, "solver", str(result.failure))
+            return
+        if not (np.isfinite(result.q).all() and np.isfinite(result.dq).all()):
+            tally.add("non_finite")
+            incident(i, "non_finite", "NaN or inf in q or dq")
+            return
+        if result.step_scale < 1.0:
+            tally.add("shortened_steps")
+        excursion = limits.violation(result.q)
+        if excursion > LIMIT_TOL:
+            tally.add("limit_violations")
+            incident(i, "limit", f"{excursion:.3g} beyond a joint limit", excursion)
+        yield i, result.q
+
+
+def _incidents(scene: RandomScene, mode: str) -> tuple[list[Incident], Callable[..., None]]:
+    """An empty incident list and the function that adds one of this scene and mode."""
+    found: list[Incident] = []
+
+    def incident(update: int, kind: str, detail: str, value: float = float("nan")) -> None:
+        found.append(Incident(scene.seed, scene.index, scene.robot, mode, update, kind, detail,
+                              value))
+
+    return found, incident
 
 
 def run_scene_checks(scene: RandomScene, mode: str, updates: int,
@@ -444,43 +529,13 @@ def run_scene_checks(scene: RandomScene, mode: str, updates: int,
     the counts to ``tally``)."""
     tally = _Tally(mode) if tally is None else tally
     robot = _robot(scene.robot)
-    ik = IK(robot, mode=mode, on_failure="keep", **scene.ik_options)
     oset = ObserverSet.from_observers(robot, scene.observers)
     batch = ObstacleBatch(scene.obstacles)
-    incidents: list[Incident] = []
-
-    def incident(update: int, kind: str, detail: str, value: float = float("nan")) -> None:
-        incidents.append(Incident(scene.seed, scene.index, scene.robot, mode, update, kind,
-                                  detail, value))
-
+    incidents, incident = _incidents(scene, mode)
     tally.add("runs")
     penetrated = False
     t0 = time.perf_counter()
-    loop = scene_updates(scene.setup(), ik, updates)
-    for i in range(updates):
-        try:
-            result = next(loop).result
-        except Exception as exc:  # noqa: BLE001 - the sweep reports every escape
-            tally.add("updates")
-            tally.add("exceptions")
-            incident(i, "exception", f"{type(exc).__name__}: {exc}")
-            break
-        tally.add("updates")
-        if not result.ok:
-            tally.add("solver_failures")
-            incident(i, "solver", str(result.failure))
-            break
-        if not (np.isfinite(result.q).all() and np.isfinite(result.dq).all()):
-            tally.add("non_finite")
-            incident(i, "non_finite", "NaN or inf in q or dq")
-            break
-        if result.step_scale < 1.0:
-            tally.add("shortened_steps")
-        q = result.q
-        excursion = ik.limits.violation(q)
-        if excursion > LIMIT_TOL:
-            tally.add("limit_violations")
-            incident(i, "limit", f"{excursion:.3g} beyond a joint limit", excursion)
+    for i, q in _checked_updates(scene, mode, updates, tally, incident):
         clearance = observe_at(oset, robot, q, batch).min_clearance()
         if not clearance >= ABSURD_DEPTH_M:  # NaN too
             tally.add("bad_distances")
@@ -506,6 +561,19 @@ def scene_counts(scene: RandomScene, mode: str, updates: int) -> tuple[ModeCount
     return tally.freeze(), found
 
 
+def _validate_sweep(scenes: int, seed: int, updates: int, first: int,
+                    modes: Sequence[str]) -> None:
+    """The arguments every sweep validates: typed errors that name the bad one."""
+    for name, value, low in (("scenes", scenes, 1), ("updates", updates, 1), ("first", first, 0)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+            raise InvalidInput(name, value, f"an integer >= {low}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InvalidInput("seed", seed, "an integer >= 0")
+    for mode in modes:
+        if mode not in MODES:
+            raise UnknownName("mode", mode, MODES)
+
+
 def run_check(scenes: int, seed: int = 0, *, updates: int = DEFAULT_UPDATES, first: int = 0,
               modes: Sequence[str] = MODES,
               progress: Callable[[int, float], None] | None = None) -> CheckReport:
@@ -522,14 +590,7 @@ def run_check(scenes: int, seed: int = 0, *, updates: int = DEFAULT_UPDATES, fir
     Returns:
         The :class:`CheckReport` with the counts of every mode.
     """
-    for name, value, low in (("scenes", scenes, 1), ("updates", updates, 1), ("first", first, 0)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-            raise InvalidInput(name, value, f"an integer >= {low}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InvalidInput("seed", seed, "an integer >= 0")
-    for mode in modes:
-        if mode not in MODES:
-            raise UnknownName("mode", mode, MODES)
+    _validate_sweep(scenes, seed, updates, first, modes)
     tallies = [_Tally(m) for m in modes]
     robots = {name: 0 for name in ROBOTS}
     incidents: list[Incident] = []
@@ -547,6 +608,342 @@ def run_check(scenes: int, seed: int = 0, *, updates: int = DEFAULT_UPDATES, fir
                        time.perf_counter() - t0)
 
 
+# -- self-collision sweep (issue 15) -----------------------------------------------------------
+
+#: Robots the self-collision sweep draws from.
+SELF_ROBOTS = ("talos", "g1")
+#: Zone thicknesses [m] the self-collision sweep draws from (one SelfCollision per robot and
+#: zone, so its pairs are resolved once).
+SELF_ZONES_M = (0.02, 0.04, 0.06)
+#: A hand farther than this from its target at the end of a run is unreached [m].
+UNREACHED_TOL_M = 0.01
+#: Third word of a self-collision scene's seed, so its draws differ from the obstacle sweep's
+#: scene of the same seed and index.
+SELF_STREAM = 15
+#: Feet, hands and torso frames of each robot of the self-collision sweep.
+_SELF_FRAMES = {
+    "talos": (("left_sole_link", "right_sole_link"),
+              ("gripper_left_base_link", "gripper_right_base_link"), "torso_2_link"),
+    "g1": (("left_ankle_roll_link", "right_ankle_roll_link"),
+           ("left_rubber_hand", "right_rubber_hand"), "torso_link"),
+}
+_HAND_TASKS = ("left hand", "right hand")
+_FOOT_TASKS = ("left foot", "right foot")
+_STANCE_ATTEMPTS = 20
+
+
+@functools.cache
+def _stance(name: str) -> np.ndarray:
+    """The robot's standing configuration of the self-collision scenes."""
+    if name == "g1":
+        from smoothik.scenes.humanoids import g1_stance
+
+        return g1_stance()
+    return _robot(name).q0.copy()
+
+
+@functools.cache
+def _collision_observers(name: str) -> tuple[Observer, ...]:
+    from smoothik.collision import observers_from_collision
+
+    with warnings.catch_warnings():
+        # Pinocchio's notes on mesh loading are not the sweep's concern.
+        warnings.simplefilter("ignore", UserWarning)
+        return tuple(observers_from_collision(_robot(name)))
+
+
+@functools.cache
+def _self_collision(name: str, zone: float) -> SelfCollision:
+    # Below the feet (below_levels=1), as the self-collision scenes: pairs of the two legs
+    # would otherwise pull the fixed feet.
+    return SelfCollision(_collision_observers(name), zone=zone, below_levels=1)
+
+
+def _self_q0(robot: Robot, stance: np.ndarray, sc: SelfCollision,
+             rng: np.random.Generator) -> np.ndarray:
+    """Between the stance and a random configuration, with no pair touching (else the
+    stance): a start inside the body is no update's doing."""
+    for _ in range(_STANCE_ATTEMPTS):
+        blend = rng.uniform(0.0, 0.4)
+        q_rand = robot.random_configuration(rng, margin=0.02)
+        q = stance.copy()
+        q[7:] = stance[7:] + blend * (q_rand[7:] - stance[7:])
+        if sc.distances(robot, q).min_clearance > 0.0:
+            return q
+    return stance.copy()
+
+
+def _hand_target(rng: np.random.Generator, hand: np.ndarray, torso: np.ndarray,
+                 side: float) -> np.ndarray:
+    """A target for the hand on ``side`` (+1 left, −1 right; world y points left): across
+    the body (40 %), near the torso, possibly inside it (30 %), or anywhere within 0.5 m of
+    the hand (30 %)."""
+    kind = rng.choice(3, p=(0.4, 0.3, 0.3))
+    if kind == 0:
+        return torso + np.array([rng.uniform(0.0, 0.3), -side * rng.uniform(0.0, 0.3),
+                                 rng.uniform(-0.35, 0.25)])
+    if kind == 1:
+        return torso + rng.uniform(-0.2, 0.2, 3) + np.array([0.1, 0.0, 0.0])
+    return hand + rng.uniform(-0.5, 0.5, 3)
+
+
+def random_self_scene(seed: int, index: int, robot_name: str | None = None) -> RandomScene:
+    """Scene ``index`` of the self-collision sweep with ``seed`` (deterministic: drawn from
+    ``default_rng([seed, index, SELF_STREAM])`` alone); ``robot_name`` forces the robot.
+
+    Talos or G1 near its stance, feet fixed (1), the centre of mass over the feet (2, in 70 %
+    of the scenes), both hands driven to random targets — across the body, near or inside the
+    torso, or anywhere near — in one level or one each, posture lowest; observers from the
+    collision model, every auto pair checked with a zone of :data:`SELF_ZONES_M`; no obstacle.
+    """
+    if robot_name is not None and robot_name not in SELF_ROBOTS:
+        raise UnknownName("robot", robot_name, SELF_ROBOTS)
+    rng = np.random.default_rng([int(seed), int(index), SELF_STREAM])
+    drawn = SELF_ROBOTS[int(rng.integers(len(SELF_ROBOTS)))]
+    name = drawn if robot_name is None else robot_name
+    robot = _robot(name)
+    sc = _self_collision(name, float(SELF_ZONES_M[int(rng.integers(len(SELF_ZONES_M)))]))
+    q0 = _self_q0(robot, _stance(name), sc, rng)
+    feet, hands, torso = _SELF_FRAMES[name]
+    kin = robot.compute_kinematics(q0)
+    placements = [kin.frame_placement(robot.frame_id(f)).copy() for f in feet]
+    body = np.array(kin.frame_placement(robot.frame_id(torso)).translation)
+    levels: list[Level] = [Level([FrameTask(f, p, name=n) for f, p, n in zip(
+        feet, placements, _FOOT_TASKS, strict=True)], name="feet fixed")]
+    if rng.random() < 0.7:
+        centre = 0.5 * (placements[0].translation + placements[1].translation)
+        levels.append(Level([CoMTask(centre, axes="xy", name="centre of mass")],
+                            name="balance"))
+    reach = []
+    for frame, task, side in zip(hands, _HAND_TASKS, (1.0, -1.0), strict=True):
+        hand = np.array(kin.frame_placement(robot.frame_id(frame)).translation)
+        reach.append(PositionTask(frame, _hand_target(rng, hand, body, side), name=task,
+                                  gain=rng.uniform(0.3, 1.0), max_step=rng.uniform(0.01, 0.03)))
+    if rng.random() < 0.5:
+        levels.append(Level(reach, name="hands"))
+    else:
+        levels.extend(Level([t], name=t.name) for t in reach)
+    levels.append(Level([PostureTask(_stance(name), gain=0.05, name="posture")],
+                        name="posture"))
+    options: dict[str, Any] = {
+        "max_joint_step": float(rng.uniform(0.03, 0.08)),
+        "observer_motion": str(rng.choice(("jacobian", "exact"))),
+        "promoted_rows": "normal" if rng.random() < 0.7 else "position",
+        "qp_solver": ("daqp", "proxsuite"),
+    }
+    return RandomScene(int(seed), int(index), name, q0, tuple(levels), (), (), options, sc)
+
+
+@dataclass(frozen=True)
+class SelfModeCounts:
+    """What the self-collision sweep counted in one mode.
+
+    Attributes:
+        mode: avoidance mode.
+        runs: scenes run.
+        updates: updates done (a run stops at a solver failure, an exception or a non-finite
+            value).
+        self_penetrations: updates after which a pair was more than ``PENETRATION_LIMIT_M``
+            inside (expected in ``none``).
+        self_penetrating_runs: runs with at least one such update.
+        worst_self_clearance_m: smallest pair distance after any update [m].
+        unreached: runs that ended with a hand more than :data:`UNREACHED_TOL_M` from its
+            target (expected where the target is inside the body).
+        worst_feet_error_m: largest error of the fixed feet after any update [m, rad].
+        limit_violations: updates ending beyond a joint limit by more than ``LIMIT_TOL``.
+        non_finite: updates with a NaN or inf in ``q`` or ``Δq``.
+        bad_distances: updates after which a pair distance was non-finite or below
+            ``ABSURD_DEPTH_M``.
+        solver_failures: updates the solver could not solve (``StepResult.ok`` False).
+        exceptions: updates that raised.
+        shortened_steps: updates whose step the guard shortened.
+        seconds: wall time of the mode's runs [s].
+    """
+
+    mode: str
+    runs: int = 0
+    updates: int = 0
+    self_penetrations: int = 0
+    self_penetrating_runs: int = 0
+    worst_self_clearance_m: float = float("inf")
+    unreached: int = 0
+    worst_feet_error_m: float = 0.0
+    limit_violations: int = 0
+    non_finite: int = 0
+    bad_distances: int = 0
+    solver_failures: int = 0
+    exceptions: int = 0
+    shortened_steps: int = 0
+    seconds: float = 0.0
+
+    @property
+    def failures(self) -> int:
+        """Failed checks; self penetrations count only in ``hard`` and ``progressive``."""
+        pen = self.self_penetrations if self.mode in AVOIDING_MODES else 0
+        return pen + self.limit_violations + self.non_finite + self.bad_distances + \
+            self.solver_failures + self.exceptions
+
+    def as_dict(self) -> dict[str, Any]:
+        out = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        out["worst_self_clearance_m"] = _finite_or_none(self.worst_self_clearance_m)
+        out["self_penetration_is_failure"] = self.mode in AVOIDING_MODES
+        out["failures"] = self.failures
+        return out
+
+
+@dataclass(frozen=True)
+class SelfCheckReport:
+    """The outcome of :func:`run_self_check`.
+
+    Attributes:
+        seed: the sweep's seed.
+        first: index of the first scene.
+        scenes: number of scenes.
+        updates_per_scene: updates asked per scene and mode.
+        robots: robot name → scenes drawn with it.
+        modes: one :class:`SelfModeCounts` per mode.
+        incidents: the first ``MAX_INCIDENTS`` failed checks (self penetrations in ``none``
+            excluded).
+        seconds: wall time of the whole sweep [s].
+    """
+
+    seed: int
+    first: int
+    scenes: int
+    updates_per_scene: int
+    robots: dict[str, int]
+    modes: tuple[SelfModeCounts, ...]
+    incidents: tuple[Incident, ...]
+    seconds: float
+
+    @property
+    def failures(self) -> int:
+        """Failed checks in every mode (see :attr:`SelfModeCounts.failures`)."""
+        return sum(m.failures for m in self.modes)
+
+    @property
+    def ok(self) -> bool:
+        return self.failures == 0
+
+    def mode(self, name: str) -> SelfModeCounts:
+        for m in self.modes:
+            if m.mode == name:
+                return m
+        raise UnknownName("mode", name, tuple(m.mode for m in self.modes))
+
+    def as_dict(self) -> dict[str, Any]:
+        """The JSON object of ``smoothik check --self-collision --json``."""
+        return {
+            "sweep": "self-collision", "seed": self.seed, "first": self.first,
+            "scenes": self.scenes, "updates_per_scene": self.updates_per_scene,
+            "robots": dict(self.robots), "penetration_limit_m": PENETRATION_LIMIT_M,
+            "unreached_tol_m": UNREACHED_TOL_M, "limit_tol": LIMIT_TOL,
+            "modes": {m.mode: m.as_dict() for m in self.modes},
+            "failures": self.failures, "ok": self.ok, "seconds": self.seconds,
+            "seconds_per_scene": self.seconds / max(self.scenes, 1),
+            "incidents": _incident_dicts(self.incidents),
+        }
+
+    def text(self) -> str:
+        """A human-readable table."""
+        lines = [f"smoothik check --self-collision: {self.scenes} random two-hand scenes (seed "
+                 f"{self.seed}, first {self.first}), {self.updates_per_scene} updates each, "
+                 "robots " + ", ".join(f"{k} {v}" for k, v in self.robots.items())]
+        lines.append(f"  {'mode':<12s}{'updates':>9s}{'self>1mm':>10s}{'runs>1mm':>10s}"
+                     f"{'worst mm':>10s}{'unreached':>11s}{'feet mm':>9s}{'limits':>8s}"
+                     f"{'solver':>8s}{'raised':>8s}{'seconds':>9s}")
+        for m in self.modes:
+            pen = f"{m.self_penetrations}" + ("" if m.mode in AVOIDING_MODES else "*")
+            worst = (f"{m.worst_self_clearance_m * 1e3:+.2f}"
+                     if np.isfinite(m.worst_self_clearance_m) else "-")
+            lines.append(f"  {m.mode:<12s}{m.updates:>9d}{pen:>10s}"
+                         f"{m.self_penetrating_runs:>10d}{worst:>10s}{m.unreached:>11d}"
+                         f"{m.worst_feet_error_m * 1e3:>9.3f}{m.limit_violations:>8d}"
+                         f"{m.solver_failures:>8d}{m.exceptions:>8d}{m.seconds:>9.1f}")
+        lines.append("  * mode none ignores self-collision: its penetrations are expected, not "
+                     "failures")
+        for inc in self.incidents[:10]:
+            lines.append(f"  {inc.kind} in scene {inc.scene} ({inc.robot}, {inc.mode}, update "
+                         f"{inc.update}): {inc.detail}")
+        verdict = "no failure" if self.ok else f"{self.failures} FAILED CHECKS"
+        lines.append(f"  {verdict}; {self.seconds:.1f} s ({self.seconds / max(self.scenes, 1):.2f}"
+                     " s per scene)")
+        return "\n".join(lines)
+
+
+def run_self_scene_checks(scene: RandomScene, mode: str, updates: int,
+                          tally: _Tally | None = None) -> list[Incident]:
+    """Run one self-collision scene in one mode for ``updates`` updates; returns the failed
+    checks (and adds the counts to ``tally``, a ``_Tally(mode, SELF_KEYS)``)."""
+    if scene.self_collision is None:
+        raise InvalidInput("scene", scene.describe(), "a scene of random_self_scene")
+    tally = _Tally(mode, _SELF_KEYS) if tally is None else tally
+    robot = _robot(scene.robot)
+    sc = scene.self_collision
+    incidents, incident = _incidents(scene, mode)
+    tally.add("runs")
+    penetrated = False
+    q_last = scene.q0
+    t0 = time.perf_counter()
+    for i, q in _checked_updates(scene, mode, updates, tally, incident):
+        q_last = q
+        kin = robot.compute_kinematics(q)
+        errors = task_errors(scene.levels, kin)
+        tally.most("worst_feet_error_m", max(errors[t] for t in _FOOT_TASKS))
+        clearance = sc.measure(kin).min_clearance
+        if not clearance >= ABSURD_DEPTH_M:  # NaN too
+            tally.add("bad_distances")
+            incident(i, "distance", f"measured self distance {clearance!r} m", clearance)
+            continue
+        tally.worst = min(tally.worst, clearance)
+        if clearance < -PENETRATION_LIMIT_M:
+            tally.add("self_penetrations")
+            penetrated = True
+            if mode in AVOIDING_MODES:
+                incident(i, "self_penetration", f"self pair {-clearance * 1e3:.2f} mm deep",
+                         clearance)
+    final = task_errors(scene.levels, robot.compute_kinematics(q_last))
+    tally.add("unreached", int(max(final[t] for t in _HAND_TASKS) > UNREACHED_TOL_M))
+    tally.add("self_penetrating_runs", int(penetrated))
+    tally.add("seconds", time.perf_counter() - t0)
+    return incidents
+
+
+def run_self_check(scenes: int, seed: int = 0, *, updates: int = DEFAULT_UPDATES,
+                   first: int = 0, modes: Sequence[str] = MODES,
+                   progress: Callable[[int, float], None] | None = None) -> SelfCheckReport:
+    """Run ``scenes`` random self-collision scenes (:func:`random_self_scene`, indices
+    ``first .. first + scenes − 1``) in every mode.
+
+    Args:
+        scenes: number of scenes, ≥ 1.
+        seed: the sweep's seed (scene ``i`` depends only on ``seed`` and ``i``).
+        updates: updates per scene and mode, ≥ 1.
+        first: index of the first scene (to split a long sweep in chunks).
+        modes: avoidance modes to run.
+        progress: called as ``progress(done, elapsed_s)`` after each scene.
+
+    Returns:
+        The :class:`SelfCheckReport` with the counts of every mode.
+    """
+    _validate_sweep(scenes, seed, updates, first, modes)
+    tallies = [_Tally(m, _SELF_KEYS) for m in modes]
+    robots = {name: 0 for name in SELF_ROBOTS}
+    incidents: list[Incident] = []
+    t0 = time.perf_counter()
+    for k in range(scenes):
+        scene = random_self_scene(seed, first + k)
+        robots[scene.robot] += 1
+        for tally in tallies:
+            found = run_self_scene_checks(scene, tally.mode, updates, tally)
+            incidents.extend(found[: max(0, MAX_INCIDENTS - len(incidents))])
+        if progress is not None:
+            progress(k + 1, time.perf_counter() - t0)
+    return SelfCheckReport(int(seed), int(first), int(scenes), int(updates), robots,
+                           tuple(t.freeze_self() for t in tallies), tuple(incidents),
+                           time.perf_counter() - t0)
+
+
 # -- command line -------------------------------------------------------------------------------
 
 
@@ -560,6 +957,9 @@ def add_check_parser(sub: Any) -> None:
     check.add_argument("--first", type=int, default=0,
                        help="index of the first scene (split a long sweep in chunks)")
     check.add_argument("--json", action="store_true", help="print one JSON object")
+    check.add_argument("--self-collision", action="store_true",
+                       help="the self-collision sweep instead: random Talos and G1 two-hand "
+                       "scenes, observers from the collision model, every auto pair checked")
     check.add_argument("--progress", action="store_true",
                        help="print the scenes done and the rate on stderr")
     # Scale-out (smoothik.sweep): same report, counters identical to the serial run.
@@ -578,7 +978,13 @@ def main_check(args: Any) -> int:
     import json
     import sys
 
-    if any(getattr(args, k, None) is not None for k in ("workers", "ray", "out")):
+    scale_out = [k for k in ("workers", "ray", "out") if getattr(args, k, None) is not None]
+    if getattr(args, "self_collision", False):
+        if scale_out:
+            raise InvalidInput(f"--{scale_out[0]}", getattr(args, scale_out[0]),
+                               "no scale-out option with --self-collision (a serial sweep)")
+        return _main_self_check(args)
+    if scale_out:
         from smoothik.sweep import main_sweep
 
         return main_sweep(args)
@@ -594,6 +1000,22 @@ def main_check(args: Any) -> int:
     return 0 if report.ok else 1
 
 
+def _main_self_check(args: Any) -> int:
+    """``smoothik check --self-collision``: exit code 0 without failure, 1 with failed checks."""
+    import json
+    import sys
+
+    def progress(done: int, elapsed: float) -> None:
+        if done % max(1, args.scenes // 100) == 0 or done == args.scenes:
+            print(f"check --self-collision: {done}/{args.scenes} scenes, {elapsed:.0f} s "
+                  f"({elapsed / done:.2f} s per scene)", file=sys.stderr, flush=True)
+
+    report = run_self_check(args.scenes, args.seed, updates=args.updates, first=args.first,
+                            progress=progress if args.progress else None)
+    print(json.dumps(report.as_dict(), indent=2) if args.json else report.text())
+    return 0 if report.ok else 1
+
+
 __all__ = [
     "ABSURD_DEPTH_M",
     "AVOIDING_MODES",
@@ -605,10 +1027,18 @@ __all__ = [
     "PENETRATION_LIMIT_M",
     "ROBOTS",
     "RandomScene",
+    "SELF_ROBOTS",
+    "SELF_ZONES_M",
+    "SelfCheckReport",
+    "SelfModeCounts",
+    "UNREACHED_TOL_M",
     "add_check_parser",
     "main_check",
     "random_scene",
+    "random_self_scene",
     "run_check",
     "run_scene_checks",
+    "run_self_check",
+    "run_self_scene_checks",
     "scene_counts",
 ]
