@@ -120,6 +120,9 @@ class SceneRun:
     #: (steps + 1,) smallest self-collision pair distance at each configuration [m] (empty
     #: without ``setup.self_collision``).
     self_clearance: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: Per update, the indices (in ``setup.self_collision.pairs_for(robot)``) of the
+    #: self-collision pairs it promoted (empty tuples without ``setup.self_collision``).
+    self_promoted_pairs: list[tuple[int, ...]] = field(default_factory=list)
 
     @property
     def min_self_clearance(self) -> float:
@@ -310,12 +313,16 @@ def run_scene(
     residuals = []
     sc = setup.self_collision
     self_clearance = [sc.distances(robot, q).min_clearance] if sc is not None else []
+    pair_index = ({pair: k for k, pair in enumerate(sc.pairs_for(robot))} if sc is not None
+                  else {})
+    self_promoted: list[tuple[int, ...]] = []
     for update in scene_updates(setup, ik, steps):
         result = update.result
         errors.append(task_errors(update.levels, robot.compute_kinematics(update.q)))
         update_s.append(update.step_s)
         promoted.append(len(result.promoted))
         promoted_ids.append(tuple(sorted(index[id(p.observer)] for p in result.promoted)))
+        self_promoted.append(tuple(sorted(pair_index[p.pair] for p in result.self_promoted)))
         residuals.append(result.user_residuals)
         q = result.q
         trajectory.append(q)
@@ -342,6 +349,7 @@ def run_scene(
         promoted_observers=promoted_ids,
         pair_clearance=pair_clearance,
         self_clearance=np.array(self_clearance),
+        self_promoted_pairs=self_promoted,
     )
     run.extra = {k: fn(run) for k, fn in setup.metrics.items()}
     return run

@@ -42,11 +42,11 @@ def scene_html(run: SceneRun, *, tl: Timeline | None = None, fps: float = DEFAUL
         fr: framing (centre, camera) of the scene; default :func:`~smoothik.viz.scene.framing`.
         legend: add a small legend (scene, mode, observer colours) over the 3-D view.
     """
-    from smoothik.viz.scene import framing
+    from smoothik.viz.scene import framing, run_title
 
     viewer = Viewer.replay(run, tl=tl, fps=fps)
     return viewer.html(fr=framing(run) if fr is None else fr, legend=legend,
-                       title=f"<b>{run.scene}</b>, mode {run.mode}, {run.steps} updates")
+                       title=run_title(run))
 
 
 def record(run: SceneRun, path: str | os.PathLike[str], **options: Any) -> Path:

@@ -43,7 +43,7 @@ from smoothik.observers import Observer
 from smoothik.robot import Robot
 from smoothik.scenes.base import SceneRun
 from smoothik.tasks import CoMTask, FrameTask, Level, PositionTask, Task
-from smoothik.timeline import OBSERVER_STATES, Timeline
+from smoothik.timeline import OBSERVER_STATES, Timeline, shown_observers
 
 #: Observer colour per state (0xRRGGBB), in the order of :data:`OBSERVER_STATES`.
 STATE_COLOURS = {"free": 0x2CA02C, "zone": 0xFFB000, "hard": 0xD62728, "promoted": 0x9B59B6}
@@ -381,10 +381,12 @@ class Frame:
 
 
 def run_frames(run: SceneRun, tl: Timeline) -> list[Frame]:
-    """The frames of a scene run: its configurations with the timeline's observer states."""
+    """The frames of a scene run: its configurations with the timeline's observer states (those
+    of :func:`~smoothik.timeline.shown_observers`: self-collision pairs colour theirs)."""
+    _, states = shown_observers(run, tl)
     clearance = (tl.clearance.min(axis=1) if tl.clearance.shape[1]
                  else np.full(len(run.trajectory), np.inf))
-    return [Frame(q, tl.obstacles[t], tl.states[t], tuple(_targets(run, t)),
+    return [Frame(q, tl.obstacles[t], states[t], tuple(_targets(run, t)),
                   float(clearance[t])) for t, q in enumerate(run.trajectory)]
 
 
@@ -463,14 +465,23 @@ def draw_run(vis: Any, run: SceneRun, tl: Timeline, *, fps: float = DEFAULT_FPS,
         fr: framing of the scene (default: :func:`framing` of the run).
         play: start playing the animation when the page opens.
     """
-    draw_frames(vis, run.setup.robot, run.setup.observers, run_frames(run, tl), fps=fps,
-                fr=framing(run) if fr is None else fr, play=play)
+    draw_frames(vis, run.setup.robot, shown_observers(run, tl)[0], run_frames(run, tl),
+                fps=fps, fr=framing(run) if fr is None else fr, play=play)
 
 
 def legend_html(run: SceneRun, tl: Timeline) -> str:
     """A small HTML legend (scene, mode, colours of the observer states) for the page."""
-    return legend_box(f"<b>{run.scene}</b>, mode {run.mode}, {run.steps} updates",
-                      run.min_clearance, tl.zones, bool(run.setup.observers))
+    return legend_box(run_title(run), run.min_clearance, tl.zones,
+                      bool(shown_observers(run, tl)[0]))
+
+
+def run_title(run: SceneRun) -> str:
+    """The legend's title of a scene run (HTML): scene, mode, updates, and the smallest self
+    clearance when the scene has self-collision pairs."""
+    title = f"<b>{run.scene}</b>, mode {run.mode}, {run.steps} updates"
+    if run.setup.self_collision is not None and np.isfinite(run.min_self_clearance):
+        title += f", min self clearance {run.min_self_clearance * 1e3:+.1f} mm"
+    return title
 
 
 def legend_box(title: str, min_clearance: float, zones: Sequence[float],

@@ -281,13 +281,14 @@ class Viewer:
                **options: Any) -> Viewer:
         """A viewer holding every configuration of a scene run, its observers coloured by the
         run's timeline (promotions as the run recorded them)."""
-        from smoothik.timeline import timeline
+        from smoothik.timeline import shown_observers, timeline
         from smoothik.viz.scene import framing, run_frames
 
         tl = timeline(run) if tl is None else tl
         viewer = cls(run.setup.robot, live=live, **options)
         viewer.frames = run_frames(run, tl)
-        viewer.observers = tuple(run.setup.observers)
+        # The scene's observers and those of its self-collision pairs, as the frames colour.
+        viewer.observers = shown_observers(run, tl)[0]
         if live:  # the whole run at once, as one animation (no frame-by-frame traffic)
             viewer.play(fr=framing(run))
         return viewer
