@@ -656,7 +656,12 @@ def _collision_observers(name: str) -> tuple[Observer, ...]:
 def _self_collision(name: str, zone: float) -> SelfCollision:
     # Below the feet (below_levels=1), as the self-collision scenes: pairs of the two legs
     # would otherwise pull the fixed feet.
-    return SelfCollision(_collision_observers(name), zone=zone, below_levels=1)
+    sc = SelfCollision(_collision_observers(name), zone=zone, below_levels=1)
+    # Resolve the pairs now: resolving "auto" pairs measures at the robot's reference
+    # configuration on the look-ahead data that ``distances`` reads, so the first
+    # ``distances`` call of a fresh SelfCollision would measure there, not at its ``q``.
+    sc.pairs_for(_robot(name))
+    return sc
 
 
 def _self_q0(robot: Robot, stance: np.ndarray, sc: SelfCollision,

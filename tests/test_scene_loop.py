@@ -84,3 +84,16 @@ def test_bad_steps_raise(moving, steps):
     ik = IK(setup.robot, mode="none", **setup.ik_options)
     with pytest.raises(InvalidInput, match="steps"):
         next(scene_updates(setup, ik, steps))
+
+
+def test_first_self_clearance_is_measured_at_the_start():
+    """The run's first self clearance is that of ``setup.q0`` — on G1, whose stance is not
+    the robot's reference configuration, where a fresh SelfCollision's first ``distances``
+    would measure if its "auto" pairs were resolved during that call."""
+    setup = get_scene("g1-self-collision").build()
+    sc, robot = setup.self_collision, setup.robot
+    run = run_scene("g1-self-collision", mode="none", steps=1, setup=setup)
+    at_start = sc.distances(robot, setup.q0).min_clearance
+    at_reference = sc.distances(robot, robot.q0).min_clearance
+    assert abs(at_start - at_reference) > 1e-4  # the two configurations differ here
+    assert run.self_clearance[0] == pytest.approx(at_start, abs=1e-12)

@@ -312,9 +312,12 @@ def run_scene(
     index = {id(o): i for i, o in enumerate(setup.observers)}
     residuals = []
     sc = setup.self_collision
-    self_clearance = [sc.distances(robot, q).min_clearance] if sc is not None else []
+    # The pairs are resolved before the first distance: resolving "auto" pairs measures at
+    # the robot's reference configuration on the look-ahead data that ``distances`` reads,
+    # so a first ``distances`` call on a fresh SelfCollision measured there, not at ``q``.
     pair_index = ({pair: k for k, pair in enumerate(sc.pairs_for(robot))} if sc is not None
                   else {})
+    self_clearance = [sc.distances(robot, q).min_clearance] if sc is not None else []
     self_promoted: list[tuple[int, ...]] = []
     for update in scene_updates(setup, ik, steps):
         result = update.result
