@@ -16,6 +16,15 @@ each for a number of updates in every avoidance mode.  After every update it che
 
 Scene ``i`` of seed ``S`` is drawn from ``numpy.random.default_rng([S, i])`` alone, so any
 scene can be replayed with :func:`random_scene` and a run can be split in chunks (``first``).
+
+:func:`run_self_check` (``smoothik check --self-collision``) is the self-collision sweep
+(issue 15): random Talos and G1 two-hand scenes (:func:`random_self_scene`: feet fixed, both
+hands driven across the body, near or into the torso, or anywhere near), observers from the
+collision model and every auto pair checked; after every update it makes the same checks, with
+the pairs' distances in place of the obstacles', and counts the runs whose hands end short of
+their targets.  Both sweeps step their scenes with the one scene loop,
+:func:`smoothik.scenes.base.scene_updates`.
+
 Lengths are in metres, angles in radians, times in seconds.
 """
 
