@@ -1,8 +1,9 @@
 """Timed smoothik runs of a scene setup, and the bare floor of the same run.
 
 :class:`SceneRunner` replays a :class:`~smoothik.scenes.SceneSetup` for a fixed number of
-updates from its start, timing every :meth:`IK.step <smoothik.IK.step>` — the same loop as
-:func:`smoothik.scenes.run_scene`, minus the bookkeeping between updates.
+updates from its start, timing every :meth:`IK.step <smoothik.IK.step>` — the loop of
+:func:`smoothik.scenes.run_scene` (:func:`~smoothik.scenes.base.scene_updates`), minus the
+bookkeeping between updates.
 
 :func:`record_floor` runs the same updates once more with instruments that note what the run
 needs from its two libraries: every kinematics evaluation (configuration, CoM or not, the
@@ -30,7 +31,7 @@ from smoothik import hierarchy
 from smoothik.hierarchy import _DAQP_OPTIONS, _PROXSUITE_EPS_FACTOR, _PROXSUITE_MAX_ITER_IN
 from smoothik.options import SolverOptions
 from smoothik.robot import Kinematics, Robot
-from smoothik.scenes.base import SceneSetup
+from smoothik.scenes.base import SceneSetup, scene_updates
 from smoothik.tasks import Level
 from smoothik.two_pass import IK, StepResult, task_errors
 
@@ -88,18 +89,12 @@ class SceneRunner:
         return _with_obstacles_and_observers(self.setup)
 
     def __call__(self) -> np.ndarray:
-        setup, ik = self.setup, self.ik
-        q = setup.q0.copy()
-        record = RunRecord(trajectory=[q])
+        record = RunRecord(trajectory=[self.setup.q0.copy()])
         times = np.empty(self.steps)
-        for i in range(self.steps):
-            levels = setup.levels(i, q)
-            obstacles = setup.obstacles(i + 1)
-            t0 = time.perf_counter()
-            result = ik.step(q, levels, obstacles, setup.observers)
-            times[i] = time.perf_counter() - t0
-            q = result.q
-            record.trajectory.append(q)
+        for update in scene_updates(self.setup, self.ik, self.steps):
+            result = update.result
+            times[update.index] = update.step_s
+            record.trajectory.append(result.q)
             record.stage_s.append(dict(result.timings))
             record.promoted.append(len(result.promoted))
             record.qp_solves.append(_qp_levels(result))
@@ -239,8 +234,8 @@ def record_floor(setup: SceneSetup, mode: str, steps: int, **ik_overrides: Any) 
     the proxsuite boundary (``proxsuite.proxqp`` as seen by :mod:`smoothik.hierarchy` is
     replaced, for this run only, by a recording stand-in).
     """
-    # The Python core: its level QPs are what the floor replays (the compiled core's are C++).
-    # The floor replays the Python core's level QPs: the Python core unless one is named.
+    # The Python core unless one is named: its level QPs are what the floor replays (the
+    # compiled core's are C++).
     solver = ik_overrides.pop("solver", None) or SolverOptions()
     runner = SceneRunner(setup, mode, steps, solver=replace(solver, core=solver.core or "python"),
                          **ik_overrides)
@@ -264,18 +259,16 @@ def record_floor(setup: SceneSetup, mode: str, steps: int, **ik_overrides: Any) 
 
     kin_per_update: list[tuple[KinematicsCall, ...]] = []
     qps_per_update: list[tuple[LevelQP, ...]] = []
-    q = setup.q0.copy()
+    def reset() -> None:  # each update notes its own calls and solves
+        calls.clear()
+        seen.clear()
+
     robot.compute_kinematics = recording  # type: ignore[method-assign]
     try:
         with mock.patch.object(hierarchy, "proxqp", _RecordingProxQP(seen)), \
                 mock.patch.object(hierarchy, "_daqp_level", recording_daqp):
-            for i in range(steps):
-                levels = setup.levels(i, q)
-                obstacles = setup.obstacles(i + 1)
-                calls.clear()
-                seen.clear()
-                result = ik.step(q, levels, obstacles, setup.observers)
-                q = result.q
+            for update in scene_updates(setup, ik, steps, before_step=reset):
+                levels, obstacles = update.levels, update.obstacles
                 all_frames = set(_frames_of(levels, robot))
                 if mode != "none" and len(obstacles):
                     all_frames |= {robot.frame_id(o.frame) for o in setup.observers}
