@@ -1,16 +1,17 @@
 """Which implementation solves the level hierarchy: the compiled core or the Python reference.
 
 ``core="compiled"`` (the default) runs :func:`smoothik._core.solve_hierarchy`, a C++ port of
-:meth:`smoothik.hierarchy.HierarchySolver._solve`: the same SVD per level with the same rank
+:func:`smoothik.hierarchy.nullspace.solve_levels`: the same SVD per level with the same rank
 decision (singular values ``> rank_tol · max(1, σ_max)``), the same closed form when no bound
 binds, and for a bounded level an exact dual active-set method (Goldfarb–Idnani, written for
 smoothik) whose answer is accepted only when it passes the optimality check of the Python
-reference (:func:`smoothik.hierarchy._kkt_ok`) and stays within the bounds.  A level whose
-compiled answer fails that check is handed to the Python chain
-(:meth:`HierarchySolver._solve_qp`: proxsuite, daqp, the exact fallbacks, else
+reference (:func:`smoothik.hierarchy.qp_solvers.kkt_ok`) and stays within the bounds.  A level
+whose compiled answer fails that check is handed to the Python chain
+(:mod:`smoothik.hierarchy.qp_solvers`: proxsuite, daqp, the exact fallbacks, else
 :class:`~smoothik.errors.SolverError`); its status is then ``"solved_fallback"`` (or the
 chain's own status when that says more than solved).  Arguments that are already what the
-validation would make of them go to the extension without copies (:func:`solve_fast`).
+validation would make of them go to the extension without copies (:func:`solve_fast`), the
+levels as tuples or :class:`~smoothik.problem.LevelRows`.
 
 ``core="python"`` is the reference implementation, unchanged.
 
@@ -29,15 +30,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from smoothik.errors import InvalidInput, UnknownName
+from smoothik.errors import UnknownName
 
 if TYPE_CHECKING:
-    from smoothik.hierarchy import (
-        HierarchySolution,
-        HierarchySolver,
-        LinearInequalities,
-        _Stack,
-    )
+    from smoothik.hierarchy import HierarchySolver
+    from smoothik.hierarchy.level_qp import Limits
+    from smoothik.hierarchy.nullspace import HierarchySolution, StackedRows
+    from smoothik.problem import LinearInequalities
 
 __all__ = ["CORES", "CompiledCoreMissing", "available", "default_core", "resolve"]
 
@@ -106,37 +105,50 @@ def solve_fast(
     damping: Any,
     inequalities: Any,
 ) -> HierarchySolution | None:
-    """:meth:`HierarchySolver.solve` by the compiled core straight from its arguments, or None
-    when they need the Python validation (which then raises, or converts them and calls
-    :func:`solve_compiled`).
+    """:meth:`HierarchySolver.solve` by the compiled core straight from its arguments.
 
-    The extension reads float64 C-contiguous arrays without copies and checks what the
-    validation would (shapes, finite rows, positive weights, ordered bounds, inequalities
-    feasible at the start point); validating constant inputs in Python on every call was a
-    large part of a compiled solve's time.
+    The extension reads float64 C-contiguous arrays without copies, the levels as tuples or
+    :class:`~smoothik.problem.LevelRows`, and checks what the validation would (shapes,
+    finite rows, positive weights, ordered bounds, inequalities feasible at the start point):
+    validating constant inputs in Python on every call was a large part of a compiled solve's
+    time.
+
+    Args:
+        solver: the solver whose settings apply (its Python chain solves the levels the
+            compiled core hands back).
+        levels, lower, upper, damping, inequalities: as :meth:`HierarchySolver.solve`.
+
+    Returns:
+        The solution, or None when the arguments need the Python validation (which then
+        raises, or converts them and calls :func:`solve_compiled`).
+
+    Raises:
+        SolverError: from the Python chain on a level handed back.
     """
-    from smoothik import hierarchy as hy
+    from smoothik.problem import LinearInequalities
 
     if type(damping) is not float or (inequalities is not None
-                                       and type(inequalities) is not hy.LinearInequalities):
+                                       and type(inequalities) is not LinearInequalities):
         return None
     g_mat = g_lo = g_hi = None
     if inequalities is not None and len(inequalities.lower):
         g_mat, g_lo, g_hi = inequalities.matrix, inequalities.lower, inequalities.upper
-    limits: list[Any] = []
+    limits: list[Limits] = []
     hows: dict[int, str] = {}
 
     def fallback(k: int, x: np.ndarray, base: float, zv: np.ndarray, h: np.ndarray,
                  g: np.ndarray) -> tuple[np.ndarray, int, float]:
         if not limits:  # the Python chain's view of the bounds, built only when needed
+            from smoothik.hierarchy.level_qp import Limits
+            from smoothik.hierarchy.nullspace import box_of
+
             n = x.size
-            lo, hi, width = hy._validate_bounds(lower, upper, n)
+            # The extension has checked the bounds: float64 (n,) arrays, lower <= upper.
+            lo, hi, width = box_of(lower, upper, n)
             if lo is None or hi is None or width is None:
                 lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
-            rows_in = np.flatnonzero((np.isfinite(lo) | np.isfinite(hi))
-                                     & (hi - lo > hy._FIXED_WIDTH))
-            ineq = inequalities if g_mat is not None else None
-            limits.append(hy._Limits(lo, hi, rows_in, ineq))
+                width = hi - lo
+            limits.append(Limits.of(lo, hi, width, inequalities if g_mat is not None else None))
         x_new, n_it, hows[k], ex = solver._solve_qp(k, x, base, zv, h, g, limits[0])
         return x_new, n_it, ex
 
@@ -149,9 +161,14 @@ def solve_fast(
 
 def _solution(solver: HierarchySolver, out: tuple[Any, ...],
               hows: dict[int, str]) -> HierarchySolution:
-    """The HierarchySolution of the extension's tuple; ``hows`` are the statuses the Python
-    chain gave the levels handed to it."""
-    from smoothik import hierarchy as hy
+    """The HierarchySolution of the extension's tuple.
+
+    Args:
+        solver: counts the levels handed back (``n_core_fallbacks``).
+        out: the extension's ``(x, residuals, status, iterations, ranks, times, n_fallback)``.
+        hows: the statuses the Python chain gave the levels handed to it.
+    """
+    from smoothik.hierarchy.nullspace import HierarchySolution
 
     x, residuals, status, iters, ranks, times, n_fb = out
     solver.n_core_fallbacks += n_fb
@@ -163,14 +180,14 @@ def _solution(solver: HierarchySolver, out: tuple[Any, ...],
         # (an answer it could not verify, say) is kept as it is.
         if how not in ("solved", "solved_fallback"):
             names[k] = how
-    return hy.HierarchySolution(
+    return HierarchySolution(
         x=x, residuals=residuals, status=tuple(names),
         iterations=tuple(iters), solve_time_s=tuple(times), ranks=tuple(ranks))
 
 
 def solve_compiled(
     solver: HierarchySolver,
-    st: _Stack,
+    st: StackedRows,
     lo: np.ndarray | None,
     hi: np.ndarray | None,
     width: np.ndarray | None,
@@ -179,43 +196,55 @@ def solve_compiled(
     *,
     force_fallback: bool = False,
 ) -> HierarchySolution:
-    """:meth:`HierarchySolver._solve` by the compiled core, on inputs ``solve`` validated.
+    """The hierarchy by the compiled core, on inputs ``solve`` validated (or trusted).
 
-    ``force_fallback`` hands every bounded level to the Python chain (tests of that path).
+    Args:
+        solver: the solver whose settings apply.
+        st: the levels' rows, stacked.
+        lo: (n,) lower bounds, or None (then ``hi`` and ``width`` are None too).
+        hi: (n,) upper bounds, or None.
+        width: ``hi - lo``, or None.
+        lam: the damping.
+        ineq: general rows with at least one row, or None (then given, the bounds are).
+        force_fallback: hand every bounded level to the Python chain (tests of that path).
+
+    Returns:
+        The solution.
+
+    Raises:
+        InvalidInput: ``x = 0`` clipped into the bounds violates ``ineq``.
+        SolverError: from the Python chain on a level handed back.
     """
-    from smoothik import hierarchy as hy
+    from smoothik.errors import InvalidInput
+    from smoothik.hierarchy.level_qp import BOUND_TOL, Limits
 
     n = st.n
-    bounded = lo is not None and hi is not None
     empty_row = np.zeros((0, n))
     empty = np.zeros(0)
-    if bounded:
-        assert lo is not None and hi is not None and width is not None  # for mypy
+    if lo is not None and hi is not None:
         if ineq is not None:
             x0 = np.minimum(np.maximum(lo, 0.0), hi)
             excess = ineq.violation(x0)
-            if excess > hy._BOUND_TOL:
+            if excess > BOUND_TOL:
                 raise InvalidInput(
                     "inequalities", f"violated by {excess:.3g} at the start point",
                     "rows that x = 0 (clipped into the bounds) satisfies")
-        lo_a, hi_a = lo, hi
+        bounded, lo_a, hi_a = True, lo, hi
     else:
-        lo_a = hi_a = empty
+        bounded, lo_a, hi_a = False, empty, empty
     g_mat, g_lo, g_hi = ((ineq.matrix, ineq.lower, ineq.upper) if ineq is not None
                          else (empty_row, empty, empty))
     sqrt_w = np.concatenate([
         np.full(st.starts[k + 1] - st.starts[k], sw) if isinstance(sw, float) else sw
         for k, sw in enumerate(st.sqrt_w)])
-    limits: list[Any] = []
+    limits: list[Limits] = []
     hows: dict[int, str] = {}
 
     def fallback(k: int, x: np.ndarray, base: float, zv: np.ndarray, h: np.ndarray,
                  g: np.ndarray) -> tuple[np.ndarray, int, float]:
         # The Python reference's chain for this one level, on the very level problem.
-        if not limits:
-            rows_in = np.flatnonzero((np.isfinite(lo) | np.isfinite(hi))  # type: ignore[arg-type]
-                                     & (width > hy._FIXED_WIDTH))  # type: ignore[operator]
-            limits.append(hy._Limits(lo, hi, rows_in, ineq))  # type: ignore[arg-type]
+        if not limits:  # only bounded levels come here: lo_a and hi_a are the bounds
+            limits.append(Limits.of(lo_a, hi_a, hi_a - lo_a, ineq))
         x_new, n_it, hows[k], ex = solver._solve_qp(k, x, base, zv, h, g, limits[0])
         return x_new, n_it, ex
 

@@ -1,0 +1,135 @@
+"""Strict-priority (lexicographic) least squares with box bounds, solved in the null space.
+
+Problem
+-------
+Variables :math:`x \\in \\mathbb{R}^n`; levels :math:`k = 0 .. K-1` in strict priority (0 is
+the highest).  Level :math:`k` has rows :math:`A_k` (:math:`m_k \\times n`), targets :math:`b_k`
+and positive weights :math:`w_k` (scalar or one per row, :math:`W_k = \\mathrm{diag}(w_k)`).
+Level :math:`k` solves
+
+.. math::
+
+    x^*_k = \\arg\\min_x \\tfrac12 \\|A_k x - b_k\\|^2_{W_k} + \\tfrac12 \\lambda \\|x\\|^2
+    \\quad \\text{s.t.} \\quad A_j x = A_j x^*_{k-1} \\;\\; (j < k), \\qquad l \\le x \\le u,
+
+with :math:`\\lambda` the damping.  The start point :math:`x^*_{-1}` is :math:`0` clipped into
+:math:`[l, u]` (so bounds need not contain 0; they only need :math:`l \\le u`).  With
+:math:`\\lambda > 0` every level has a unique solution and the start point only fixes the
+parametrisation; with :math:`\\lambda = 0` the solver returns the solution closest to the start
+point among the optimal ones (pseudo-inverse semantics).
+
+Method
+------
+An orthonormal basis :math:`Z` (:math:`n \\times r`) of the null space of all levels solved so far
+is kept (:math:`Z = I` at the start) and level :math:`k` is a problem in :math:`z \\in
+\\mathbb{R}^r` with :math:`x = x_{prev} + Z z`, so the higher levels are kept *exactly* by
+construction instead of being stacked as equality constraints (which makes QP solvers report
+spurious infeasibility on rank-deficient stacks).  With :math:`M = \\sqrt{W} A_k Z = U S V^T`
+(SVD, truncated at the numerical rank :math:`\\rho`) and :math:`c = \\sqrt{W}(b_k - A_k x_{prev})`
+the level reads, in the rotated coordinates :math:`y = V^T z`,
+
+.. math::
+
+    \\min_y \\tfrac12 y^T \\mathrm{diag}(h) y + g^T y,\\qquad
+    h = s^2 + \\lambda,\\quad g = -S U^T c + \\lambda (Z V)^T x_{prev},\\qquad
+    l - x_{prev} \\le Z V y \\le u - x_{prev},
+
+which is the problem in :math:`z` (:math:`H = M^T M + \\lambda I`, :math:`g_z = -M^T c + \\lambda
+Z^T x_{prev}`) after an orthogonal change of variables (singular values below the rank threshold
+count as 0).  Without an active bound the solution is :math:`y = -g / h` (closed form, no QP).
+Otherwise the level QP goes to the solvers of ``qp_solver``, in order, each answer accepted only
+once checked (within the bounds, optimality conditions): by default proxsuite first, as the
+product's design card asks (re-initialised on the same level's cached object, then cold, at
+100 eps_abs: its answer only names the active set, on which it is finished exactly and checked),
+then daqp — an exact dual
+active-set method; ``qp_solver=("daqp", "proxsuite")`` puts daqp first (same answers, both
+checked). Should both fail (proxsuite reports
+spurious infeasibility or stalls on a few percent of degenerate level problems, where bounds are
+active at :math:`x_{prev}` and the bound rows are dependent), exact fallbacks take over: daqp
+and quadprog through qpsolvers, then a primal active-set method from the feasible :math:`y = 0`;
+the level's status says which one did (``"solved"`` or ``"solved_fallback"``; see
+:data:`LEVEL_STATUSES`), and a :class:`~smoothik.errors.SolverError` is raised when none
+reaches a point within the bounds.  Finally :math:`Z \\leftarrow Z V_{:, \\rho:}`; once
+:math:`r = 0` the remaining levels cannot move :math:`x`.
+
+All quantities are in "whatever :math:`x` is" units.
+
+Where the pieces live:
+
+* :mod:`~smoothik.hierarchy.solver`: the public entry points, :class:`HierarchySolver` and
+  :func:`solve_hierarchy`, which validate their arguments once
+  (:mod:`~smoothik.hierarchy.validate`); ``solve_problem(problem, trusted=True)`` does not;
+* :mod:`~smoothik.hierarchy.nullspace`: the loop over the levels (SVD, closed form, null space);
+* :mod:`~smoothik.hierarchy.level_qp`: one bounded level's QP in ``y`` and the chain runner;
+* :mod:`~smoothik.hierarchy.qp_solvers`: the named solvers of that chain, in order.
+"""
+
+# Besides the public names, the package re-exports the solvers' internals under their former
+# private names (for the tests and the bench, see _FORWARDED below).
+# ruff: noqa: F401
+
+from __future__ import annotations
+
+import sys
+import types
+
+import daqp
+
+from smoothik.hierarchy import qp_solvers as _qp_solvers
+from smoothik.hierarchy.level_qp import BOUND_TOL as _BOUND_TOL
+from smoothik.hierarchy.level_qp import FALLBACK_TOL as _FALLBACK_TOL
+from smoothik.hierarchy.level_qp import FIXED_WIDTH as _FIXED_WIDTH
+from smoothik.hierarchy.level_qp import Limits as _Limits
+from smoothik.hierarchy.nullspace import LEVEL_STATUSES, HierarchySolution
+from smoothik.hierarchy.nullspace import StackedRows as _Stack
+from smoothik.hierarchy.qp_solvers import DAQP_OPTIONS as _DAQP_OPTIONS
+from smoothik.hierarchy.qp_solvers import PROXSUITE_EPS_FACTOR as _PROXSUITE_EPS_FACTOR
+from smoothik.hierarchy.qp_solvers import PROXSUITE_MAX_ITER_IN as _PROXSUITE_MAX_ITER_IN
+from smoothik.hierarchy.qp_solvers import QP_SOLVERS, proxqp
+from smoothik.hierarchy.qp_solvers import daqp_level as _daqp_level
+from smoothik.hierarchy.qp_solvers import exact_box_qp as _exact_box_qp
+from smoothik.hierarchy.qp_solvers import kkt_ok as _kkt_ok
+from smoothik.hierarchy.qp_solvers import polish as _polish
+from smoothik.hierarchy.qp_solvers import primal_active_set as _primal_active_set
+from smoothik.hierarchy.solver import HierarchySolver, LevelBlocks, solve_hierarchy
+from smoothik.hierarchy.validate import validate_bounds as _validate_bounds
+from smoothik.hierarchy.validate import validate_levels as _validate_levels
+from smoothik.problem import HierarchyProblem, LevelRows, LinearInequalities
+
+__all__ = [
+    "LEVEL_STATUSES",
+    "QP_SOLVERS",
+    "HierarchyProblem",
+    "HierarchySolution",
+    "HierarchySolver",
+    "LevelBlocks",
+    "LevelRows",
+    "LinearInequalities",
+    "solve_hierarchy",
+]
+
+# The private names above are the solvers' internals under their former names, for the tests
+# and the bench that replace them (``monkeypatch.setattr(hierarchy, "_kkt_ok", ...)``,
+# ``mock.patch.object(hierarchy, "proxqp", ...)``).  A replacement must reach the module that
+# calls the function, so setting one of these on the package sets it there too.
+_FORWARDED = {
+    "_daqp_level": "daqp_level",
+    "_exact_box_qp": "exact_box_qp",
+    "_kkt_ok": "kkt_ok",
+    "_polish": "polish",
+    "_primal_active_set": "primal_active_set",
+    "_PROXSUITE_EPS_FACTOR": "PROXSUITE_EPS_FACTOR",
+    "proxqp": "proxqp",
+}
+
+
+class _Package(types.ModuleType):
+    """``smoothik.hierarchy`` itself: forwards the names of :data:`_FORWARDED` when set."""
+
+    def __setattr__(self, name: str, value: object) -> None:
+        if name in _FORWARDED:
+            setattr(_qp_solvers, _FORWARDED[name], value)
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
