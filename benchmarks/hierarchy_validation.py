@@ -7,12 +7,20 @@ solved over and over by the same :class:`~smoothik.hierarchy.HierarchySolver`, f
 
 * ``solve``: the public entry point with the levels as ``(A, b, w)`` tuples, which validates
   everything (shapes, finite rows, weights, bounds, damping, inequalities);
-* ``trusted``: ``solve_problem(problem, trusted=True)`` on the same data as a
-  :class:`~smoothik.problem.HierarchyProblem`, which does not.
+* ``solve_problem``: ``solve_problem(problem)`` on the same data as a
+  :class:`~smoothik.problem.HierarchyProblem` (levels as :class:`~smoothik.problem.LevelRows`),
+  validated as ``solve``;
+* ``trusted``: ``solve_problem(problem, trusted=True)``, which validates nothing.
 
-Every runner is timed in the same process, interleaved (A B, B A, ...); the figure is the median
-over rounds of the mean time per call in a round, in µs, and ``trusted/solve`` the ratio of
-the two medians.  Both must give the same ``x``, bit for bit (checked, printed).
+The compiled core checks what it reads in C++ (a few µs) and so never ran the Python validation
+on tuples; the last line times the Python preparation alone, validation against the trusted
+stacking.
+
+Every runner is timed in the same process, interleaved (A B C, C B A, ...); the figure is the
+median over rounds of the mean time per call in a round, in µs; the ratios are of medians.
+All must give the same ``x``, bit for bit (checked, printed).  The Python core runs with
+``qp_solver=("daqp", "proxsuite")``: proxsuite first would add its ~2 ms per bounded level,
+whose noise on a shared machine exceeds what validation costs.
 
 Run: ``PYTHONPATH=. python benchmarks/hierarchy_validation.py [--rounds N] [--calls N]``.
 On a tree whose ``solve_problem`` has no ``trusted`` keyword, ``trusted`` times the plain
@@ -59,6 +67,7 @@ def talos_problem(seed: int = 0) -> HierarchyProblem:
 
 def runners(solver: HierarchySolver, problem: HierarchyProblem
             ) -> dict[str, Callable[[], np.ndarray]]:
+    """The ways of solving ``problem`` compared, by name."""
     tuples = [(lv.A, lv.b, lv.w) for lv in problem.levels]
     args = (problem.lower, problem.upper, problem.damping)
     has_trusted = "trusted" in inspect.signature(solver.solve_problem).parameters
@@ -66,12 +75,43 @@ def runners(solver: HierarchySolver, problem: HierarchyProblem
     def validated() -> np.ndarray:
         return solver.solve(tuples, *args, inequalities=problem.inequalities).x
 
+    def problem_validated() -> np.ndarray:
+        return solver.solve_problem(problem).x
+
     def trusted() -> np.ndarray:
         if has_trusted:
             return solver.solve_problem(problem, trusted=True).x
         return solver.solve_problem(problem).x
 
-    return {"solve": validated, "trusted": trusted}
+    return {"solve": validated, "problem": problem_validated, "trusted": trusted}
+
+
+def preparations(problem: HierarchyProblem) -> dict[str, Callable[[], object]]:
+    """The Python preparation alone: validation (what ``solve`` runs on the Python core)
+    against the trusted stacking (what ``solve_problem(trusted=True)`` runs), when the tree has
+    both."""
+    from smoothik import hierarchy
+
+    tuples = [(lv.A, lv.b, lv.w) for lv in problem.levels]
+
+    def validation() -> object:
+        st = hierarchy._validate_levels(tuples)
+        hierarchy._validate_bounds(problem.lower, problem.upper, st.n)
+        return st
+
+    out: dict[str, Callable[[], object]] = {"validation": validation}
+    try:
+        from smoothik.hierarchy.nullspace import StackedRows, box_of
+    except ImportError:  # the tree before the split
+        return out
+
+    def trusted() -> object:
+        st = StackedRows.from_rows(problem.levels)
+        box_of(problem.lower, problem.upper, st.n)
+        return st
+
+    out["trusted"] = trusted
+    return out
 
 
 def measure(run: dict[str, Callable[[], np.ndarray]], rounds: int, calls: int
@@ -99,19 +139,26 @@ def main() -> None:
     problem = talos_problem()
     cores = ("compiled", "python") if core_switch.available() else ("python",)
     for core in cores:
-        for order in (("daqp", "proxsuite"), ("proxsuite", "daqp")) if core == "python" \
-                else (("proxsuite", "daqp"),):
+        orders = (("proxsuite", "daqp"),) if core == "compiled" else (("daqp", "proxsuite"),)
+        for order in orders:
             solver = HierarchySolver(core=core, qp_solver=order)
             run = runners(solver, problem)
-            x_solve, x_trusted = run["solve"](), run["trusted"]()
+            xs = [fn() for fn in run.values()]
+            same = all(np.array_equal(xs[0], x) for x in xs[1:])
             status = solver.solve_problem(problem).status
-            same = bool(np.array_equal(x_solve, x_trusted))
             med = measure(run, opts.rounds, opts.calls)
-            label = core if core == "compiled" else f"python qp_solver={order[0]} first"
-            print(f"{label:<34} solve {med['solve']:8.1f} µs   trusted {med['trusted']:8.1f} µs"
-                  f"   trusted/solve {med['trusted'] / med['solve']:.3f}   saved "
-                  f"{med['solve'] - med['trusted']:6.1f} µs   same x: {same}   "
+            label = core if core == "compiled" else f"python, {order[0]} first"
+            print(f"{label:<24} solve {med['solve']:7.1f} µs  solve_problem "
+                  f"{med['problem']:7.1f} µs  trusted {med['trusted']:7.1f} µs  "
+                  f"trusted/solve {med['trusted'] / med['solve']:.3f}  trusted/solve_problem "
+                  f"{med['trusted'] / med['problem']:.3f}  same x: {same}  "
                   f"levels: {', '.join(status)}")
+    prep = measure(preparations(problem), opts.rounds, opts.calls)  # type: ignore[arg-type]
+    line = f"{'preparation alone':<24} validation {prep['validation']:7.1f} µs"
+    if "trusted" in prep:
+        line += (f"  trusted stacking {prep['trusted']:7.1f} µs  "
+                 f"ratio {prep['trusted'] / prep['validation']:.3f}")
+    print(line)
 
 
 if __name__ == "__main__":

@@ -55,8 +55,10 @@ nb::tuple solve_hierarchy(RMatRef a, VecRef b, VecRef sqrt_w, const std::vector<
 
 // The inputs of HierarchySolver.solve read without copies when they are already what the Python
 // validation would make of them (float64 C-contiguous arrays of the right shapes, finite rows,
-// positive weights, ordered bounds, the inequalities feasible at the start point).  Anything else
-// returns None: the Python validation then runs, and raises the error it names or converts.
+// positive weights, ordered bounds, the inequalities feasible at the start point).  A level is a
+// tuple or list (A, b) / (A, b, w), or an object with attributes A, b and w (smoothik.problem's
+// LevelRows).  Anything else returns None: the Python validation then runs, and raises the error
+// it names or converts.
 using CArr1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using CArr2 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
 
@@ -65,7 +67,8 @@ bool read_weight(nb::handle w, Eigen::Index m, Vec& sqrt_w, Eigen::Index at) {
     sqrt_w.segment(at, m).setOnes();
     return true;
   }
-  if (PyFloat_CheckExact(w.ptr()) || (PyLong_CheckExact(w.ptr()))) {
+  // A float subclass too: numpy's float64 scalars are one.
+  if (PyFloat_Check(w.ptr()) || PyLong_CheckExact(w.ptr())) {
     const double v = PyFloat_AsDouble(w.ptr());
     if (PyErr_Occurred()) {
       PyErr_Clear();
@@ -94,17 +97,26 @@ nb::object solve_levels(nb::handle levels, nb::handle lower, nb::handle upper, d
   if (n_levels == 0) return nb::none();
   std::vector<CArr2> a_list(n_levels);
   std::vector<CArr1> b_list(n_levels);
-  std::vector<nb::handle> w_list(n_levels);
+  // Owned: an attribute read from a LevelRows is a new reference.
+  std::vector<nb::object> w_list(n_levels);
   std::vector<int> starts{0};
   Eigen::Index n = -1;
   for (Py_ssize_t k = 0; k < n_levels; ++k) {
     nb::handle level(PySequence_Fast_GET_ITEM(levels.ptr(), k));
-    if (!(PyTuple_CheckExact(level.ptr()) || PyList_CheckExact(level.ptr()))) return nb::none();
-    const Py_ssize_t len = PySequence_Fast_GET_SIZE(level.ptr());
-    if (len != 2 && len != 3) return nb::none();
-    nb::handle a_h(PySequence_Fast_GET_ITEM(level.ptr(), 0));
-    nb::handle b_h(PySequence_Fast_GET_ITEM(level.ptr(), 1));
-    w_list[k] = len == 3 ? nb::handle(PySequence_Fast_GET_ITEM(level.ptr(), 2)) : nb::none();
+    nb::object a_h, b_h;
+    if (PyTuple_CheckExact(level.ptr()) || PyList_CheckExact(level.ptr())) {
+      const Py_ssize_t len = PySequence_Fast_GET_SIZE(level.ptr());
+      if (len != 2 && len != 3) return nb::none();
+      a_h = nb::borrow(PySequence_Fast_GET_ITEM(level.ptr(), 0));
+      b_h = nb::borrow(PySequence_Fast_GET_ITEM(level.ptr(), 1));
+      w_list[k] = len == 3 ? nb::borrow(PySequence_Fast_GET_ITEM(level.ptr(), 2)) : nb::none();
+    } else {
+      // A LevelRows (or anything with A, b and w): a missing attribute reads as None, refused.
+      a_h = nb::getattr(level, "A", nb::none());
+      b_h = nb::getattr(level, "b", nb::none());
+      w_list[k] = nb::getattr(level, "w", nb::none());
+      if (a_h.is_none() || b_h.is_none()) return nb::none();
+    }
     if (!nb::try_cast(a_h, a_list[k], false) || !nb::try_cast(b_h, b_list[k], false)) {
       return nb::none();
     }
