@@ -447,8 +447,10 @@ def primal_active_set(h: FloatArray, g: FloatArray, c_mat: FloatArray, l_vec: Fl
         free = live & (side == 0.0)
         up = free & (cp > tol) & np.isfinite(u_vec)
         down = free & (cp < -tol) & np.isfinite(l_vec)
+        # Distances to the bounds clamped at 0 on the feasible side (a row a rounding error
+        # outside blocks at once); both ratios are then >= 0.
         alpha[up] = np.maximum(u_vec[up] - cy[up], 0.0) / cp[up]
-        alpha[down] = np.maximum(l_vec[down] - cy[down], 0.0) / cp[down]
+        alpha[down] = np.minimum(l_vec[down] - cy[down], 0.0) / cp[down]
         step = float(alpha.min(initial=np.inf))
         if step >= 1.0:
             y = y + p
