@@ -178,7 +178,6 @@ def solve_levels(st: StackedRows, lo: FloatArray | None, hi: FloatArray | None,
         SolverError: from ``bounded_level``.
     """
     n = st.n
-    n_levels = len(st.starts) - 1
     box = (lo, hi, width) if lo is not None and hi is not None and width is not None else None
     limits = None if box is None else Limits.of(*box, ineq)
     x = np.zeros(n) if box is None else np.minimum(np.maximum(box[0], 0.0), box[1])
@@ -199,59 +198,85 @@ def solve_levels(st: StackedRows, lo: FloatArray | None, hi: FloatArray | None,
     iters: list[int] = []
     times: list[float] = []
     ranks: list[int] = []
-    for k in range(n_levels):
+    for k in range(len(st.starts) - 1):
         t0 = time.perf_counter()
         i0, i1 = st.starts[k], st.starts[k + 1]
-        if i1 == i0 or r == 0:
-            status.append("empty" if i1 == i0 else "no_freedom")
-            iters.append(0)
-            ranks.append(0)
-            times.append(time.perf_counter() - t0)
-            continue
-        sw = st.sqrt_w[k]
-        a_k = st.a[i0:i1]
-        aw = a_k * (sw if isinstance(sw, float) else sw[:, None])
-        m_mat = aw if z_basis is None else aw @ z_basis
-        c = (st.b[i0:i1] - a_k @ x) * sw
-        # Rotate z = V y with M = U S Vᵀ: the level's Hessian becomes diag(s² + λ).  The
-        # whole of V is needed (its last columns span the next null space), U only up to the
-        # rank: the thin SVD has both when there are at least as many rows as columns.
-        u_mat, s, vt = svd(m_mat, i1 - i0 < r)
-        s_max = float(s[0]) if s.size else 0.0
-        rank = int(np.count_nonzero(s > rank_tol * max(1.0, s_max)))
-        zv = vt.T if z_basis is None else z_basis @ vt.T
-        h = np.full(r, lam)
-        s_r = s[:rank]
-        h[:rank] += s_r * s_r
-        g = lam * (x @ zv) if lam > 0.0 else np.zeros(r)
-        g[:rank] -= s_r * (c @ u_mat[:, :rank])
-        # Unconstrained optimum (directions without curvature, λ = 0, are left at 0).
-        y = np.divide(-g, h, out=np.zeros(r), where=h > 0.0) if lam <= 0.0 else -g / h
-        x_new = x + zv @ y
-        n_it = 0
-        how = "closed_form"
-        if limits is not None:
-            new_excess = limits.excess(x_new)
-            if new_excess > BOUND_TOL:
-                x_new, n_it, how, new_excess = bounded_level(k, x, excess, zv, h, g, limits)
-            excess = new_excess
+        how, n_it, rank = ("empty" if i1 == i0 else "no_freedom"), 0, 0
+        if i1 > i0 and r > 0:
+            zv, h, g, rank = _rotated(st.a[i0:i1], st.b[i0:i1], st.sqrt_w[k], x, z_basis, r,
+                                      lam, rank_tol)
+            x_new = x + zv @ _unconstrained(h, g, lam)
+            how = "closed_form"
+            if limits is not None:
+                new_excess = limits.excess(x_new)
+                if new_excess > BOUND_TOL:
+                    x_new, n_it, how, new_excess = bounded_level(k, x, excess, zv, h, g, limits)
+                excess = new_excess
+            # The next levels move only in the directions this one left free.
+            x, z_basis, r = x_new, zv[:, rank:], r - rank
         status.append(how)
-        x = x_new
-        z_basis = zv[:, rank:]
-        r -= rank
         iters.append(n_it)
         ranks.append(rank)
         times.append(time.perf_counter() - t0)
-
     if box is not None:
         # Rounding only: every level kept x within FALLBACK_TOL (np.clip's wrapper is slow).
         np.minimum(np.maximum(x, box[0], out=x), box[1], out=x)
-    res = st.a @ x - st.b
-    residuals = np.zeros(n_levels)
-    if st.nonempty:
-        residuals[st.nonempty] = np.sqrt(np.add.reduceat(res * res, st.nonempty_starts))
     x.setflags(write=False)
-    residuals.setflags(write=False)
-    return HierarchySolution(x=x, residuals=residuals, status=tuple(status),
+    return HierarchySolution(x=x, residuals=_residuals(st, x), status=tuple(status),
                              iterations=tuple(iters), solve_time_s=tuple(times),
                              ranks=tuple(ranks))
+
+
+def _rotated(a_k: FloatArray, b_k: FloatArray, sw: FloatArray | float, x: FloatArray,
+             z_basis: FloatArray | None, r: int, lam: float, rank_tol: float,
+             ) -> tuple[FloatArray, FloatArray, FloatArray, int]:
+    """One level as the problem ``min_y ½ yᵀ diag(h) y + gᵀ y`` in ``x + Z V y``.
+
+    Args:
+        a_k: (m, n) the level's rows.
+        b_k: (m,) its targets.
+        sw: square roots of its weights (a float, or (m,)).
+        x: (n,) the previous level's solution.
+        z_basis: (n, r) the null space of the levels above, None for the identity.
+        r: its dimension (≥ 1).
+        lam: the damping.
+        rank_tol: relative threshold of the singular values that count towards the rank.
+
+    Returns:
+        ``(Z V, h, g, rank)``: the free directions rotated so that the level's Hessian is
+        ``diag(h)``, ``h = s² + λ`` (sorted with ``s`` down), ``g``, and the numerical rank
+        (its first ``rank`` directions are the ones the level fixes).
+    """
+    aw = a_k * (sw if isinstance(sw, float) else sw[:, None])
+    m_mat = aw if z_basis is None else aw @ z_basis
+    c = (b_k - a_k @ x) * sw
+    # Rotate z = V y with M = U S Vᵀ: the level's Hessian becomes diag(s² + λ).  The whole of
+    # V is needed (its last columns span the next null space), U only up to the rank: the
+    # thin SVD has both when there are at least as many rows as columns.
+    u_mat, s, vt = svd(m_mat, a_k.shape[0] < r)
+    s_max = float(s[0]) if s.size else 0.0
+    rank = int(np.count_nonzero(s > rank_tol * max(1.0, s_max)))
+    zv = vt.T if z_basis is None else z_basis @ vt.T
+    h = np.full(r, lam)
+    s_r = s[:rank]
+    h[:rank] += s_r * s_r
+    g = lam * (x @ zv) if lam > 0.0 else np.zeros(r)
+    g[:rank] -= s_r * (c @ u_mat[:, :rank])
+    return zv, h, g, rank
+
+
+def _unconstrained(h: FloatArray, g: FloatArray, lam: float) -> FloatArray:
+    """The minimiser ``y = -g / h`` (directions without curvature, λ = 0, are left at 0)."""
+    if lam <= 0.0:
+        return np.divide(-g, h, out=np.zeros(h.size), where=h > 0.0)
+    return -g / h
+
+
+def _residuals(st: StackedRows, x: FloatArray) -> FloatArray:
+    """(K,) read-only ``‖A_k x − b_k‖₂`` of every level (0 for an empty one)."""
+    res = st.a @ x - st.b
+    residuals = np.zeros(len(st.starts) - 1)
+    if st.nonempty:
+        residuals[st.nonempty] = np.sqrt(np.add.reduceat(res * res, st.nonempty_starts))
+    residuals.setflags(write=False)
+    return residuals
