@@ -46,7 +46,8 @@ active-set method; ``qp_solver=("daqp", "proxsuite")`` puts daqp first (same ans
 checked). Should both fail (proxsuite reports
 spurious infeasibility or stalls on a few percent of degenerate level problems, where bounds are
 active at :math:`x_{prev}` and the bound rows are dependent), exact fallbacks take over: daqp
-and quadprog through qpsolvers, then a primal active-set method from the feasible :math:`y = 0`;
+and quadprog through qpsolvers, then a primal active-set method from the feasible :math:`y = 0`,
+then daqp on bounds widened by 2.5e-9 (in that order: :func:`.qp_solvers.build_chain`);
 the level's status says which one did (``"solved"`` or ``"solved_fallback"``; see
 :data:`LEVEL_STATUSES`), and a :class:`~smoothik.errors.SolverError` is raised when none
 reaches a point within the bounds.  Finally :math:`Z \\leftarrow Z V_{:, \\rho:}`; once
