@@ -9,8 +9,8 @@ user can build it, inspect it and solve it on its own — as qpsolvers' ``Proble
 Construction does not validate: the pipeline builds these from pieces already checked (the
 task rows, the joint bounds of :class:`~smoothik.limits.JointLimits`, the IK's damping), and
 re-checking them at every update is what the hot path must not do.
-:meth:`HierarchyProblem.validated` is the check a public entry point runs on a problem a user
-built.
+:meth:`smoothik.hierarchy.HierarchySolver.solve_problem` checks a problem a user built
+(``trusted=False``, the default) before solving it.
 """
 
 from __future__ import annotations
