@@ -95,7 +95,8 @@ def test_sweep_scenes_whose_level_qp_every_solver_failed(index: int, mode: str,
                                                          updates: int) -> None:
     """Two of the 7 solver failures of the 10 000-scene sweep (`smoothik check --scenes 10000
     --seed 0`): a degenerate vertex where proxsuite, daqp, quadprog and the primal active set
-    all failed; daqp on bounds widened by 2.5e-9 solves it (smoothik/hierarchy/qp_solvers.py, the last resort)."""
+    all failed; daqp on bounds widened by 2.5e-9 solves it (the last resort of
+    smoothik/hierarchy/qp_solvers.py)."""
     from smoothik.check import random_scene, run_scene_checks
 
     assert run_scene_checks(random_scene(0, index), mode, updates) == []

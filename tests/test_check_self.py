@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 
+import smoothik as sik
 from smoothik.check import (
     PENETRATION_LIMIT_M,
     SELF_ROBOTS,
@@ -77,7 +78,8 @@ def test_unreached_counts_the_final_hand_errors(report):
     for k in range(SCENES):
         scene = random_self_scene(0, k)
         robot = _robot(scene.robot)
-        ik = IK(robot, mode="progressive", on_failure="keep", **scene.ik_options)
+        ik = IK(robot, mode="progressive", safeguards=sik.Safeguards(on_failure="keep"),
+                **scene.ik_options)
         q = scene.q0
         for update in scene_updates(scene.setup(), ik, UPDATES):
             q = update.result.q

@@ -325,8 +325,9 @@ def test_goal_inside_an_obstacle_ends_outside_it(chain15: sik.Robot, mode: str) 
 # proxsuite nor by the exact fallbacks, although it is feasible (every level starts from a
 # feasible point); the update raised SolverError.  Explicit reproduction: one step of a fresh IK
 # from Q_FAIL.  Levels: feet fixed where they are at Q0_89 (1), CoM over them in xy (2), left hand
-# to HAND_TARGET (3), posture (4); IK(mode="hard", max_joint_step=0.0952, observer_motion=
-# "exact", promoted_rows="normal"); observers: smoothik.scenes.humanoids.human22_observers().
+# to HAND_TARGET (3), posture (4); IK(mode="hard", max_joint_step=0.0952, avoidance=Avoidance(
+# observer_motion="exact", promoted_rows="normal")); observers:
+# smoothik.scenes.humanoids.human22_observers().
 
 Q0_89 = [
     0.0, 0.0, 0.9233249317889485, 0.0, 0.0, 0.0, 1.0, 0.5081934794276858, 0.050638794696989974,
