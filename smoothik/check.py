@@ -35,7 +35,7 @@ import time
 import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Generic, Protocol, TypeVar
 
 import numpy as np
 
@@ -295,23 +295,34 @@ class Incident:
     value: float = float("nan")
 
 
+class _Counted(Protocol):
+    """One mode's counts, as a sweep's report reads them."""
+
+    @property
+    def mode(self) -> str: ...
+
+    @property
+    def failures(self) -> int: ...
+
+    def as_dict(self) -> dict[str, Any]: ...
+
+
+_Counts = TypeVar("_Counts", bound=_Counted)
+
+
 @dataclass(frozen=True)
-class ModeCounts:
-    """What the sweep counted in one mode.
+class _UpdateCounts:
+    """The counts every sweep keeps per mode.
 
     Attributes:
         mode: avoidance mode.
         runs: scenes run.
         updates: updates done (a run stops at a solver failure, an exception or a non-finite
             value).
-        penetrations: updates after which an observer was more than ``PENETRATION_LIMIT_M``
-            inside an obstacle (expected in ``none``).
-        penetrating_runs: runs with at least one such update.
-        worst_clearance_m: smallest observer–obstacle distance after any update [m].
         limit_violations: updates ending beyond a joint limit by more than ``LIMIT_TOL``.
         non_finite: updates with a NaN or inf in ``q`` or ``Δq``.
-        bad_distances: updates after which a measured observer–obstacle distance was
-            non-finite or below ``ABSURD_DEPTH_M`` (a broken distance query).
+        bad_distances: updates after which a measured distance was non-finite or below
+            ``ABSURD_DEPTH_M`` (a broken distance query).
         solver_failures: updates the solver could not solve (``StepResult.ok`` False).
         exceptions: updates that raised.
         shortened_steps: updates whose step the guard shortened (``step_scale < 1``).
@@ -321,9 +332,6 @@ class ModeCounts:
     mode: str
     runs: int = 0
     updates: int = 0
-    penetrations: int = 0
-    penetrating_runs: int = 0
-    worst_clearance_m: float = float("inf")
     limit_violations: int = 0
     non_finite: int = 0
     bad_distances: int = 0
@@ -332,12 +340,34 @@ class ModeCounts:
     shortened_steps: int = 0
     seconds: float = 0.0
 
+    def _failures(self, penetrations: int) -> int:
+        """Failed checks; ``penetrations`` count only in ``hard`` and ``progressive``."""
+        pen = penetrations if self.mode in AVOIDING_MODES else 0
+        return pen + self.limit_violations + self.non_finite + self.bad_distances + \
+            self.solver_failures + self.exceptions
+
+
+@dataclass(frozen=True)
+class ModeCounts(_UpdateCounts):
+    """What the obstacle sweep counted in one mode: the counts of every sweep (``mode``,
+    ``runs``, ``updates``, ``limit_violations``, ``non_finite``, ``bad_distances``,
+    ``solver_failures``, ``exceptions``, ``shortened_steps``, ``seconds``), and its own.
+
+    Attributes:
+        penetrations: updates after which an observer was more than ``PENETRATION_LIMIT_M``
+            inside an obstacle (expected in ``none``).
+        penetrating_runs: runs with at least one such update.
+        worst_clearance_m: smallest observer–obstacle distance after any update [m].
+    """
+
+    penetrations: int = 0
+    penetrating_runs: int = 0
+    worst_clearance_m: float = float("inf")
+
     @property
     def failures(self) -> int:
         """Failed checks; penetrations count only in ``hard`` and ``progressive``."""
-        pen = self.penetrations if self.mode in AVOIDING_MODES else 0
-        return pen + self.limit_violations + self.non_finite + self.bad_distances + \
-            self.solver_failures + self.exceptions
+        return self._failures(self.penetrations)
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -364,8 +394,9 @@ def _incident_dicts(incidents: Sequence[Incident]) -> list[dict[str, Any]]:
 
 
 @dataclass(frozen=True)
-class CheckReport:
-    """The outcome of :func:`run_check`.
+class _SweepReport(Generic[_Counts]):
+    """What both sweeps report: the fields and checks :class:`CheckReport` and
+    :class:`SelfCheckReport` share.
 
     Attributes:
         seed: the sweep's seed.
@@ -373,7 +404,7 @@ class CheckReport:
         scenes: number of scenes.
         updates_per_scene: updates asked per scene and mode.
         robots: robot name → scenes drawn with it.
-        modes: one :class:`ModeCounts` per mode.
+        modes: the counts of each mode.
         incidents: the first ``MAX_INCIDENTS`` failed checks (penetrations in ``none``
             excluded).
         seconds: wall time of the whole sweep [s].
@@ -384,36 +415,55 @@ class CheckReport:
     scenes: int
     updates_per_scene: int
     robots: dict[str, int]
-    modes: tuple[ModeCounts, ...]
+    modes: tuple[_Counts, ...]
     incidents: tuple[Incident, ...]
     seconds: float
 
     @property
     def failures(self) -> int:
-        """Failed checks in every mode (see :attr:`ModeCounts.failures`)."""
+        """Failed checks in every mode (see each mode's ``failures``)."""
         return sum(m.failures for m in self.modes)
 
     @property
     def ok(self) -> bool:
         return self.failures == 0
 
-    def mode(self, name: str) -> ModeCounts:
+    def mode(self, name: str) -> _Counts:
         for m in self.modes:
             if m.mode == name:
                 return m
         raise UnknownName("mode", name, tuple(m.mode for m in self.modes))
 
-    def as_dict(self) -> dict[str, Any]:
-        """The JSON object of ``smoothik check --json``."""
+    def _dict(self, head: dict[str, Any], limits: dict[str, Any]) -> dict[str, Any]:
+        """The JSON object: ``head``, the sweep's size, its ``limits``, then the counts."""
         return {
-            "seed": self.seed, "first": self.first, "scenes": self.scenes,
+            **head, "seed": self.seed, "first": self.first, "scenes": self.scenes,
             "updates_per_scene": self.updates_per_scene, "robots": dict(self.robots),
-            "penetration_limit_m": PENETRATION_LIMIT_M, "limit_tol": LIMIT_TOL,
-            "modes": {m.mode: m.as_dict() for m in self.modes},
+            **limits, "modes": {m.mode: m.as_dict() for m in self.modes},
             "failures": self.failures, "ok": self.ok, "seconds": self.seconds,
             "seconds_per_scene": self.seconds / max(self.scenes, 1),
             "incidents": _incident_dicts(self.incidents),
         }
+
+    def _footer(self) -> list[str]:
+        """The table's last lines: the first incidents and the verdict."""
+        lines = [f"  {inc.kind} in scene {inc.scene} ({inc.robot}, {inc.mode}, update "
+                 f"{inc.update}): {inc.detail}" for inc in self.incidents[:10]]
+        verdict = "no failure" if self.ok else f"{self.failures} FAILED CHECKS"
+        lines.append(f"  {verdict}; {self.seconds:.1f} s ({self.seconds / max(self.scenes, 1):.2f}"
+                     " s per scene)")
+        return lines
+
+
+@dataclass(frozen=True)
+class CheckReport(_SweepReport[ModeCounts]):
+    """The outcome of :func:`run_check`: one :class:`ModeCounts` per mode (the fields are
+    those of every sweep's report, above)."""
+
+    def as_dict(self) -> dict[str, Any]:
+        """The JSON object of ``smoothik check --json``."""
+        return self._dict({}, {"penetration_limit_m": PENETRATION_LIMIT_M,
+                               "limit_tol": LIMIT_TOL})
 
     def text(self) -> str:
         """A human-readable table."""
@@ -433,13 +483,7 @@ class CheckReport:
                          f"{m.solver_failures:>8d}"
                          f"{m.exceptions:>8d}{m.shortened_steps:>11d}")
         lines.append("  * mode none ignores obstacles: its penetrations are expected, not failures")
-        for inc in self.incidents[:10]:
-            lines.append(f"  {inc.kind} in scene {inc.scene} ({inc.robot}, {inc.mode}, update "
-                         f"{inc.update}): {inc.detail}")
-        verdict = "no failure" if self.ok else f"{self.failures} FAILED CHECKS"
-        lines.append(f"  {verdict}; {self.seconds:.1f} s ({self.seconds / max(self.scenes, 1):.2f}"
-                     " s per scene)")
-        return "\n".join(lines)
+        return "\n".join(lines + self._footer())
 
 
 #: What the obstacle sweep counts per mode (besides the worst clearance).
@@ -533,6 +577,24 @@ def _incidents(scene: RandomScene, mode: str) -> tuple[list[Incident], Callable[
     return found, incident
 
 
+def _clearance(clearance: float, update: int, mode: str, tally: _Tally,
+               incident: Callable[..., None], kind: str, what: str) -> bool:
+    """Count the smallest distance measured after an update [m]: a broken measure, the worst,
+    a penetration beyond ``PENETRATION_LIMIT_M`` (an incident where the mode avoids; the
+    tally's ``kind + "s"``). True when it penetrated."""
+    if not clearance >= ABSURD_DEPTH_M:  # NaN too
+        tally.add("bad_distances")
+        incident(update, "distance", f"measured {what} distance {clearance!r} m", clearance)
+        return False
+    tally.worst = min(tally.worst, clearance)
+    if not clearance < -PENETRATION_LIMIT_M:
+        return False
+    tally.add(kind + "s")
+    if mode in AVOIDING_MODES:
+        incident(update, kind, f"{what} {-clearance * 1e3:.2f} mm inside", clearance)
+    return True
+
+
 def run_scene_checks(scene: RandomScene, mode: str, updates: int,
                      tally: _Tally | None = None) -> list[Incident]:
     """Run one scene in one mode for ``updates`` updates; returns the failed checks (and adds
@@ -547,17 +609,8 @@ def run_scene_checks(scene: RandomScene, mode: str, updates: int,
     t0 = time.perf_counter()
     for i, q in _checked_updates(scene, mode, updates, tally, incident):
         clearance = observe_at(oset, robot, q, batch).min_clearance()
-        if not clearance >= ABSURD_DEPTH_M:  # NaN too
-            tally.add("bad_distances")
-            incident(i, "distance", f"measured distance {clearance!r} m", clearance)
-            continue
-        tally.worst = min(tally.worst, clearance)
-        if clearance < -PENETRATION_LIMIT_M:
-            tally.add("penetrations")
-            penetrated = True
-            if mode in AVOIDING_MODES:
-                incident(i, "penetration", f"observer {-clearance * 1e3:.2f} mm inside",
-                         clearance)
+        penetrated |= _clearance(clearance, i, mode, tally, incident, "penetration",
+                                 "observer–obstacle")
     tally.add("penetrating_runs", int(penetrated))
     tally.add("seconds", time.perf_counter() - t0)
     return incidents
@@ -600,22 +653,34 @@ def run_check(scenes: int, seed: int = 0, *, updates: int = DEFAULT_UPDATES, fir
     Returns:
         The :class:`CheckReport` with the counts of every mode.
     """
+    tallies, robots, incidents, seconds = _sweep(
+        scenes, seed, updates, first, modes, progress, random_scene, run_scene_checks, ROBOTS)
+    return CheckReport(int(seed), int(first), int(scenes), int(updates), robots,
+                       tuple(t.freeze() for t in tallies), incidents, seconds)
+
+
+def _sweep(scenes: int, seed: int, updates: int, first: int, modes: Sequence[str],
+           progress: Callable[[int, float], None] | None,
+           draw: Callable[[int, int], RandomScene],
+           checks: Callable[[RandomScene, str, int, _Tally], list[Incident]],
+           robot_names: Sequence[str], keys: Sequence[str] | None = None,
+           ) -> tuple[list[_Tally], dict[str, int], tuple[Incident, ...], float]:
+    """Scenes ``draw(seed, first + k)`` run by ``checks`` in every mode: the tallies, the
+    scenes per robot, the first incidents and the wall time [s]."""
     _validate_sweep(scenes, seed, updates, first, modes)
-    tallies = [_Tally(m) for m in modes]
-    robots = {name: 0 for name in ROBOTS}
+    tallies = [_Tally(m) if keys is None else _Tally(m, keys) for m in modes]
+    robots = {name: 0 for name in robot_names}
     incidents: list[Incident] = []
     t0 = time.perf_counter()
     for k in range(scenes):
-        scene = random_scene(seed, first + k)
+        scene = draw(seed, first + k)
         robots[scene.robot] += 1
         for tally in tallies:
-            found = run_scene_checks(scene, tally.mode, updates, tally)
+            found = checks(scene, tally.mode, updates, tally)
             incidents.extend(found[: max(0, MAX_INCIDENTS - len(incidents))])
         if progress is not None:
             progress(k + 1, time.perf_counter() - t0)
-    return CheckReport(int(seed), int(first), int(scenes), int(updates), robots,
-                       tuple(t.freeze() for t in tallies), tuple(incidents),
-                       time.perf_counter() - t0)
+    return tallies, robots, tuple(incidents), time.perf_counter() - t0
 
 
 # -- self-collision sweep (issue 15) -----------------------------------------------------------
@@ -751,14 +816,11 @@ def random_self_scene(seed: int, index: int, robot_name: str | None = None) -> R
 
 
 @dataclass(frozen=True)
-class SelfModeCounts:
-    """What the self-collision sweep counted in one mode.
+class SelfModeCounts(_UpdateCounts):
+    """What the self-collision sweep counted in one mode: the counts of every sweep (see
+    :class:`ModeCounts`), and its own.
 
     Attributes:
-        mode: avoidance mode.
-        runs: scenes run.
-        updates: updates done (a run stops at a solver failure, an exception or a non-finite
-            value).
         self_penetrations: updates after which a pair was more than ``PENETRATION_LIMIT_M``
             inside (expected in ``none``).
         self_penetrating_runs: runs with at least one such update.
@@ -766,38 +828,18 @@ class SelfModeCounts:
         unreached: runs that ended with a hand more than :data:`UNREACHED_TOL_M` from its
             target (expected where the target is inside the body).
         worst_feet_error_m: largest error of the fixed feet after any update [m, rad].
-        limit_violations: updates ending beyond a joint limit by more than ``LIMIT_TOL``.
-        non_finite: updates with a NaN or inf in ``q`` or ``Δq``.
-        bad_distances: updates after which a pair distance was non-finite or below
-            ``ABSURD_DEPTH_M``.
-        solver_failures: updates the solver could not solve (``StepResult.ok`` False).
-        exceptions: updates that raised.
-        shortened_steps: updates whose step the guard shortened.
-        seconds: wall time of the mode's runs [s].
     """
 
-    mode: str
-    runs: int = 0
-    updates: int = 0
     self_penetrations: int = 0
     self_penetrating_runs: int = 0
     worst_self_clearance_m: float = float("inf")
     unreached: int = 0
     worst_feet_error_m: float = 0.0
-    limit_violations: int = 0
-    non_finite: int = 0
-    bad_distances: int = 0
-    solver_failures: int = 0
-    exceptions: int = 0
-    shortened_steps: int = 0
-    seconds: float = 0.0
 
     @property
     def failures(self) -> int:
         """Failed checks; self penetrations count only in ``hard`` and ``progressive``."""
-        pen = self.self_penetrations if self.mode in AVOIDING_MODES else 0
-        return pen + self.limit_violations + self.non_finite + self.bad_distances + \
-            self.solver_failures + self.exceptions
+        return self._failures(self.self_penetrations)
 
     def as_dict(self) -> dict[str, Any]:
         out = {k: getattr(self, k) for k in self.__dataclass_fields__}
@@ -808,57 +850,15 @@ class SelfModeCounts:
 
 
 @dataclass(frozen=True)
-class SelfCheckReport:
-    """The outcome of :func:`run_self_check`.
-
-    Attributes:
-        seed: the sweep's seed.
-        first: index of the first scene.
-        scenes: number of scenes.
-        updates_per_scene: updates asked per scene and mode.
-        robots: robot name → scenes drawn with it.
-        modes: one :class:`SelfModeCounts` per mode.
-        incidents: the first ``MAX_INCIDENTS`` failed checks (self penetrations in ``none``
-            excluded).
-        seconds: wall time of the whole sweep [s].
-    """
-
-    seed: int
-    first: int
-    scenes: int
-    updates_per_scene: int
-    robots: dict[str, int]
-    modes: tuple[SelfModeCounts, ...]
-    incidents: tuple[Incident, ...]
-    seconds: float
-
-    @property
-    def failures(self) -> int:
-        """Failed checks in every mode (see :attr:`SelfModeCounts.failures`)."""
-        return sum(m.failures for m in self.modes)
-
-    @property
-    def ok(self) -> bool:
-        return self.failures == 0
-
-    def mode(self, name: str) -> SelfModeCounts:
-        for m in self.modes:
-            if m.mode == name:
-                return m
-        raise UnknownName("mode", name, tuple(m.mode for m in self.modes))
+class SelfCheckReport(_SweepReport[SelfModeCounts]):
+    """The outcome of :func:`run_self_check`: one :class:`SelfModeCounts` per mode (the fields
+    are those of every sweep's report, see :class:`CheckReport`)."""
 
     def as_dict(self) -> dict[str, Any]:
         """The JSON object of ``smoothik check --self-collision --json``."""
-        return {
-            "sweep": "self-collision", "seed": self.seed, "first": self.first,
-            "scenes": self.scenes, "updates_per_scene": self.updates_per_scene,
-            "robots": dict(self.robots), "penetration_limit_m": PENETRATION_LIMIT_M,
-            "unreached_tol_m": UNREACHED_TOL_M, "limit_tol": LIMIT_TOL,
-            "modes": {m.mode: m.as_dict() for m in self.modes},
-            "failures": self.failures, "ok": self.ok, "seconds": self.seconds,
-            "seconds_per_scene": self.seconds / max(self.scenes, 1),
-            "incidents": _incident_dicts(self.incidents),
-        }
+        return self._dict({"sweep": "self-collision"}, {
+            "penetration_limit_m": PENETRATION_LIMIT_M, "unreached_tol_m": UNREACHED_TOL_M,
+            "limit_tol": LIMIT_TOL})
 
     def text(self) -> str:
         """A human-readable table."""
@@ -878,13 +878,7 @@ class SelfCheckReport:
                          f"{m.solver_failures:>8d}{m.exceptions:>8d}{m.seconds:>9.1f}")
         lines.append("  * mode none ignores self-collision: its penetrations are expected, not "
                      "failures")
-        for inc in self.incidents[:10]:
-            lines.append(f"  {inc.kind} in scene {inc.scene} ({inc.robot}, {inc.mode}, update "
-                         f"{inc.update}): {inc.detail}")
-        verdict = "no failure" if self.ok else f"{self.failures} FAILED CHECKS"
-        lines.append(f"  {verdict}; {self.seconds:.1f} s ({self.seconds / max(self.scenes, 1):.2f}"
-                     " s per scene)")
-        return "\n".join(lines)
+        return "\n".join(lines + self._footer())
 
 
 def run_self_scene_checks(scene: RandomScene, mode: str, updates: int,
@@ -906,18 +900,8 @@ def run_self_scene_checks(scene: RandomScene, mode: str, updates: int,
         kin = robot.compute_kinematics(q)
         errors = task_errors(scene.levels, kin)
         tally.most("worst_feet_error_m", max(errors[t] for t in _FOOT_TASKS))
-        clearance = sc.measure(kin).min_clearance
-        if not clearance >= ABSURD_DEPTH_M:  # NaN too
-            tally.add("bad_distances")
-            incident(i, "distance", f"measured self distance {clearance!r} m", clearance)
-            continue
-        tally.worst = min(tally.worst, clearance)
-        if clearance < -PENETRATION_LIMIT_M:
-            tally.add("self_penetrations")
-            penetrated = True
-            if mode in AVOIDING_MODES:
-                incident(i, "self_penetration", f"self pair {-clearance * 1e3:.2f} mm deep",
-                         clearance)
+        penetrated |= _clearance(sc.measure(kin).min_clearance, i, mode, tally, incident,
+                                 "self_penetration", "self pair")
     final = task_errors(scene.levels, robot.compute_kinematics(q_last))
     tally.add("unreached", int(max(final[t] for t in _HAND_TASKS) > UNREACHED_TOL_M))
     tally.add("self_penetrating_runs", int(penetrated))
@@ -929,35 +913,17 @@ def run_self_check(scenes: int, seed: int = 0, *, updates: int = DEFAULT_UPDATES
                    first: int = 0, modes: Sequence[str] = MODES,
                    progress: Callable[[int, float], None] | None = None) -> SelfCheckReport:
     """Run ``scenes`` random self-collision scenes (:func:`random_self_scene`, indices
-    ``first .. first + scenes − 1``) in every mode.
-
-    Args:
-        scenes: number of scenes, ≥ 1.
-        seed: the sweep's seed (scene ``i`` depends only on ``seed`` and ``i``).
-        updates: updates per scene and mode, ≥ 1.
-        first: index of the first scene (to split a long sweep in chunks).
-        modes: avoidance modes to run.
-        progress: called as ``progress(done, elapsed_s)`` after each scene.
+    ``first .. first + scenes − 1``) in every mode; the arguments are those of
+    :func:`run_check`.
 
     Returns:
         The :class:`SelfCheckReport` with the counts of every mode.
     """
-    _validate_sweep(scenes, seed, updates, first, modes)
-    tallies = [_Tally(m, _SELF_KEYS) for m in modes]
-    robots = {name: 0 for name in SELF_ROBOTS}
-    incidents: list[Incident] = []
-    t0 = time.perf_counter()
-    for k in range(scenes):
-        scene = random_self_scene(seed, first + k)
-        robots[scene.robot] += 1
-        for tally in tallies:
-            found = run_self_scene_checks(scene, tally.mode, updates, tally)
-            incidents.extend(found[: max(0, MAX_INCIDENTS - len(incidents))])
-        if progress is not None:
-            progress(k + 1, time.perf_counter() - t0)
+    tallies, robots, incidents, seconds = _sweep(
+        scenes, seed, updates, first, modes, progress, random_self_scene,
+        run_self_scene_checks, SELF_ROBOTS, _SELF_KEYS)
     return SelfCheckReport(int(seed), int(first), int(scenes), int(updates), robots,
-                           tuple(t.freeze_self() for t in tallies), tuple(incidents),
-                           time.perf_counter() - t0)
+                           tuple(t.freeze_self() for t in tallies), incidents, seconds)
 
 
 # -- command line -------------------------------------------------------------------------------
@@ -991,43 +957,33 @@ def add_check_parser(sub: Any) -> None:
 
 def main_check(args: Any) -> int:
     """``smoothik check``: exit code 0 without failure, 1 with failed checks."""
-    import json
-    import sys
-
     scale_out = [k for k in ("workers", "ray", "out") if getattr(args, k, None) is not None]
     if getattr(args, "self_collision", False):
         if scale_out:
             raise InvalidInput(f"--{scale_out[0]}", getattr(args, scale_out[0]),
                                "no scale-out option with --self-collision (a serial sweep)")
-        return _main_self_check(args)
+        return _serial_check(args, run_self_check, "check --self-collision")
     if scale_out:
         from smoothik.sweep import main_sweep
 
         return main_sweep(args)
-
-    def progress(done: int, elapsed: float) -> None:
-        if done % max(1, args.scenes // 100) == 0 or done == args.scenes:
-            print(f"check: {done}/{args.scenes} scenes, {elapsed:.0f} s "
-                  f"({elapsed / done:.2f} s per scene)", file=sys.stderr, flush=True)
-
-    report = run_check(args.scenes, args.seed, updates=args.updates, first=args.first,
-                       progress=progress if args.progress else None)
-    print(json.dumps(report.as_dict(), indent=2) if args.json else report.text())
-    return 0 if report.ok else 1
+    return _serial_check(args, run_check, "check")
 
 
-def _main_self_check(args: Any) -> int:
-    """``smoothik check --self-collision``: exit code 0 without failure, 1 with failed checks."""
+def _serial_check(args: Any, sweep: Callable[..., CheckReport | SelfCheckReport],
+                  label: str) -> int:
+    """A serial sweep from the command line: exit code 0 without failure, 1 with failed
+    checks (``label`` names it in the progress lines)."""
     import json
     import sys
 
     def progress(done: int, elapsed: float) -> None:
         if done % max(1, args.scenes // 100) == 0 or done == args.scenes:
-            print(f"check --self-collision: {done}/{args.scenes} scenes, {elapsed:.0f} s "
+            print(f"{label}: {done}/{args.scenes} scenes, {elapsed:.0f} s "
                   f"({elapsed / done:.2f} s per scene)", file=sys.stderr, flush=True)
 
-    report = run_self_check(args.scenes, args.seed, updates=args.updates, first=args.first,
-                            progress=progress if args.progress else None)
+    report = sweep(args.scenes, args.seed, updates=args.updates, first=args.first,
+                   progress=progress if args.progress else None)
     print(json.dumps(report.as_dict(), indent=2) if args.json else report.text())
     return 0 if report.ok else 1
 
