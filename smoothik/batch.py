@@ -33,6 +33,7 @@ keeps its work under ``if __name__ == "__main__":``, as with :mod:`multiprocessi
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import pickle
 import traceback
@@ -54,9 +55,46 @@ from smoothik.two_pass import IK, SolveResult
 Outcome = SolveResult | SmoothIKError
 
 
-@dataclass(frozen=True)
+def _same_value(a: Any, b: Any) -> bool:
+    """Whether two problem parts are equal by value, down to their arrays.
+
+    Arrays compare by shape and elements (``np.array_equal``, NaN equal to NaN so that a
+    value equals its copy); dataclasses (levels, tasks, obstacles, observers) by type and
+    their compared fields; tuples, lists and mappings element by element; anything else with
+    ``==``.  The tasks' own ``==`` cannot be used: on their array fields it raises.
+    """
+    if a is b:
+        return True
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        if not (isinstance(a, np.ndarray) and isinstance(b, np.ndarray)) \
+                or a.shape != b.shape:
+            return False
+        floats = a.dtype.kind in "fc" and b.dtype.kind in "fc"
+        return bool(np.array_equal(a, b, equal_nan=floats))
+    if dataclasses.is_dataclass(a) and not isinstance(a, type):
+        return type(a) is type(b) and all(
+            _same_value(getattr(a, f.name), getattr(b, f.name))
+            for f in dataclasses.fields(a) if f.compare)
+    if isinstance(a, (tuple, list)):
+        return type(a) is type(b) and len(a) == len(b) and all(
+            _same_value(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, Mapping):
+        return isinstance(b, Mapping) and a.keys() == b.keys() and all(
+            _same_value(a[k], b[k]) for k in a)
+    return bool(a == b)
+
+
+@dataclass(frozen=True, eq=False)
 class Problem:
     """One IK problem of a batch.
+
+    Problems compare by value (the robot, every level and task down to
+    their target arrays, ``q0`` element by element, the obstacles, observers and options),
+    so that a problem equals its copy, e.g. one that went through pickle to a worker and
+    back.  They are not hashable: a problem holds arrays (the tasks' targets) and a dict
+    (``ik_options``) that can still change after it is made, and a hash taken before such a
+    change would file it under the wrong key; key a cache by something of your own (the
+    problem's index in the batch, say).
 
     Attributes:
         robot: a robot name (``"chain15"``, ``"talos"``, ...) or a URDF path, as
@@ -114,6 +152,15 @@ class Problem:
             raise InvalidInput("max_iterations", self.max_iterations, "an integer >= 1")
         if not (isinstance(self.tol, (int, float)) and np.isfinite(self.tol) and self.tol > 0):
             raise InvalidInput("tol", self.tol, "a positive number")
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Problem):
+            return NotImplemented
+        return all(_same_value(getattr(self, f.name), getattr(other, f.name))
+                   for f in dataclasses.fields(self))
+
+    # Unhashable, said so by name (the generated hash would fail on the dict, obscurely).
+    __hash__ = None  # type: ignore[assignment]
 
 
 # -- in each worker ---------------------------------------------------------------------------

@@ -9,11 +9,13 @@ order; only the times differ).  That holds because scene ``i`` of seed ``S`` dep
 ``S`` and ``i`` and is computed the same way in any process.
 
 With ``out``, each scene's result is appended to a JSONL file as soon as it is known: the first
-line holds the arguments (seed, first, scenes, updates, modes), each following line one scene.
-A rerun with the same arguments reads the file and computes only the scenes missing from it (a
-line cut short by a kill is dropped); a file of other arguments is refused
-(:class:`~smoothik.errors.SweepFileMismatch`).  The worker count and the backend may differ
-between runs: they do not change the results.
+line holds the file format, the smoothik version that wrote it and the arguments (seed, first,
+scenes, updates, modes), each following line one scene.  A rerun with the same arguments reads
+the file and computes only the scenes missing from it (a line cut short by a kill is dropped);
+a file of other arguments, or written by another smoothik version (or by one that did not
+record its version), is refused (:class:`~smoothik.errors.SweepFileMismatch`): its scenes and
+this run's would be added up into one report from two versions of the code.  The worker count
+and the backend may differ between runs: they do not change the results.
 """
 
 from __future__ import annotations
@@ -140,8 +142,11 @@ class SweepFile:
     """
 
     def __init__(self, path: str | os.PathLike[str], header: dict[str, Any]) -> None:
+        from smoothik import __version__  # here: the package is initialised by now
+
         self.path = Path(path)
-        self.header = {"smoothik_check": FILE_FORMAT, **header}
+        self.header = {"smoothik_check": FILE_FORMAT, "smoothik_version": __version__,
+                       **header}
         self.records: dict[int, dict[str, Any]] = {}
         if self.path.exists() and self.path.stat().st_size > 0:
             self._read()
@@ -161,6 +166,14 @@ class SweepFile:
         if not isinstance(found, dict) or "smoothik_check" not in found:
             raise SweepFileMismatch(str(self.path), "it is not a results file of smoothik "
                                     "check (its first line is not a sweep header)")
+        version = self.header["smoothik_version"]
+        if found.get("smoothik_version") != version:
+            there = (f"smoothik {found['smoothik_version']}" if "smoothik_version" in found
+                     else "a smoothik that did not record its version")
+            raise SweepFileMismatch(str(self.path), f"it was written by {there} and this is "
+                                    f"smoothik {version}: the two versions' scenes would be "
+                                    "added up into one report; resume it with the version "
+                                    "that wrote it, or choose another --out")
         if found != self.header:
             diff = ", ".join(f"{k} {found.get(k)!r} there, {v!r} here"
                              for k, v in self.header.items() if found.get(k) != v)

@@ -147,6 +147,35 @@ def test_killed_sweep_resumes_and_computes_only_the_missing(
         run_sweep(2, SEED, updates=1, backend="serial", out=other)
 
 
+def test_sweep_file_records_the_version_and_refuses_another(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The header names the smoothik version that wrote the file; a file of another version
+    (or of one that recorded none) is refused, untouched, rather than mixed into one report."""
+    out = tmp_path / "sweep.jsonl"
+    first = run_sweep(2, SEED, updates=1, backend="serial", out=out)
+    lines = out.read_text().splitlines()
+    header = json.loads(lines[0])
+    assert header["smoothik_version"] == sik.__version__
+    assert len(lines) == 3
+    # The same version resumes it (nothing left to compute).
+    again = run_sweep(2, SEED, updates=1, backend="serial", out=out)
+    assert again.resumed == (0, 1) and again.computed == ()
+    assert without_times(again.report.as_dict()) == without_times(first.report.as_dict())
+    for old_header, said in (({**header, "smoothik_version": "0.0.9"}, "smoothik 0.0.9"),
+                             ({k: v for k, v in header.items() if k != "smoothik_version"},
+                              "did not record its version")):
+        out.write_text("\n".join([json.dumps(old_header), *lines[1:]]) + "\n")
+        before = out.read_bytes()
+        with pytest.raises(SweepFileMismatch, match=said) as info:
+            run_sweep(2, SEED, updates=1, backend="serial", out=out)
+        assert f"this is smoothik {sik.__version__}" in str(info.value)
+        assert out.read_bytes() == before
+    # The command line: exit code 2 and the reason.
+    assert main(["check", "--scenes", "2", "--seed", str(SEED), "--updates", "1",
+                 "--out", str(out)]) == 2
+    assert "did not record its version" in capsys.readouterr().err
+
+
 def test_cli_rejects_bad_worker_counts(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["check", "--scenes", "2", "--workers", "0"]) == 2
     assert "invalid workers" in capsys.readouterr().err
@@ -267,6 +296,37 @@ def test_batch_inputs_are_validated() -> None:
     a, b = solve_many([by_path, by_name], pool=SerialPool())
     assert isinstance(a, sik.SolveResult) and same_outcome(a, b)
     assert a.errors["tip position"] < 1e-3  # reachable: the tip gets there
+
+
+def test_problems_compare_by_value_and_are_not_hashable() -> None:
+    def make(goal: list[float], **kw: Any) -> Problem:
+        obstacle = sik.Sphere([0.8, 0.2, 0.0], 0.15, zone=0.1)
+        observer = sik.Observer("tip", sik.Sphere([0.0, 0.0, 0.0], 0.05))
+        return Problem("chain15", [sik.Level([sik.PositionTask("tip", goal)])],
+                       **{"q0": np.full(15, 0.1), "obstacles": [obstacle],
+                          "observers": [observer],
+                          "ik_options": {"mode": "progressive", "qp_solver": ("daqp",)}, **kw})
+
+    p = make([0.3, 0.4, 0.0])
+    same = make([0.3, 0.4, 0.0])
+    assert p == same  # separate objects, arrays, dicts: equal by value
+    assert p == pickle.loads(pickle.dumps(p))  # as a worker sees it
+    assert p == make([0.3, 0.4, 0.0], q0=[0.1] * 15)  # q0 is normalised to a float array
+    for other in (make([0.3, 0.4, 1e-12]),  # a task's target array
+                  make([0.3, 0.4, 0.0], q0=np.full(15, 0.2)),
+                  make([0.3, 0.4, 0.0], q0=None),
+                  make([0.3, 0.4, 0.0], obstacles=()),
+                  make([0.3, 0.4, 0.0], ik_options={"mode": "hard"}),
+                  make([0.3, 0.4, 0.0], tol=1e-5),
+                  make([0.3, 0.4, 0.0], max_iterations=3)):
+        assert p != other
+    assert p != "chain15" and p in [make([0.0, 0.0, 0.0]), same]
+    with_nan = make([0.3, 0.4, 0.0], q0=np.full(15, np.nan))
+    assert with_nan == pickle.loads(pickle.dumps(with_nan))  # a value equals its copy
+    with pytest.raises(TypeError, match="unhashable type: 'Problem'"):
+        hash(p)
+    with pytest.raises(TypeError):
+        {p}  # noqa: B018
 
 
 class _DriverOnlyTask(sik.PositionTask):
