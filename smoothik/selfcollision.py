@@ -97,6 +97,76 @@ class SelfDistances:
 
 
 @dataclass(frozen=True)
+class _Kernel:
+    """What one measure needs, built once per robot so that an update runs a fixed, short
+    sequence of whole-array operations (no per-pair Python, no per-call index building).
+
+    Layout: "A then B" columns.  Every per-pair quantity of the closed-form pairs is a
+    ``(rows, 2C)`` array whose first ``C`` columns belong to the pairs' A observers and the
+    last ``C`` to their B observers, so that both witnesses, both local points and both
+    twists come out of one gather and one operation each.
+    """
+
+    frames: tuple[int, ...]  # (N,) observer frame ids, as Python ints for oMf's indexing
+    local: np.ndarray  # (N, 4, 2) homogeneous [segment start, 1] and [segment end − start, 0]
+    closed: np.ndarray  # (C,) pair indices solved by the closed form (sphere/capsule pairs)
+    all_closed: bool
+    take_pd: np.ndarray  # (6, 2C) flat indices into H @ local: world start (3), axis (3)
+    take_rot: np.ndarray  # (9, 2C) flat indices into H: R[c, j] at row 3c + j
+    take_twist: np.ndarray  # (6, 2P) flat indices into the (N, 6) frame twists, every pair
+    support_ab: np.ndarray  # (2P, nv) the A then B observers' supports
+    # Per closed pair (C,), from the axes' squared lengths a and e (rotation-invariant): the
+    # constants of the closed form's products, divisions and branches (see build).
+    e: np.ndarray  # e, or 1 where B is a point
+    ae: np.ndarray  # a e
+    parallel_tol: np.ndarray  # eps · max(a e, eps): below it the axes count as parallel
+    safe_a: np.ndarray  # a, or 1 where A is a point
+    radius_sum: np.ndarray  # (C,) ra + rb
+    signed_radius: np.ndarray  # (2C,) +ra then −rb: witness = closest axis point ± r n
+    start_local: np.ndarray  # (3, 2C) segment starts in their frames [m]
+    axis_local: np.ndarray  # (3, 2C) segment axes (end − start) in their frames [m]
+
+    @classmethod
+    def build(cls, frame_ids: np.ndarray, support: np.ndarray, ia: np.ndarray,
+              ib: np.ndarray, seg_a: np.ndarray, seg_b: np.ndarray, radius: np.ndarray,
+              closed_mask: np.ndarray) -> _Kernel:
+        closed = np.flatnonzero(closed_mask)
+        obs = np.concatenate((ia[closed], ib[closed]))  # (2C,) observer of each column
+        eps = 1e-18
+        axis = seg_b - seg_a
+        # A segment shorter than a nanometre is its start point, as closest_segment_points'
+        # degenerate branches take it; made exactly a point here (axis 0, in the world too:
+        # H @ 0 = 0), the general branch below gives those branches' s and t exactly.
+        axis[np.einsum("ij,ij->i", axis, axis) <= eps] = 0.0
+        n_obs = len(frame_ids)
+        local = np.zeros((n_obs, 4, 2))
+        local[:, :3, 0] = seg_a
+        local[:, 3, 0] = 1.0
+        local[:, :3, 1] = axis
+        # H @ local is (N, 4, 2): element [n, i, k] at flat index 8 n + 2 i + k.
+        take_pd = np.concatenate((8 * obs + 2 * np.arange(3)[:, None],
+                                  8 * obs + 2 * np.arange(3)[:, None] + 1))
+        # H (N, 4, 4) flat: R[n, c, j] at 16 n + 4 c + j.
+        cj = np.array([4 * c + j for c in range(3) for j in range(3)])
+        take_rot = 16 * obs + cj[:, None]
+        obs_all = np.concatenate((ia, ib))
+        take_twist = 6 * obs_all + np.arange(6)[:, None]
+        sq = np.einsum("ij,ij->i", axis, axis)
+        a, e = sq[ia[closed]], sq[ib[closed]]
+        # With exact points: A a point gives b = c = 0 (denominator 0: s = 0, t = f / e); B a
+        # point gives b = f = 0, and with e taken as 1 there the general s is −c / a, t = 0;
+        # both points: s = t = 0.
+        e_eff = np.where(e == 0.0, 1.0, e)
+        ra, rb = radius[ia[closed]], radius[ib[closed]]
+        return cls(
+            tuple(int(f) for f in frame_ids), local, closed, bool(closed_mask.all()),
+            take_pd.astype(np.intp), take_rot.astype(np.intp), take_twist.astype(np.intp),
+            support[obs_all], e_eff, a * e_eff, eps * np.maximum(a * e_eff, eps),
+            np.where(a == 0.0, 1.0, a),
+            ra + rb, np.concatenate((ra, -rb)), seg_a[obs].T.copy(), axis[obs].T.copy())
+
+
+@dataclass(frozen=True)
 class _Resolved:
     """A :class:`SelfCollision` bound to one robot: frame indices, pair indices, arrays."""
 
@@ -109,10 +179,16 @@ class _Resolved:
     radius: np.ndarray  # (N,)
     closed: np.ndarray  # (P,) bool: both sphere/capsule (closed form), else coal
     pairs: tuple[tuple[str, str], ...]
+    kernel: _Kernel = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kernel", _Kernel.build(
+            self.frame_ids, self.support, self.ia, self.ib, self.seg_a, self.seg_b,
+            self.radius, self.closed))
 
     @property
     def frame_list(self) -> list[int]:
-        return [int(f) for f in self.frame_ids]
+        return list(self.kernel.frames)
 
 
 def _segments(obs: Sequence[Observer]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -186,6 +262,72 @@ def _fallback_normals(d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
         v = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
         out[i] = v / np.linalg.norm(v)
     return out
+
+
+def _homogeneous(oMf: Any, frames: tuple[int, ...]) -> np.ndarray:
+    """(N, 4, 4) placements of ``frames`` in ``oMf`` (Pinocchio's vector of SE3)."""
+    # One bulk conversion of the vector, then plain list indexing: indexing the Pinocchio
+    # vector itself costs about a microsecond per element.
+    placements = oMf.tolist() if hasattr(oMf, "tolist") else oMf
+    if not frames:
+        return np.empty((0, 4, 4))
+    return np.array([placements[f].homogeneous for f in frames])
+
+
+def _closed_form(k: _Kernel, H: np.ndarray, full: bool
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The closed-form pairs at placements ``H`` (N, 4, 4): distances (C,) and, when
+    ``full``, the normals (3, C) and the world and local witnesses (3, 2C), A then B.
+
+    The arithmetic of :func:`closest_segment_points` (same branches and clamps), laid out as
+    rows of pairs, with all that does not depend on the configuration (the axes' squared
+    lengths, the guards) taken from ``k``; points (spheres) need no branch of their own (see
+    :meth:`_Kernel.build`).  Whole-array operations
+    only: at a few hundred pairs each one's fixed cost, not the arithmetic, is the price.
+    """
+    C = k.closed.size
+    g = np.matmul(H, k.local).take(k.take_pd)  # (6, 2C): world start, world axis
+    start, axis = g[:3], g[3:]
+    d1, d2 = axis[:, :C], axis[:, C:]
+    r = start[:, :C] - start[:, C:]
+    b = np.einsum("ij,ij->j", d1, d2)
+    c = np.einsum("ij,ij->j", d1, r)
+    f = np.einsum("ij,ij->j", d2, r)
+    denom = k.ae - b * b
+    s = np.divide(b * f - c * k.e, denom, out=np.zeros(C), where=denom > k.parallel_tol)
+    _clip01(s)  # (parallel axes: s = 0)
+    t = (b * s + f) / k.e
+    below = t < 0.0
+    # t clamped to an end: s again, from that end (−c/a at t = 0, (b − c)/a at t = 1).
+    s_end = _clip01((np.where(below, 0.0, b) - c) / k.safe_a)
+    s = np.where(below | (t > 1.0), s_end, s)
+    _clip01(t)
+    st = np.concatenate((s, t))
+    closest = start + st * axis  # (3, 2C): the closest axis points, A then B
+    gap = closest[:, C:] - closest[:, :C]
+    axis_d = np.sqrt(np.einsum("ij,ij->j", gap, gap))
+    dist = axis_d - k.radius_sum
+    if not full:
+        return dist, gap, closest, closest
+    if C and axis_d.min() > 1e-12:
+        n = gap / axis_d
+    else:  # axes that meet: no direction from the closest points
+        ok = axis_d > 1e-12
+        n = gap / np.where(ok, axis_d, 1.0)
+        n[:, ~ok] = _fallback_normals(d1[:, ~ok].T, d2[:, ~ok].T).T
+    n2 = np.concatenate((n, n), axis=1)
+    world = closest + k.signed_radius * n2
+    # In each frame: start + s·axis + r Rᵀn (the witness minus the frame origin, rotated back).
+    rot = H.take(k.take_rot).reshape(3, 3, 2 * C)  # rot[c, j] = R[c, j]
+    local = k.start_local + st * k.axis_local + k.signed_radius * np.einsum(
+        "cjm,cm->jm", rot, n2)
+    return dist, n, world, local
+
+
+def _clip01(x: np.ndarray) -> np.ndarray:
+    """``x`` clipped to [0, 1] in place (two ufunc calls: cheaper than ``np.clip``)."""
+    np.maximum(x, 0.0, out=x)
+    return np.minimum(x, 1.0, out=x)
 
 
 def _world_shape(shape: Any, R: np.ndarray, t: np.ndarray) -> Sphere | Capsule | Cylinder:
@@ -352,45 +494,60 @@ class SelfCollision:
                              self._resolve(robot))
 
     def _measure(self, oMf: Any, res: _Resolved) -> SelfDistances:
+        return self._measure_columns(oMf, res)[0]
+
+    def _measure_columns(self, oMf: Any, res: _Resolved
+                         ) -> tuple[SelfDistances, np.ndarray, np.ndarray]:
+        """Every pair's distance, normal and witnesses, and, for :class:`SelfPass`, the
+        witnesses as (3, 2P) columns (A then B) and the normals as (3, P) columns."""
         P = len(res.ia)
-        # One homogeneous matrix per observer (one Pinocchio call each, not two).
-        H = np.array([oMf[f].homogeneous for f in res.frame_list]).reshape(-1, 4, 4)
+        k = res.kernel
+        H = _homogeneous(oMf, k.frames)
+        if k.all_closed:
+            dist, n, world, local = _closed_form(k, H, True)
+            return (SelfDistances(res.pairs, dist, n.T, world[:, :P].T, world[:, P:].T,
+                                  local[:, :P].T, local[:, P:].T), world, n)
+        dist = np.empty(P)
+        n = np.empty((3, P))
+        world = np.empty((3, 2 * P))
+        local = np.empty((3, 2 * P))
+        C = k.closed.size
+        if C:
+            cols = np.concatenate((k.closed, P + k.closed))
+            dist[k.closed], n[:, k.closed], world[:, cols], local[:, cols] = \
+                _closed_form(k, H, True)
         R = H[:, :3, :3]
         t = H[:, :3, 3]
-        dist = np.empty(P)
-        normal = np.empty((P, 3))
-        wa = np.empty((P, 3))
-        wb = np.empty((P, 3))
-        c = np.flatnonzero(res.closed)
-        if c.size:
-            ia, ib = res.ia[c], res.ib[c]
-            # Segment ends in the world, once per observer, then gathered per pair.
-            start = np.einsum("nij,nj->ni", R, res.seg_a) + t
-            end = np.einsum("nij,nj->ni", R, res.seg_b) + t
-            pa, qa, pb, qb = start[ia], end[ia], start[ib], end[ib]
-            ca, cb = closest_segment_points(pa, qa, pb, qb)
-            gap = cb - ca
-            axis_d = np.linalg.norm(gap, axis=1)
-            ok = axis_d > 1e-12
-            n = gap / np.where(ok, axis_d, 1.0)[:, None]
-            if not ok.all():  # axes that meet: no direction from the closest points
-                n[~ok] = _fallback_normals((qa - pa)[~ok], (qb - pb)[~ok])
-            ra, rb = res.radius[ia], res.radius[ib]
-            dist[c] = axis_d - ra - rb
-            normal[c] = n
-            wa[c] = ca + ra[:, None] * n
-            wb[c] = cb - rb[:, None] * n
-        for k in np.flatnonzero(~res.closed):
-            i, j = int(res.ia[k]), int(res.ib[k])
-            a_world = _world_shape(self.observers[i].shape, R[i], t[i])
-            prox = self._query.shape_distance(a_world, self.observers[j].shape, R[j], t[j])
-            dist[k] = prox.distance
-            normal[k] = prox.normal
-            wa[k] = prox.point_obstacle
-            wb[k] = prox.point_other
-        local_a = np.einsum("nji,nj->ni", R[res.ia], wa - t[res.ia]) if P else wa
-        local_b = np.einsum("nji,nj->ni", R[res.ib], wb - t[res.ib]) if P else wb
-        return SelfDistances(res.pairs, dist, normal, wa, wb, local_a, local_b)
+        for m in np.flatnonzero(~res.closed):
+            i, j = int(res.ia[m]), int(res.ib[m])
+            prox = self._coal_pair(i, j, R, t)
+            dist[m] = prox.distance
+            n[:, m] = prox.normal
+            world[:, m] = prox.point_obstacle
+            world[:, P + m] = prox.point_other
+            local[:, m] = R[i].T @ (prox.point_obstacle - t[i])
+            local[:, P + m] = R[j].T @ (prox.point_other - t[j])
+        return (SelfDistances(res.pairs, dist, n.T, world[:, :P].T, world[:, P:].T,
+                              local[:, :P].T, local[:, P:].T), world, n)
+
+    def _distances_only(self, oMf: Any, res: _Resolved) -> np.ndarray:
+        """(P,) the distances of :meth:`_measure`, without normals or witnesses."""
+        k = res.kernel
+        H = _homogeneous(oMf, k.frames)
+        if k.all_closed:
+            return _closed_form(k, H, False)[0]
+        dist = np.empty(len(res.ia))
+        if k.closed.size:
+            dist[k.closed] = _closed_form(k, H, False)[0]
+        R = H[:, :3, :3]
+        t = H[:, :3, 3]
+        for m in np.flatnonzero(~res.closed):
+            dist[m] = self._coal_pair(int(res.ia[m]), int(res.ib[m]), R, t).distance
+        return dist
+
+    def _coal_pair(self, i: int, j: int, R: np.ndarray, t: np.ndarray) -> Any:
+        a_world = _world_shape(self.observers[i].shape, R[i], t[i])
+        return self._query.shape_distance(a_world, self.observers[j].shape, R[j], t[j])
 
     def relative_jacobians(self, kin: Kinematics, state: SelfDistances) -> np.ndarray:
         """(P, 3, nv) ``J_a − J_b`` of the witness points, fixed in their links.
@@ -456,71 +613,115 @@ class SelfPass:
         self.sc = sc
         self.kin = kin
         self.resolved = sc._resolve(kin.robot)
-        self.state = sc.measure(kin)
+        self._state, self._witness, self._normal = sc._measure_columns(
+            kin.data.oMf, self.resolved)
+        self._weight_cache: np.ndarray | None = None
         self.reach = reach
 
+    @property
+    def state(self) -> SelfDistances:
+        """Every pair at the update's configuration (:class:`SelfDistances`)."""
+        return self._state
+
+    @state.setter
+    def state(self, state: SelfDistances) -> None:
+        # The kernels read the witnesses and normals as columns: keep them in step.
+        self._state = state
+        self._witness = np.concatenate((state.witness_a.T, state.witness_b.T), axis=1)
+        self._normal = np.asarray(state.normals).T
+        self._weight_cache = None
+
+    def _weights(self) -> np.ndarray:
+        """(6, 2P) ``[n; w × n]`` of every witness column (A then B): ``nᵀ(v₀ + ω × w) =
+        [n; w × n]ᵀ [v₀; ω]``, the rate of each witness along its pair's normal per world
+        twist.  Shared by the guard rows and the promotions of one update."""
+        if self._weight_cache is None:
+            n2 = np.concatenate((self._normal, self._normal), axis=1)
+            self._weight_cache = np.concatenate((n2, _cross_columns(self._witness, n2)))
+        return self._weight_cache
+
     def __len__(self) -> int:
-        return len(self.state.pairs)
+        return len(self._state.pairs)
 
     def _jacobians(self, index: np.ndarray) -> np.ndarray:
-        res, st, J = self.resolved, self.state, self.kin.data.J
-        return (_point_jacobians(J, st.witness_a[index], res.support[res.ia[index]])
-                - _point_jacobians(J, st.witness_b[index], res.support[res.ib[index]]))
+        """(k, 3, nv) ``J_a − J_b`` of the pairs ``index``."""
+        P, m = len(self), index.size
+        cols = np.concatenate((index, P + index))
+        jac = _point_jacobian_rows(self.kin.data.J, self._witness[:, cols])
+        jac *= self.resolved.kernel.support_ab[cols][:, None, :]
+        return jac[:m] - jac[m:]
 
     def guard_rows(self) -> LinearInequalities | None:
         """The linearised non-penetration rows of the close pairs (None when none is close)."""
-        close = np.flatnonzero(self.state.distances < self.reach * self.sc.zone)
+        d = self._state.distances
+        close = np.flatnonzero(d < self.reach * self.sc.zone)
         if not close.size:
             return None
-        J = self._jacobians(close)
-        rows = -np.einsum("pi,pin->pn", self.state.normals[close], J)
-        return LinearInequalities.at_least(rows, -np.maximum(self.state.distances[close], 0.0))
+        P, m = len(d), close.size
+        cols = np.concatenate((close, P + close))
+        # One product with the joint twists, masked by each witness frame's support; the row
+        # is −nᵀ(J_a − J_b) = nᵀJ_b − nᵀJ_a.
+        x = (self._weights()[:, cols].T @ self.kin.data.J) * self.resolved.kernel.support_ab[cols]
+        return LinearInequalities.at_least(x[m:] - x[:m], -np.maximum(d[close], 0.0))
+
+    def _relative_motion_columns(self, dq: np.ndarray) -> np.ndarray:
+        """(3, P) :meth:`relative_motion` as columns."""
+        res, P = self.resolved, len(self)
+        # World twists of every observer's frame at once, then v₀ + ω × p at each witness.
+        tw = (res.support * dq) @ self.kin.data.J.T  # (N, 6)
+        g = tw.take(res.kernel.take_twist)  # (6, 2P): v₀ then ω, A then B
+        vel = g[:3] + _cross_columns(g[3:], self._witness)
+        return vel[:, :P] - vel[:, P:]
 
     def relative_motion(self, dq: np.ndarray) -> np.ndarray:
         """(P, 3) displacement of each A witness relative to its B witness under ``dq`` [m]."""
-        res, st = self.resolved, self.state
-        # World twists of every observer's frame at once, then v₀ + ω × p at each witness.
-        tw = (res.support * dq) @ self.kin.data.J.T  # (N, 6)
-        da = tw[res.ia, :3] + np.cross(tw[res.ia, 3:], st.witness_a)
-        db = tw[res.ib, :3] + np.cross(tw[res.ib, 3:], st.witness_b)
-        return np.asarray(da - db)
+        return np.ascontiguousarray(self._relative_motion_columns(dq).T)
 
     def promotions(self, dq: np.ndarray, law: Any, hard_only: bool,
                    skip: frozenset[tuple[str, str]] = frozenset()) -> list[SelfPromotion]:
         """The pairs pass 1's ``dq`` would take into their zone (or into each other)."""
         if not len(self):
             return []
-        st, D = self.state, self.sc.zone
-        delta = self.relative_motion(dq)
-        m = -st.normals  # from B (the "obstacle") toward A (the point)
-        dn = np.einsum("pi,pi->p", m, delta)  # < 0: approaching
+        st, D, P = self._state, self.sc.zone, len(self)
+        res = self.resolved
+        # Every witness's world velocity along its normal, from the frames' twists under dq;
+        # with m = −n (from B, the "obstacle", toward A, the point), dn = mᵀ(Δa − Δb) < 0
+        # when approaching.  The relative Jacobians and displacements only for the pairs
+        # picked.
+        twist = ((res.support * dq) @ self.kin.data.J.T).take(res.kernel.take_twist)
+        rate = np.einsum("ij,ij->j", self._weights(), twist)
+        dn = rate[P:] - rate[:P]
         d0 = st.distances
         end = d0 + dn
         hard = end < 0.0
-        zone = ~hard & (dn < 0.0) & (end < D) if not hard_only else np.zeros_like(hard)
-        picked = np.flatnonzero(hard | zone)
+        picked = np.flatnonzero(hard if hard_only else hard | ((dn < 0.0) & (end < D)))
         if not picked.size:
             return []
-        corrected = delta[picked].copy()
+        J = self._jacobians(picked)  # (k, 3, nv)
+        delta_p = J @ dq  # (k, 3) the relative displacements
+        m_p = -self._normal.T[picked]
+        end_p, d0_p, dn_p = end[picked], d0[picked], dn[picked]
         h = hard[picked]
-        corrected[h] -= end[picked][h, None] * m[picked][h]
+        # Along m, a hard pair's end is pushed onto the surface (by −d'); a zone pair's
+        # approach inside the zone is damped by η(d', D), the part that brings A to the
+        # zone's border kept.
+        push = end_p.copy()
         z = ~h
         if z.any():
-            eta = np.asarray(law(end[picked][z], D), dtype=float)
-            dn_z, d0_z = dn[picked][z], d0[picked][z]
-            # Partial entry: the part of the approach that brings A to the zone border is kept.
-            dn_out = np.where(d0_z < D, 0.0, np.maximum(dn_z, -(d0_z - D)))
-            dn_in = dn_z - dn_out
-            corrected[z] -= (eta * dn_in)[:, None] * m[picked][z]
-        J = self._jacobians(picked)
+            eta = np.asarray(law(end_p[z], D), dtype=float)
+            dn_z, d0_z = dn_p[z], d0_p[z]
+            dn_out = np.where(d0_z < D, 0.0, np.maximum(dn_z, D - d0_z))
+            push[z] = eta * (dn_z - dn_out)
+        corrected = delta_p - push[:, None] * m_p
         out = []
-        for k, idx in enumerate(picked):
-            pair = st.pairs[int(idx)]
+        pairs = st.pairs
+        for k, (idx, dist, end_k, is_hard) in enumerate(zip(
+                picked.tolist(), d0_p.tolist(), end_p.tolist(), h.tolist(), strict=True)):
+            pair = pairs[idx]
             if pair in skip:
                 continue
-            out.append(SelfPromotion(pair, float(d0[idx]), float(end[idx]),
-                                     "hard" if hard[idx] else "zone", delta[idx].copy(),
-                                     corrected[k], m[idx].copy(), J[k]))
+            out.append(SelfPromotion(pair, dist, end_k, "hard" if is_hard else "zone",
+                                     delta_p[k], corrected[k], m_p[k], J[k]))
         return out
 
     @staticmethod
@@ -546,7 +747,33 @@ class SelfPass:
     def distances_at(self, q: np.ndarray) -> np.ndarray:
         """Every pair's distance at ``q`` (look-ahead data) [m]."""
         robot = self.kin.robot
-        return self.sc._measure(robot.frame_placements_at(q), self.resolved).distances
+        return self.sc._distances_only(robot.frame_placements_at(q), self.resolved)
+
+
+def _cross_columns(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(3, M) ``u × v`` of (3, M) columns (component rows permuted: seven whole-array calls)."""
+    return (u.take(_NEXT, 0) * v.take(_AFTER, 0)) - (u.take(_AFTER, 0) * v.take(_NEXT, 0))
+
+
+#: Row permutations for the cross product: (y, z, x) and (z, x, y).
+_NEXT = np.array([1, 2, 0])
+_AFTER = np.array([2, 0, 1])
+
+
+#: Flat positions in a (3, 6) block ``[I | −[p]×]`` of ``p``'s components, and their signs.
+_SKEW_AT = np.array([4, 5, 9, 11, 15, 16])
+_SKEW_OF = np.array([2, 1, 2, 0, 1, 0])
+_SKEW_SIGN = np.array([1.0, -1.0, -1.0, 1.0, 1.0, -1.0])
+_IDENTITY_BLOCK = np.hstack((np.eye(3), np.zeros((3, 3)))).ravel()
+
+
+def _point_jacobian_rows(J: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(M, 3, nv) unmasked Jacobians ``J_v − [p]× J_ω`` (``v₀ + ω × p``) of the world points
+    given as (3, M) columns, as one (3M, 6) @ (6, nv) product."""
+    m = points.shape[1]
+    blocks = np.tile(_IDENTITY_BLOCK, (m, 1))
+    blocks[:, _SKEW_AT] = points.T[:, _SKEW_OF] * _SKEW_SIGN
+    return (blocks.reshape(3 * m, 6) @ J).reshape(m, 3, J.shape[1])
 
 
 def _point_jacobians(J: np.ndarray, points: np.ndarray, support: np.ndarray) -> np.ndarray:

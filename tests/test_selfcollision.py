@@ -12,11 +12,13 @@ import smoothik as sik
 from smoothik.errors import InvalidInput, InvalidPair, ObserverNotFound, SmoothIKError
 from smoothik.geometry import shape_distance
 from smoothik.selfcollision import (
+    SelfPass,
     _world_shape,
     closest_segment_points,
     srdf_disabled_pairs,
     srdf_path,
 )
+from smoothik.viscosity import linear
 
 _cache: dict[str, tuple[sik.Robot, sik.SelfCollision]] = {}
 
@@ -241,3 +243,99 @@ def test_self_collision_pickles_and_keeps_its_pairs() -> None:
     assert [o.name for o in back.observers] == ["s1", "s5", "s9"]
     q = robot.random_configuration(np.random.default_rng(2))
     assert np.array_equal(back.distances(robot, q).distances, sc.distances(robot, q).distances)
+
+
+def _mixed_chain_observers() -> list[sik.Observer]:
+    """Capsules, spheres, capsules shorter than a nanometre (the closed form's point
+    branches) and a cylinder (coal) on one chain: every path of the measure."""
+    obs = [sik.Observer(f"link_{k}", sik.Capsule([0, 0, 0], [0.1, 0, 0], 0.02), name=f"c{k}")
+           for k in range(1, 16, 2)]
+    obs += [sik.Observer(f"link_{k}", sik.Sphere([0.05, 0.01, 0], 0.03), name=f"s{k}")
+            for k in (2, 8, 14)]
+    obs += [sik.Observer(f"link_{k}", sik.Capsule([0.02, 0, 0.01], [0.02, 1e-12, 0.01], 0.025),
+                         name=f"tiny{k}") for k in (4, 10)]
+    obs.append(sik.Observer("link_12", sik.Cylinder([0.05, 0, 0], [1, 0, 0], 0.02, 0.08),
+                            name="cyl12"))
+    obs.append(sik.Observer("base", sik.Sphere([0.6, 0.5, 0.0], 0.15), name="post"))
+    return obs
+
+
+def _reference_pair(oa: sik.Observer, ob: sik.Observer, Ma: object, Mb: object
+                    ) -> tuple[float, np.ndarray | None, np.ndarray | None,
+                               np.ndarray | None] | None:
+    """One sphere/capsule pair by closest_segment_points on its own (None for a cylinder)."""
+    ends = []
+    for o, M in ((oa, Ma), (ob, Mb)):
+        s = o.shape
+        if isinstance(s, sik.Sphere):
+            a = b = np.asarray(s.center, dtype=float)
+        elif isinstance(s, sik.Capsule):
+            a, b = np.asarray(s.a, dtype=float), np.asarray(s.b, dtype=float)
+        else:
+            return None
+        R, t = M.rotation, M.translation  # type: ignore[attr-defined]
+        ends.append((R @ a + t, R @ b + t, s.radius))
+    (pa, qa, ra), (pb, qb, rb) = ends
+    ca, cb = closest_segment_points(pa[None], qa[None], pb[None], qb[None])
+    gap = (cb - ca)[0]
+    d = float(np.linalg.norm(gap))
+    if d < 1e-6:  # axes (nearly) meeting: the normal is not defined by the closest points
+        return d - ra - rb, None, None, None
+    n = gap / d
+    return d - ra - rb, n, ca[0] + ra * n, cb[0] - rb * n
+
+
+def test_vectorised_measure_equals_the_pair_by_pair_closed_form() -> None:
+    # The per-robot kernels (one gather, whole-array arithmetic, points without branches)
+    # give what the closed form gives pair by pair, to rounding; cylinders match coal's.
+    robot = sik.load_robot("chain15")
+    obs = _mixed_chain_observers()
+    names = [o.name for o in obs]
+    sc = sik.SelfCollision(obs, pairs=[(a, b) for i, a in enumerate(names)
+                                       for b in names[i + 1:] if a[-2:] != b[-2:]])
+    by_name = {o.name: o for o in obs}
+    rng = np.random.default_rng(5)
+    checked = 0
+    for _ in range(5):
+        q = robot.random_configuration(rng)
+        kin = robot.compute_kinematics(q, with_com=False)
+        state = sc.measure(kin)
+        assert np.array_equal(state.distances, sc.distances(robot, q).distances)
+        sp = SelfPass(sc, kin)
+        assert np.array_equal(sp.distances_at(q), state.distances)
+        for k, (a, b) in enumerate(state.pairs):
+            oa, ob = by_name[a], by_name[b]
+            Ma, Mb = kin.frame_placement(oa.frame), kin.frame_placement(ob.frame)
+            ref = _reference_pair(oa, ob, Ma, Mb)
+            if ref is None:
+                world_a = _world_shape(oa.shape, Ma.rotation, Ma.translation)
+                ref_d = shape_distance(world_a, ob.shape, Mb.rotation, Mb.translation).distance
+                # coal's GJK (tolerance 1e-9 m), through another query object: to 1e-8 m.
+                assert state.distances[k] == pytest.approx(ref_d, abs=1e-8), (a, b)
+                continue
+            d, n, wa, wb = ref
+            assert state.distances[k] == pytest.approx(d, abs=1e-12), (a, b)
+            if n is None:
+                continue
+            assert np.allclose(state.normals[k], n, atol=1e-9), (a, b)
+            assert np.allclose(state.witness_a[k], wa, atol=1e-12), (a, b)
+            assert np.allclose(state.witness_b[k], wb, atol=1e-12), (a, b)
+            assert np.allclose(Ma.rotation @ state.local_a[k] + Ma.translation, wa, atol=1e-12)
+            assert np.allclose(Mb.rotation @ state.local_b[k] + Mb.translation, wb, atol=1e-12)
+            checked += 1
+        # The update's rows and promotions from the same witnesses and Jacobians.
+        J = sc.relative_jacobians(kin, state)
+        sp.reach = 1e3  # every pair close
+        rows = sp.guard_rows()
+        assert rows is not None
+        assert np.allclose(rows.matrix, -np.einsum("pi,pin->pn", state.normals, J),
+                           atol=1e-12)
+        dq = 0.05 * rng.uniform(-1.0, 1.0, robot.nv)
+        assert np.allclose(sp.relative_motion(dq), J @ dq, atol=1e-12)
+        for p in sp.promotions(dq, linear, False):
+            k = state.pairs.index(p.pair)
+            assert np.allclose(p.jacobian, J[k], atol=1e-12)
+            assert np.allclose(p.delta, J[k] @ dq, atol=1e-12)
+            assert p.end_distance == pytest.approx(
+                state.distances[k] - state.normals[k] @ (J[k] @ dq), abs=1e-12)
+    assert checked > 200
