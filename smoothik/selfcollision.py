@@ -98,72 +98,56 @@ class SelfDistances:
 
 @dataclass(frozen=True)
 class _Kernel:
-    """What one measure needs, built once per robot so that an update runs a fixed, short
-    sequence of whole-array operations (no per-pair Python, no per-call index building).
+    """Index arrays of one robot's pairs, built once, so that an update gathers what it needs
+    with a few flat ``take`` calls instead of fancy indexing (and no per-call index building).
 
-    Layout: "A then B" columns.  Every per-pair quantity of the closed-form pairs is a
-    ``(rows, 2C)`` array whose first ``C`` columns belong to the pairs' A observers and the
-    last ``C`` to their B observers, so that both witnesses, both local points and both
-    twists come out of one gather and one operation each.
+    The arithmetic is the reference's (:func:`closest_segment_points` and the Jacobians of the
+    witness points), operation for operation on arrays of the same layout: the results are
+    the same bit for bit, which the progressive self-collision scenes need (their level
+    problems are ill-posed and amplify a last-bit difference into another trajectory).
     """
 
     frames: tuple[int, ...]  # (N,) observer frame ids, as Python ints for oMf's indexing
-    local: np.ndarray  # (N, 4, 2) homogeneous [segment start, 1] and [segment end − start, 0]
+    seg_a: np.ndarray  # (N, 3) local segment starts (a sphere's centre) [m]
+    seg_b: np.ndarray  # (N, 3) local segment ends [m]
     closed: np.ndarray  # (C,) pair indices solved by the closed form (sphere/capsule pairs)
     all_closed: bool
-    take_pd: np.ndarray  # (6, 2C) flat indices into H @ local: world start (3), axis (3)
-    take_rot: np.ndarray  # (9, 2C) flat indices into H: R[c, j] at row 3c + j
-    take_twist: np.ndarray  # (6, 2P) flat indices into the (N, 6) frame twists, every pair
+    take_ends_a: np.ndarray  # (C, 6) flat indices into the (N, 6) world [start, end] of A
+    take_ends_b: np.ndarray  # (C, 6) ... of B
+    take_rot_a: np.ndarray  # (P, 3, 3) flat indices into H (N, 4, 4): A's rotation
+    take_rot_b: np.ndarray
+    take_pos_a: np.ndarray  # (P, 3) flat indices into H: A's frame origin
+    take_pos_b: np.ndarray
+    take_twist_a: np.ndarray  # (P, 6) flat indices into the (N, 6) frame twists: A's
+    take_twist_b: np.ndarray
     support_ab: np.ndarray  # (2P, nv) the A then B observers' supports
-    # Per closed pair (C,), from the axes' squared lengths a and e (rotation-invariant): the
-    # constants of the closed form's products, divisions and branches (see build).
-    e: np.ndarray  # e, or 1 where B is a point
-    ae: np.ndarray  # a e
-    parallel_tol: np.ndarray  # eps · max(a e, eps): below it the axes count as parallel
-    safe_a: np.ndarray  # a, or 1 where A is a point
-    radius_sum: np.ndarray  # (C,) ra + rb
-    signed_radius: np.ndarray  # (2C,) +ra then −rb: witness = closest axis point ± r n
-    start_local: np.ndarray  # (3, 2C) segment starts in their frames [m]
-    axis_local: np.ndarray  # (3, 2C) segment axes (end − start) in their frames [m]
+    ra: np.ndarray  # (C,) radii
+    rb: np.ndarray
+    # Closed-pair positions whose A (B) segment is shorter than a nanometre, from the shapes
+    # (the world lengths are the same to rounding, far from the 1e-9 m threshold either way).
+    point_a: np.ndarray
+    point_b_only: np.ndarray  # B a point, A not
 
     @classmethod
     def build(cls, frame_ids: np.ndarray, support: np.ndarray, ia: np.ndarray,
               ib: np.ndarray, seg_a: np.ndarray, seg_b: np.ndarray, radius: np.ndarray,
               closed_mask: np.ndarray) -> _Kernel:
         closed = np.flatnonzero(closed_mask)
-        obs = np.concatenate((ia[closed], ib[closed]))  # (2C,) observer of each column
-        eps = 1e-18
+        ends = 6 * np.arange(len(frame_ids))[:, None] + np.arange(6)  # (N, 6)
+        rot = (16 * np.arange(len(frame_ids))[:, None, None] + 4 * np.arange(3)[:, None]
+               + np.arange(3))  # (N, 3, 3): H[n, i, j] at 16 n + 4 i + j
+        pos = 16 * np.arange(len(frame_ids))[:, None] + 4 * np.arange(3) + 3  # (N, 3)
         axis = seg_b - seg_a
-        # A segment shorter than a nanometre is its start point, as closest_segment_points'
-        # degenerate branches take it; made exactly a point here (axis 0, in the world too:
-        # H @ 0 = 0), the general branch below gives those branches' s and t exactly.
-        axis[np.einsum("ij,ij->i", axis, axis) <= eps] = 0.0
-        n_obs = len(frame_ids)
-        local = np.zeros((n_obs, 4, 2))
-        local[:, :3, 0] = seg_a
-        local[:, 3, 0] = 1.0
-        local[:, :3, 1] = axis
-        # H @ local is (N, 4, 2): element [n, i, k] at flat index 8 n + 2 i + k.
-        take_pd = np.concatenate((8 * obs + 2 * np.arange(3)[:, None],
-                                  8 * obs + 2 * np.arange(3)[:, None] + 1))
-        # H (N, 4, 4) flat: R[n, c, j] at 16 n + 4 c + j.
-        cj = np.array([4 * c + j for c in range(3) for j in range(3)])
-        take_rot = 16 * obs + cj[:, None]
-        obs_all = np.concatenate((ia, ib))
-        take_twist = 6 * obs_all + np.arange(6)[:, None]
-        sq = np.einsum("ij,ij->i", axis, axis)
-        a, e = sq[ia[closed]], sq[ib[closed]]
-        # With exact points: A a point gives b = c = 0 (denominator 0: s = 0, t = f / e); B a
-        # point gives b = f = 0, and with e taken as 1 there the general s is −c / a, t = 0;
-        # both points: s = t = 0.
-        e_eff = np.where(e == 0.0, 1.0, e)
-        ra, rb = radius[ia[closed]], radius[ib[closed]]
+        tiny = np.einsum("ij,ij->i", axis, axis) <= 1e-18
+        ta, tb = tiny[ia[closed]], tiny[ib[closed]]
+        intp = np.intp
         return cls(
-            tuple(int(f) for f in frame_ids), local, closed, bool(closed_mask.all()),
-            take_pd.astype(np.intp), take_rot.astype(np.intp), take_twist.astype(np.intp),
-            support[obs_all], e_eff, a * e_eff, eps * np.maximum(a * e_eff, eps),
-            np.where(a == 0.0, 1.0, a),
-            ra + rb, np.concatenate((ra, -rb)), seg_a[obs].T.copy(), axis[obs].T.copy())
+            tuple(int(f) for f in frame_ids), seg_a, seg_b, closed, bool(closed_mask.all()),
+            ends[ia[closed]].astype(intp), ends[ib[closed]].astype(intp),
+            rot[ia].astype(intp), rot[ib].astype(intp), pos[ia].astype(intp),
+            pos[ib].astype(intp), ends[ia].astype(intp), ends[ib].astype(intp),
+            support[np.concatenate((ia, ib))], radius[ia[closed]], radius[ib[closed]],
+            np.flatnonzero(ta), np.flatnonzero(tb & ~ta))
 
 
 @dataclass(frozen=True)
@@ -277,55 +261,69 @@ def _homogeneous(oMf: Any, frames: tuple[int, ...]) -> np.ndarray:
 def _closed_form(k: _Kernel, H: np.ndarray, full: bool
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The closed-form pairs at placements ``H`` (N, 4, 4): distances (C,) and, when
-    ``full``, the normals (3, C) and the world and local witnesses (3, 2C), A then B.
+    ``full``, the normals and both witnesses (C, 3) each.
 
-    The arithmetic of :func:`closest_segment_points` (same branches and clamps), laid out as
-    rows of pairs, with all that does not depend on the configuration (the axes' squared
-    lengths, the guards) taken from ``k``; points (spheres) need no branch of their own (see
-    :meth:`_Kernel.build`).  Whole-array operations
-    only: at a few hundred pairs each one's fixed cost, not the arithmetic, is the price.
+    :func:`closest_segment_points` and the witnesses as :meth:`SelfCollision.measure`
+    always computed them, bit for bit: the same operations on arrays of the same layout
+    (einsum's sums depend on it), with the degenerate branches applied to the pairs that
+    have a point instead of to every pair.
     """
-    C = k.closed.size
-    g = np.matmul(H, k.local).take(k.take_pd)  # (6, 2C): world start, world axis
-    start, axis = g[:3], g[3:]
-    d1, d2 = axis[:, :C], axis[:, C:]
-    r = start[:, :C] - start[:, C:]
-    b = np.einsum("ij,ij->j", d1, d2)
-    c = np.einsum("ij,ij->j", d1, r)
-    f = np.einsum("ij,ij->j", d2, r)
-    denom = k.ae - b * b
-    s = np.divide(b * f - c * k.e, denom, out=np.zeros(C), where=denom > k.parallel_tol)
-    _clip01(s)  # (parallel axes: s = 0)
-    t = (b * s + f) / k.e
+    R = H[:, :3, :3]
+    t = H[:, :3, 3]
+    # Segment ends in the world, once per observer, then gathered per pair.
+    ends = np.concatenate((np.einsum("nij,nj->ni", R, k.seg_a) + t,
+                           np.einsum("nij,nj->ni", R, k.seg_b) + t), axis=1)
+    ga, gb = ends.take(k.take_ends_a), ends.take(k.take_ends_b)
+    p1, q1, p2, q2 = ga[:, :3], ga[:, 3:], gb[:, :3], gb[:, 3:]
+    d1 = q1 - p1
+    d2 = q2 - p2
+    r = p1 - p2
+    a = np.einsum("ij,ij->i", d1, d1)
+    e = np.einsum("ij,ij->i", d2, d2)
+    f = np.einsum("ij,ij->i", d2, r)
+    c = np.einsum("ij,ij->i", d1, r)
+    b = np.einsum("ij,ij->i", d1, d2)
+    eps = 1e-18
+    safe_a = np.where(a <= eps, 1.0, a)
+    safe_e = np.where(e <= eps, 1.0, e)
+    ae = a * e
+    denom = ae - b * b
+    # General case: s from the unclamped solution (0 when parallel), then t, then re-clamp s.
+    s = np.divide(b * f - c * e, denom, out=np.zeros(len(a)),
+                  where=denom > eps * np.maximum(ae, eps))
+    _clip01(s)
+    t = (b * s + f) / safe_e
     below = t < 0.0
-    # t clamped to an end: s again, from that end (−c/a at t = 0, (b − c)/a at t = 1).
-    s_end = _clip01((np.where(below, 0.0, b) - c) / k.safe_a)
+    # t clamped to an end: s from that end, −c / a at t = 0, (b − c) / a at t = 1.
+    s_end = _clip01((np.where(below, 0.0, b) - c) / safe_a)
     s = np.where(below | (t > 1.0), s_end, s)
     _clip01(t)
-    st = np.concatenate((s, t))
-    closest = start + st * axis  # (3, 2C): the closest axis points, A then B
-    gap = closest[:, C:] - closest[:, :C]
-    axis_d = np.sqrt(np.einsum("ij,ij->j", gap, gap))
-    dist = axis_d - k.radius_sum
+    if k.point_a.size:  # first segment a point: s = 0, t from f (0 when both are points)
+        i = k.point_a
+        t[i] = np.where(e[i] <= eps, 0.0, _clip01(f[i] / safe_e[i]))
+        s[i] = 0.0
+    if k.point_b_only.size:  # second segment a point: t = 0, s from c
+        i = k.point_b_only
+        s[i] = _clip01(-c[i] / safe_a[i])
+        t[i] = 0.0
+    ca = p1 + s[:, None] * d1
+    cb = p2 + t[:, None] * d2
+    gap = cb - ca
+    axis_d = np.linalg.norm(gap, axis=1)
+    dist = axis_d - k.ra - k.rb
     if not full:
-        return dist, gap, closest, closest
-    if C and axis_d.min() > 1e-12:
-        n = gap / axis_d
+        return dist, gap, ca, cb
+    ok = axis_d > 1e-12
+    if ok.all():
+        n = gap / axis_d[:, None]
     else:  # axes that meet: no direction from the closest points
-        ok = axis_d > 1e-12
-        n = gap / np.where(ok, axis_d, 1.0)
-        n[:, ~ok] = _fallback_normals(d1[:, ~ok].T, d2[:, ~ok].T).T
-    n2 = np.concatenate((n, n), axis=1)
-    world = closest + k.signed_radius * n2
-    # In each frame: start + s·axis + r Rᵀn (the witness minus the frame origin, rotated back).
-    rot = H.take(k.take_rot).reshape(3, 3, 2 * C)  # rot[c, j] = R[c, j]
-    local = k.start_local + st * k.axis_local + k.signed_radius * np.einsum(
-        "cjm,cm->jm", rot, n2)
-    return dist, n, world, local
+        n = gap / np.where(ok, axis_d, 1.0)[:, None]
+        n[~ok] = _fallback_normals(d1[~ok], d2[~ok])
+    return dist, n, ca + k.ra[:, None] * n, cb - k.rb[:, None] * n
 
 
 def _clip01(x: np.ndarray) -> np.ndarray:
-    """``x`` clipped to [0, 1] in place (two ufunc calls: cheaper than ``np.clip``)."""
+    """``x`` clipped to [0, 1] in place (what ``np.clip`` gives, in two ufunc calls)."""
     np.maximum(x, 0.0, out=x)
     return np.minimum(x, 1.0, out=x)
 
@@ -494,41 +492,33 @@ class SelfCollision:
                              self._resolve(robot))
 
     def _measure(self, oMf: Any, res: _Resolved) -> SelfDistances:
-        return self._measure_columns(oMf, res)[0]
-
-    def _measure_columns(self, oMf: Any, res: _Resolved
-                         ) -> tuple[SelfDistances, np.ndarray, np.ndarray]:
-        """Every pair's distance, normal and witnesses, and, for :class:`SelfPass`, the
-        witnesses as (3, 2P) columns (A then B) and the normals as (3, P) columns."""
+        """Every pair at placements ``oMf``: the closed form for spheres and capsules, coal
+        for pairs with a cylinder."""
         P = len(res.ia)
         k = res.kernel
         H = _homogeneous(oMf, k.frames)
         if k.all_closed:
-            dist, n, world, local = _closed_form(k, H, True)
-            return (SelfDistances(res.pairs, dist, n.T, world[:, :P].T, world[:, P:].T,
-                                  local[:, :P].T, local[:, P:].T), world, n)
-        dist = np.empty(P)
-        n = np.empty((3, P))
-        world = np.empty((3, 2 * P))
-        local = np.empty((3, 2 * P))
-        C = k.closed.size
-        if C:
-            cols = np.concatenate((k.closed, P + k.closed))
-            dist[k.closed], n[:, k.closed], world[:, cols], local[:, cols] = \
-                _closed_form(k, H, True)
-        R = H[:, :3, :3]
-        t = H[:, :3, 3]
-        for m in np.flatnonzero(~res.closed):
-            i, j = int(res.ia[m]), int(res.ib[m])
-            prox = self._coal_pair(i, j, R, t)
-            dist[m] = prox.distance
-            n[:, m] = prox.normal
-            world[:, m] = prox.point_obstacle
-            world[:, P + m] = prox.point_other
-            local[:, m] = R[i].T @ (prox.point_obstacle - t[i])
-            local[:, P + m] = R[j].T @ (prox.point_other - t[j])
-        return (SelfDistances(res.pairs, dist, n.T, world[:, :P].T, world[:, P:].T,
-                              local[:, :P].T, local[:, P:].T), world, n)
+            dist, normal, wa, wb = _closed_form(k, H, True)
+        else:
+            dist = np.empty(P)
+            normal = np.empty((P, 3))
+            wa = np.empty((P, 3))
+            wb = np.empty((P, 3))
+            if k.closed.size:
+                c = k.closed
+                dist[c], normal[c], wa[c], wb[c] = _closed_form(k, H, True)
+            R = H[:, :3, :3]
+            t = H[:, :3, 3]
+            for m in np.flatnonzero(~res.closed):
+                prox = self._coal_pair(int(res.ia[m]), int(res.ib[m]), R, t)
+                dist[m] = prox.distance
+                normal[m] = prox.normal
+                wa[m] = prox.point_obstacle
+                wb[m] = prox.point_other
+        # The witnesses in their frames: Rᵀ (w − t), rotations and origins gathered per pair.
+        local_a = np.einsum("nji,nj->ni", H.take(k.take_rot_a), wa - H.take(k.take_pos_a))
+        local_b = np.einsum("nji,nj->ni", H.take(k.take_rot_b), wb - H.take(k.take_pos_b))
+        return SelfDistances(res.pairs, dist, normal, wa, wb, local_a, local_b)
 
     def _distances_only(self, oMf: Any, res: _Resolved) -> np.ndarray:
         """(P,) the distances of :meth:`_measure`, without normals or witnesses."""
@@ -613,93 +603,56 @@ class SelfPass:
         self.sc = sc
         self.kin = kin
         self.resolved = sc._resolve(kin.robot)
-        self._state, self._witness, self._normal = sc._measure_columns(
-            kin.data.oMf, self.resolved)
-        self._weight_cache: np.ndarray | None = None
+        self.state = sc.measure(kin)
         self.reach = reach
 
-    @property
-    def state(self) -> SelfDistances:
-        """Every pair at the update's configuration (:class:`SelfDistances`)."""
-        return self._state
-
-    @state.setter
-    def state(self, state: SelfDistances) -> None:
-        # The kernels read the witnesses and normals as columns: keep them in step.
-        self._state = state
-        self._witness = np.concatenate((state.witness_a.T, state.witness_b.T), axis=1)
-        self._normal = np.asarray(state.normals).T
-        self._weight_cache = None
-
-    def _weights(self) -> np.ndarray:
-        """(6, 2P) ``[n; w × n]`` of every witness column (A then B): ``nᵀ(v₀ + ω × w) =
-        [n; w × n]ᵀ [v₀; ω]``, the rate of each witness along its pair's normal per world
-        twist.  Shared by the guard rows and the promotions of one update."""
-        if self._weight_cache is None:
-            n2 = np.concatenate((self._normal, self._normal), axis=1)
-            self._weight_cache = np.concatenate((n2, _cross_columns(self._witness, n2)))
-        return self._weight_cache
-
     def __len__(self) -> int:
-        return len(self._state.pairs)
+        return len(self.state.pairs)
 
     def _jacobians(self, index: np.ndarray) -> np.ndarray:
-        """(k, 3, nv) ``J_a − J_b`` of the pairs ``index``."""
-        P, m = len(self), index.size
+        """(k, 3, nv) ``J_a − J_b`` of the pairs ``index``: both witnesses' Jacobians in one
+        pass over (2k) points, each as :func:`_point_jacobians` makes it."""
+        st, P, m = self.state, len(self), index.size
         cols = np.concatenate((index, P + index))
-        jac = _point_jacobian_rows(self.kin.data.J, self._witness[:, cols])
-        jac *= self.resolved.kernel.support_ab[cols][:, None, :]
+        points = np.concatenate((st.witness_a[index], st.witness_b[index]))
+        jac = _point_jacobians(self.kin.data.J, points, self.resolved.kernel.support_ab[cols])
         return jac[:m] - jac[m:]
 
     def guard_rows(self) -> LinearInequalities | None:
         """The linearised non-penetration rows of the close pairs (None when none is close)."""
-        d = self._state.distances
-        close = np.flatnonzero(d < self.reach * self.sc.zone)
+        close = np.flatnonzero(self.state.distances < self.reach * self.sc.zone)
         if not close.size:
             return None
-        P, m = len(d), close.size
-        cols = np.concatenate((close, P + close))
-        # One product with the joint twists, masked by each witness frame's support; the row
-        # is −nᵀ(J_a − J_b) = nᵀJ_b − nᵀJ_a.
-        x = (self._weights()[:, cols].T @ self.kin.data.J) * self.resolved.kernel.support_ab[cols]
-        return LinearInequalities.at_least(x[m:] - x[:m], -np.maximum(d[close], 0.0))
-
-    def _relative_motion_columns(self, dq: np.ndarray) -> np.ndarray:
-        """(3, P) :meth:`relative_motion` as columns."""
-        res, P = self.resolved, len(self)
-        # World twists of every observer's frame at once, then v₀ + ω × p at each witness.
-        tw = (res.support * dq) @ self.kin.data.J.T  # (N, 6)
-        g = tw.take(res.kernel.take_twist)  # (6, 2P): v₀ then ω, A then B
-        vel = g[:3] + _cross_columns(g[3:], self._witness)
-        return vel[:, :P] - vel[:, P:]
+        J = self._jacobians(close)
+        rows = -np.einsum("pi,pin->pn", self.state.normals[close], J)
+        return LinearInequalities.at_least(rows, -np.maximum(self.state.distances[close], 0.0))
 
     def relative_motion(self, dq: np.ndarray) -> np.ndarray:
         """(P, 3) displacement of each A witness relative to its B witness under ``dq`` [m]."""
-        return np.ascontiguousarray(self._relative_motion_columns(dq).T)
+        k, st = self.resolved.kernel, self.state
+        # World twists of every observer's frame at once, then v₀ + ω × p at each witness.
+        tw = (self.resolved.support * dq) @ self.kin.data.J.T  # (N, 6)
+        ta, tb = tw.take(k.take_twist_a), tw.take(k.take_twist_b)  # (P, 6) each
+        da = ta[:, :3] + _cross(ta[:, 3:], st.witness_a)
+        db = tb[:, :3] + _cross(tb[:, 3:], st.witness_b)
+        return np.asarray(da - db)
 
     def promotions(self, dq: np.ndarray, law: Any, hard_only: bool,
                    skip: frozenset[tuple[str, str]] = frozenset()) -> list[SelfPromotion]:
         """The pairs pass 1's ``dq`` would take into their zone (or into each other)."""
         if not len(self):
             return []
-        st, D, P = self._state, self.sc.zone, len(self)
-        res = self.resolved
-        # Every witness's world velocity along its normal, from the frames' twists under dq;
-        # with m = −n (from B, the "obstacle", toward A, the point), dn = mᵀ(Δa − Δb) < 0
-        # when approaching.  The relative Jacobians and displacements only for the pairs
-        # picked.
-        twist = ((res.support * dq) @ self.kin.data.J.T).take(res.kernel.take_twist)
-        rate = np.einsum("ij,ij->j", self._weights(), twist)
-        dn = rate[P:] - rate[:P]
+        st, D = self.state, self.sc.zone
+        delta = self.relative_motion(dq)
+        m = -st.normals  # from B (the "obstacle") toward A (the point)
+        dn = np.einsum("pi,pi->p", m, delta)  # < 0: approaching
         d0 = st.distances
         end = d0 + dn
         hard = end < 0.0
         picked = np.flatnonzero(hard if hard_only else hard | ((dn < 0.0) & (end < D)))
         if not picked.size:
             return []
-        J = self._jacobians(picked)  # (k, 3, nv)
-        delta_p = J @ dq  # (k, 3) the relative displacements
-        m_p = -self._normal.T[picked]
+        delta_p, m_p = delta[picked], m[picked]
         end_p, d0_p, dn_p = end[picked], d0[picked], dn[picked]
         h = hard[picked]
         # Along m, a hard pair's end is pushed onto the surface (by −d'); a zone pair's
@@ -713,6 +666,7 @@ class SelfPass:
             dn_out = np.where(d0_z < D, 0.0, np.maximum(dn_z, D - d0_z))
             push[z] = eta * (dn_z - dn_out)
         corrected = delta_p - push[:, None] * m_p
+        J = self._jacobians(picked)
         out = []
         pairs = st.pairs
         for k, (idx, dist, end_k, is_hard) in enumerate(zip(
@@ -750,30 +704,14 @@ class SelfPass:
         return self.sc._distances_only(robot.frame_placements_at(q), self.resolved)
 
 
-def _cross_columns(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """(3, M) ``u × v`` of (3, M) columns (component rows permuted: seven whole-array calls)."""
-    return (u.take(_NEXT, 0) * v.take(_AFTER, 0)) - (u.take(_AFTER, 0) * v.take(_NEXT, 0))
-
-
-#: Row permutations for the cross product: (y, z, x) and (z, x, y).
-_NEXT = np.array([1, 2, 0])
-_AFTER = np.array([2, 0, 1])
-
-
-#: Flat positions in a (3, 6) block ``[I | −[p]×]`` of ``p``'s components, and their signs.
-_SKEW_AT = np.array([4, 5, 9, 11, 15, 16])
-_SKEW_OF = np.array([2, 1, 2, 0, 1, 0])
-_SKEW_SIGN = np.array([1.0, -1.0, -1.0, 1.0, 1.0, -1.0])
-_IDENTITY_BLOCK = np.hstack((np.eye(3), np.zeros((3, 3)))).ravel()
-
-
-def _point_jacobian_rows(J: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """(M, 3, nv) unmasked Jacobians ``J_v − [p]× J_ω`` (``v₀ + ω × p``) of the world points
-    given as (3, M) columns, as one (3M, 6) @ (6, nv) product."""
-    m = points.shape[1]
-    blocks = np.tile(_IDENTITY_BLOCK, (m, 1))
-    blocks[:, _SKEW_AT] = points.T[:, _SKEW_OF] * _SKEW_SIGN
-    return (blocks.reshape(3 * m, 6) @ J).reshape(m, 3, J.shape[1])
+def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(P, 3) row-wise ``u × v``, the products and differences of ``np.cross`` (so its
+    results, bit for bit) without its checks and axis moves."""
+    out = np.empty(np.broadcast_shapes(u.shape, v.shape))
+    np.subtract(u[:, 1] * v[:, 2], u[:, 2] * v[:, 1], out=out[:, 0])
+    np.subtract(u[:, 2] * v[:, 0], u[:, 0] * v[:, 2], out=out[:, 1])
+    np.subtract(u[:, 0] * v[:, 1], u[:, 1] * v[:, 0], out=out[:, 2])
+    return out
 
 
 def _point_jacobians(J: np.ndarray, points: np.ndarray, support: np.ndarray) -> np.ndarray:
