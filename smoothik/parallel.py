@@ -23,6 +23,7 @@ import concurrent.futures as cf
 import contextlib
 import multiprocessing
 import os
+import socket
 import sys
 import time
 from collections import Counter, deque
@@ -290,7 +291,16 @@ class RayPool(_PoolBase):
             machine's CPU count).
         address: None starts a local cluster (loopback only, no dashboard) and shuts it down
             on :meth:`close`; ``"HOST:PORT"`` or ``"auto"`` connects to an existing one
-            (which is left running).
+            (which is left running).  When this process is already connected to Ray
+            (``ray.init`` called before), that connection is reused and left open by
+            :meth:`close`: with None or ``"auto"`` whatever cluster it is; with
+            ``"HOST:PORT"`` only if it is that cluster (host names resolved), else
+            :class:`~smoothik.errors.RayError`; any other address (``"ray://..."``) cannot
+            be checked against the connection and raises :class:`RayError` too.
+
+    Raises:
+        RayError: connected already to another cluster than ``address``; a local cluster
+            not on the loopback interface.
 
     Attributes:
         startup_seconds: wall time of ``ray.init`` plus the actors' start-up [s].
@@ -306,8 +316,14 @@ class RayPool(_PoolBase):
         self._actors: list[Any] = []
         t0 = time.perf_counter()
         if ray.is_initialized():
-            # Reuse the caller's connection (e.g. a test that already started a cluster).
-            pass
+            # Reuse the caller's connection (e.g. a test that already started a cluster),
+            # but never in place of another cluster the caller named.
+            current = str(ray.get_runtime_context().gcs_address)
+            if address not in (None, "auto") and not _same_cluster(address, current):
+                raise RayError(f"this process is already connected to the Ray cluster at "
+                               f"{current!r}, not to {address!r}; call ray.shutdown() first "
+                               "to connect elsewhere, or pass address=None (or 'auto') to "
+                               "use the cluster it is connected to")
         elif address is None:
             size = _workers(workers, os.cpu_count() or 1)
             with _worker_environment():  # the cluster's processes start with it
@@ -375,6 +391,26 @@ class RayPool(_PoolBase):
         if self._owns:
             self._ray.shutdown()
             self._owns = False
+
+
+def _host_port(address: str) -> tuple[str, int] | None:
+    """``(IP, port)`` of a ``"HOST:PORT"`` address (the host name resolved when it can be),
+    None for anything else (``"auto"``, ``"ray://..."``, no port)."""
+    if "://" in address:
+        return None
+    host, sep, port = address.strip().rpartition(":")
+    if not sep or not host or not port.isdigit():
+        return None
+    host = host.strip("[]")
+    with contextlib.suppress(OSError):  # unresolvable (or IPv6): compared as written
+        host = socket.gethostbyname(host)
+    return host, int(port)
+
+
+def _same_cluster(address: str, current: str) -> bool:
+    """Whether ``address`` names the cluster whose GCS is at ``current`` (``"IP:PORT"``)."""
+    wanted, have = _host_port(address), _host_port(current)
+    return wanted is not None and wanted == have
 
 
 def _workers(workers: int | None, default: int) -> int:

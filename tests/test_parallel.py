@@ -181,6 +181,17 @@ def test_cli_rejects_bad_worker_counts(capsys: pytest.CaptureFixture[str]) -> No
     assert "invalid workers" in capsys.readouterr().err
 
 
+def test_ray_addresses_are_compared_as_host_and_port() -> None:
+    from smoothik.parallel import _same_cluster
+
+    assert _same_cluster("127.0.0.1:6379", "127.0.0.1:6379")
+    assert _same_cluster(" localhost:6379", "127.0.0.1:6379")  # the name resolved
+    assert not _same_cluster("127.0.0.1:6380", "127.0.0.1:6379")
+    assert not _same_cluster("10.0.0.1:6379", "127.0.0.1:6379")
+    for unknown in ("auto", "ray://127.0.0.1:10001", "127.0.0.1", ":6379", "host:port"):
+        assert not _same_cluster(unknown, "127.0.0.1:6379")
+
+
 # -- dispatch -----------------------------------------------------------------------------------
 
 

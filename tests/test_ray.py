@@ -42,6 +42,38 @@ def test_bench_case_runs_ray_too(monkeypatch: pytest.MonkeyPatch) -> None:
     assert not ray.is_initialized()
 
 
+def test_a_pool_reuses_the_connection_only_for_the_cluster_it_names() -> None:
+    """In a process already connected to Ray, a pool uses that connection (and leaves it
+    open) for address None, "auto" or that cluster's own address; another address is a
+    RayError naming both, not a silent run on the wrong cluster."""
+    import ray
+
+    from smoothik.errors import RayError
+    from smoothik.parallel import RayPool, import_ray
+
+    if ray.is_initialized():
+        pytest.fail("a Ray cluster is still up: this test needs the machine to itself")
+    import_ray()  # the loopback-only settings
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    try:
+        current = ray.get_runtime_context().gcs_address
+        port = current.rpartition(":")[2]
+        for address in (None, "auto", current, f"localhost:{port}"):
+            pool = RayPool(1, address=address)
+            try:
+                assert pool.address == current and pool.size == 1
+                assert pool.call_each(os.getpid) == pool.pids()
+            finally:
+                pool.close()
+            assert ray.is_initialized()  # the caller's connection stays open
+        for other in ("127.0.0.1:1", f"127.0.0.2:{port}", "ray://127.0.0.1:10001"):
+            with pytest.raises(RayError, match="already connected") as info:
+                RayPool(1, address=other)
+            assert current in str(info.value) and other in str(info.value)
+    finally:
+        ray.shutdown()
+
+
 @pytest.fixture(scope="module")
 def ray_pool() -> Any:
     """One local cluster of two actors for the module, shut down after it."""
