@@ -112,14 +112,12 @@ class _Kernel:
     seg_b: np.ndarray  # (N, 3) local segment ends [m]
     closed: np.ndarray  # (C,) pair indices solved by the closed form (sphere/capsule pairs)
     all_closed: bool
-    take_ends_a: np.ndarray  # (C, 6) flat indices into the (N, 6) world [start, end] of A
-    take_ends_b: np.ndarray  # (C, 6) ... of B
+    take_ends: np.ndarray  # (2C, 6) flat indices into the (N, 6) world [start, end]: A, B
     take_rot_a: np.ndarray  # (P, 3, 3) flat indices into H (N, 4, 4): A's rotation
     take_rot_b: np.ndarray
     take_pos_a: np.ndarray  # (P, 3) flat indices into H: A's frame origin
     take_pos_b: np.ndarray
-    take_twist_a: np.ndarray  # (P, 6) flat indices into the (N, 6) frame twists: A's
-    take_twist_b: np.ndarray
+    take_twist_rows: np.ndarray  # (6, 2P) flat indices into the (N, 6) frame twists, A then B
     support_ab: np.ndarray  # (2P, nv) the A then B observers' supports
     ra: np.ndarray  # (C,) radii
     rb: np.ndarray
@@ -143,9 +141,9 @@ class _Kernel:
         intp = np.intp
         return cls(
             tuple(int(f) for f in frame_ids), seg_a, seg_b, closed, bool(closed_mask.all()),
-            ends[ia[closed]].astype(intp), ends[ib[closed]].astype(intp),
+            ends[np.concatenate((ia[closed], ib[closed]))].astype(intp),
             rot[ia].astype(intp), rot[ib].astype(intp), pos[ia].astype(intp),
-            pos[ib].astype(intp), ends[ia].astype(intp), ends[ib].astype(intp),
+            pos[ib].astype(intp), ends[np.concatenate((ia, ib))].T.astype(intp),
             support[np.concatenate((ia, ib))], radius[ia[closed]], radius[ib[closed]],
             np.flatnonzero(ta), np.flatnonzero(tb & ~ta))
 
@@ -273,13 +271,14 @@ def _closed_form(k: _Kernel, H: np.ndarray, full: bool
     # Segment ends in the world, once per observer, then gathered per pair.
     ends = np.concatenate((np.einsum("nij,nj->ni", R, k.seg_a) + t,
                            np.einsum("nij,nj->ni", R, k.seg_b) + t), axis=1)
-    ga, gb = ends.take(k.take_ends_a), ends.take(k.take_ends_b)
-    p1, q1, p2, q2 = ga[:, :3], ga[:, 3:], gb[:, :3], gb[:, 3:]
-    d1 = q1 - p1
-    d2 = q2 - p2
+    g = ends.take(k.take_ends)  # (2C, 6): the A rows, then the B rows
+    C = len(g) // 2
+    axes = g[:, 3:] - g[:, :3]  # each row as the reference's q − p
+    p1, p2 = g[:C, :3], g[C:, :3]
+    d1, d2 = axes[:C], axes[C:]
     r = p1 - p2
-    a = np.einsum("ij,ij->i", d1, d1)
-    e = np.einsum("ij,ij->i", d2, d2)
+    squares = np.einsum("ij,ij->i", axes, axes)  # row by row: a, then e
+    a, e = squares[:C], squares[C:]
     f = np.einsum("ij,ij->i", d2, r)
     c = np.einsum("ij,ij->i", d1, r)
     b = np.einsum("ij,ij->i", d1, d2)
@@ -309,7 +308,7 @@ def _closed_form(k: _Kernel, H: np.ndarray, full: bool
     ca = p1 + s[:, None] * d1
     cb = p2 + t[:, None] * d2
     gap = cb - ca
-    axis_d = np.linalg.norm(gap, axis=1)
+    axis_d = np.sqrt(np.add.reduce(gap * gap, axis=1))  # np.linalg.norm's own arithmetic
     dist = axis_d - k.ra - k.rb
     if not full:
         return dist, gap, ca, cb
@@ -605,17 +604,28 @@ class SelfPass:
         self.resolved = sc._resolve(kin.robot)
         self.state = sc.measure(kin)
         self.reach = reach
+        # (state, close pairs, their J_a − J_b) of the last guard_rows: promotions reuse it.
+        self._close_jacobians: tuple[SelfDistances, np.ndarray, np.ndarray] | None = None
 
     def __len__(self) -> int:
         return len(self.state.pairs)
 
     def _jacobians(self, index: np.ndarray) -> np.ndarray:
-        """(k, 3, nv) ``J_a − J_b`` of the pairs ``index``: both witnesses' Jacobians in one
-        pass over (2k) points, each as :func:`_point_jacobians` makes it."""
+        """(k, 3, nv) ``J_a − J_b`` of the pairs ``index`` (as :meth:`SelfCollision.
+        relative_jacobians` computes them, both witnesses in one pass); the close pairs'
+        are kept from :meth:`guard_rows` for :meth:`promotions`."""
+        cached = self._close_jacobians
+        if cached is not None and cached[0] is self.state:
+            _, close, J = cached
+            at = np.searchsorted(close, index)
+            if (at < close.size).all() and np.array_equal(close[np.minimum(at, close.size - 1)],
+                                                          index):
+                return J[at]
         st, P, m = self.state, len(self), index.size
         cols = np.concatenate((index, P + index))
         points = np.concatenate((st.witness_a[index], st.witness_b[index]))
-        jac = _point_jacobians(self.kin.data.J, points, self.resolved.kernel.support_ab[cols])
+        jac = _point_jacobians_into(self.kin.data.J, points,
+                                    self.resolved.kernel.support_ab[cols])
         return jac[:m] - jac[m:]
 
     def guard_rows(self) -> LinearInequalities | None:
@@ -624,18 +634,20 @@ class SelfPass:
         if not close.size:
             return None
         J = self._jacobians(close)
+        self._close_jacobians = (self.state, close, J)
         rows = -np.einsum("pi,pin->pn", self.state.normals[close], J)
         return LinearInequalities.at_least(rows, -np.maximum(self.state.distances[close], 0.0))
 
     def relative_motion(self, dq: np.ndarray) -> np.ndarray:
         """(P, 3) displacement of each A witness relative to its B witness under ``dq`` [m]."""
-        k, st = self.resolved.kernel, self.state
-        # World twists of every observer's frame at once, then v₀ + ω × p at each witness.
+        k, st, P = self.resolved.kernel, self.state, len(self)
+        # World twists of every observer's frame at once, then v₀ + ω × p at each witness:
+        # both witnesses of every pair as (3, 2P) rows (the same products, element by element).
         tw = (self.resolved.support * dq) @ self.kin.data.J.T  # (N, 6)
-        ta, tb = tw.take(k.take_twist_a), tw.take(k.take_twist_b)  # (P, 6) each
-        da = ta[:, :3] + _cross(ta[:, 3:], st.witness_a)
-        db = tb[:, :3] + _cross(tb[:, 3:], st.witness_b)
-        return np.asarray(da - db)
+        g = tw.take(k.take_twist_rows)  # (6, 2P): v₀ then ω, A then B
+        w = np.concatenate((st.witness_a, st.witness_b)).T
+        vel = g[:3] + _cross_rows(g[3:], w)
+        return np.ascontiguousarray((vel[:, :P] - vel[:, P:]).T)
 
     def promotions(self, dq: np.ndarray, law: Any, hard_only: bool,
                    skip: frozenset[tuple[str, str]] = frozenset()) -> list[SelfPromotion]:
@@ -704,14 +716,29 @@ class SelfPass:
         return self.sc._distances_only(robot.frame_placements_at(q), self.resolved)
 
 
-def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """(P, 3) row-wise ``u × v``, the products and differences of ``np.cross`` (so its
-    results, bit for bit) without its checks and axis moves."""
-    out = np.empty(np.broadcast_shapes(u.shape, v.shape))
-    np.subtract(u[:, 1] * v[:, 2], u[:, 2] * v[:, 1], out=out[:, 0])
-    np.subtract(u[:, 2] * v[:, 0], u[:, 0] * v[:, 2], out=out[:, 1])
-    np.subtract(u[:, 0] * v[:, 1], u[:, 1] * v[:, 0], out=out[:, 2])
+def _cross_rows(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(3, M) ``u × v`` of (3, M) rows: ``np.cross``'s products and differences, element by
+    element (so its results, bit for bit)."""
+    out = np.empty((3, u.shape[1]))
+    np.subtract(u[1] * v[2], u[2] * v[1], out=out[0])
+    np.subtract(u[2] * v[0], u[0] * v[2], out=out[1])
+    np.subtract(u[0] * v[1], u[1] * v[0], out=out[2])
     return out
+
+
+#: Row i of p × ω is p_j ω_k − p_k ω_j for (j, k) = (1, 2), (2, 0), (0, 1).
+_J_OF_ROW = np.array([1, 2, 0])
+_K_OF_ROW = np.array([2, 0, 1])
+
+
+def _point_jacobians_into(J: np.ndarray, points: np.ndarray, support: np.ndarray
+                          ) -> np.ndarray:
+    """:func:`_point_jacobians` as five whole-array operations: the same products and
+    differences element by element, so the same values, bit for bit."""
+    Jv, Jw = J[:3], J[3:]
+    cross = (points[:, _J_OF_ROW, None] * Jw[_K_OF_ROW]
+             - points[:, _K_OF_ROW, None] * Jw[_J_OF_ROW])
+    return (Jv - cross) * support[:, None, :]
 
 
 def _point_jacobians(J: np.ndarray, points: np.ndarray, support: np.ndarray) -> np.ndarray:
