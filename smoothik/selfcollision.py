@@ -113,10 +113,8 @@ class _Kernel:
     closed: np.ndarray  # (C,) pair indices solved by the closed form (sphere/capsule pairs)
     all_closed: bool
     take_ends: np.ndarray  # (2C, 6) flat indices into the (N, 6) world [start, end]: A, B
-    take_rot_a: np.ndarray  # (P, 3, 3) flat indices into H (N, 4, 4): A's rotation
-    take_rot_b: np.ndarray
-    take_pos_a: np.ndarray  # (P, 3) flat indices into H: A's frame origin
-    take_pos_b: np.ndarray
+    take_rot: np.ndarray  # (2P, 3, 3) flat indices into H (N, 4, 4): A's rotations, B's
+    take_pos: np.ndarray  # (2P, 3) flat indices into H: A's frame origins, B's
     take_twist_rows: np.ndarray  # (6, 2P) flat indices into the (N, 6) frame twists, A then B
     support_ab: np.ndarray  # (2P, nv) the A then B observers' supports
     ra: np.ndarray  # (C,) radii
@@ -142,8 +140,8 @@ class _Kernel:
         return cls(
             tuple(int(f) for f in frame_ids), seg_a, seg_b, closed, bool(closed_mask.all()),
             ends[np.concatenate((ia[closed], ib[closed]))].astype(intp),
-            rot[ia].astype(intp), rot[ib].astype(intp), pos[ia].astype(intp),
-            pos[ib].astype(intp), ends[np.concatenate((ia, ib))].T.astype(intp),
+            rot[np.concatenate((ia, ib))].astype(intp), pos[np.concatenate((ia, ib))].astype(intp),
+            ends[np.concatenate((ia, ib))].T.astype(intp),
             support[np.concatenate((ia, ib))], radius[ia[closed]], radius[ib[closed]],
             np.flatnonzero(ta), np.flatnonzero(tb & ~ta))
 
@@ -514,10 +512,11 @@ class SelfCollision:
                 normal[m] = prox.normal
                 wa[m] = prox.point_obstacle
                 wb[m] = prox.point_other
-        # The witnesses in their frames: Rᵀ (w − t), rotations and origins gathered per pair.
-        local_a = np.einsum("nji,nj->ni", H.take(k.take_rot_a), wa - H.take(k.take_pos_a))
-        local_b = np.einsum("nji,nj->ni", H.take(k.take_rot_b), wb - H.take(k.take_pos_b))
-        return SelfDistances(res.pairs, dist, normal, wa, wb, local_a, local_b)
+        # The witnesses in their frames: Rᵀ (w − t), rotations and origins gathered per pair,
+        # A's rows then B's.
+        local = np.einsum("nji,nj->ni", H.take(k.take_rot),
+                          np.concatenate((wa, wb)) - H.take(k.take_pos))
+        return SelfDistances(res.pairs, dist, normal, wa, wb, local[:P], local[P:])
 
     def _distances_only(self, oMf: Any, res: _Resolved) -> np.ndarray:
         """(P,) the distances of :meth:`_measure`, without normals or witnesses."""
