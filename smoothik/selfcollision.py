@@ -644,7 +644,7 @@ class SelfPass:
         # both witnesses of every pair as (3, 2P) rows (the same products, element by element).
         tw = (self.resolved.support * dq) @ self.kin.data.J.T  # (N, 6)
         g = tw.take(k.take_twist_rows)  # (6, 2P): v₀ then ω, A then B
-        w = np.concatenate((st.witness_a, st.witness_b)).T
+        w = np.concatenate((st.witness_a.T, st.witness_b.T), axis=1)  # contiguous rows
         vel = g[:3] + _cross_rows(g[3:], w)
         return np.ascontiguousarray((vel[:, :P] - vel[:, P:]).T)
 
