@@ -296,7 +296,7 @@ class RayPool(_PoolBase):
             :meth:`close`: with None or ``"auto"`` whatever cluster it is; with
             ``"HOST:PORT"`` only if it is that cluster (host names resolved), else
             :class:`~smoothik.errors.RayError`; any other address (``"ray://..."``) cannot
-            be checked against the connection and raises :class:`RayError` too.
+            be checked against the connection and raises :class:`~smoothik.errors.RayError` too.
 
     Raises:
         RayError: connected already to another cluster than ``address``; a local cluster
