@@ -19,6 +19,7 @@ relative to B's, so that ``Δd ≈ −nᵀ (J_a − J_b) Δq`` to first order.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import os
@@ -580,6 +581,18 @@ class SelfPromotion:
     jacobian: np.ndarray = field(repr=False)
 
 
+_PROMOTION_FIELDS = tuple(f.name for f in dataclasses.fields(SelfPromotion))
+
+
+def _promotion(*values: Any) -> SelfPromotion:
+    """A :class:`SelfPromotion` of ``values`` (its fields in order) without the frozen
+    dataclass's ``__init__``, one ``object.__setattr__`` per field: it has nothing to check,
+    and an update makes dozens."""
+    promotion = object.__new__(SelfPromotion)
+    promotion.__dict__.update(zip(_PROMOTION_FIELDS, values, strict=True))
+    return promotion
+
+
 class SelfPass:
     """One update's self-collision work (used by :meth:`smoothik.IK.step`).
 
@@ -616,10 +629,19 @@ class SelfPass:
         cached = self._close_jacobians
         if cached is not None and cached[0] is self.state:
             _, close, J = cached
-            at = np.searchsorted(close, index)
-            if (at < close.size).all() and np.array_equal(close[np.minimum(at, close.size - 1)],
-                                                          index):
+            at = np.minimum(np.searchsorted(close, index), close.size - 1)
+            kept = close[at] == index
+            if kept.all():
                 return J[at]
+            if kept.any():  # the rest computed as below, each pair's rows on their own
+                out = np.empty((index.size, 3, J.shape[2]))
+                out[kept] = J[at[kept]]
+                out[~kept] = self._jacobians_of(index[~kept])
+                return out
+        return self._jacobians_of(index)
+
+    def _jacobians_of(self, index: np.ndarray) -> np.ndarray:
+        """(k, 3, nv) ``J_a − J_b`` of the pairs ``index``, computed."""
         st, P, m = self.state, len(self), index.size
         cols = np.concatenate((index, P + index))
         points = np.concatenate((st.witness_a[index], st.witness_b[index]))
@@ -685,8 +707,8 @@ class SelfPass:
             pair = pairs[idx]
             if pair in skip:
                 continue
-            out.append(SelfPromotion(pair, dist, end_k, "hard" if is_hard else "zone",
-                                     delta_p[k], corrected[k], m_p[k], J[k]))
+            out.append(_promotion(pair, dist, end_k, "hard" if is_hard else "zone",
+                                  delta_p[k], corrected[k], m_p[k], J[k]))
         return out
 
     @staticmethod
