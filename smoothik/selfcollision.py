@@ -19,6 +19,7 @@ relative to B's, so that ``Δd ≈ −nᵀ (J_a − J_b) Δq`` to first order.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import os
@@ -97,6 +98,56 @@ class SelfDistances:
 
 
 @dataclass(frozen=True)
+class _Kernel:
+    """Index arrays of one robot's pairs, built once, so that an update gathers what it needs
+    with a few flat ``take`` calls instead of fancy indexing (and no per-call index building).
+
+    The arithmetic is the reference's (:func:`closest_segment_points` and the Jacobians of the
+    witness points), operation for operation on arrays of the same layout: the results are
+    the same bit for bit, which the progressive self-collision scenes need (their level
+    problems are ill-posed and amplify a last-bit difference into another trajectory).
+    """
+
+    frames: tuple[int, ...]  # (N,) observer frame ids, as Python ints for oMf's indexing
+    seg_a: np.ndarray  # (N, 3) local segment starts (a sphere's centre) [m]
+    seg_b: np.ndarray  # (N, 3) local segment ends [m]
+    closed: np.ndarray  # (C,) pair indices solved by the closed form (sphere/capsule pairs)
+    all_closed: bool
+    take_ends: np.ndarray  # (2C, 6) flat indices into the (N, 6) world [start, end]: A, B
+    take_rot: np.ndarray  # (2P, 3, 3) flat indices into H (N, 4, 4): A's rotations, B's
+    take_pos: np.ndarray  # (2P, 3) flat indices into H: A's frame origins, B's
+    take_twist_rows: np.ndarray  # (6, 2P) flat indices into the (N, 6) frame twists, A then B
+    support_ab: np.ndarray  # (2P, nv) the A then B observers' supports
+    ra: np.ndarray  # (C,) radii
+    rb: np.ndarray
+    # Closed-pair positions whose A (B) segment is shorter than a nanometre, from the shapes
+    # (the world lengths are the same to rounding, far from the 1e-9 m threshold either way).
+    point_a: np.ndarray
+    point_b_only: np.ndarray  # B a point, A not
+
+    @classmethod
+    def build(cls, frame_ids: np.ndarray, support: np.ndarray, ia: np.ndarray,
+              ib: np.ndarray, seg_a: np.ndarray, seg_b: np.ndarray, radius: np.ndarray,
+              closed_mask: np.ndarray) -> _Kernel:
+        closed = np.flatnonzero(closed_mask)
+        ends = 6 * np.arange(len(frame_ids))[:, None] + np.arange(6)  # (N, 6)
+        rot = (16 * np.arange(len(frame_ids))[:, None, None] + 4 * np.arange(3)[:, None]
+               + np.arange(3))  # (N, 3, 3): H[n, i, j] at 16 n + 4 i + j
+        pos = 16 * np.arange(len(frame_ids))[:, None] + 4 * np.arange(3) + 3  # (N, 3)
+        axis = seg_b - seg_a
+        tiny = np.einsum("ij,ij->i", axis, axis) <= 1e-18
+        ta, tb = tiny[ia[closed]], tiny[ib[closed]]
+        intp = np.intp
+        return cls(
+            tuple(int(f) for f in frame_ids), seg_a, seg_b, closed, bool(closed_mask.all()),
+            ends[np.concatenate((ia[closed], ib[closed]))].astype(intp),
+            rot[np.concatenate((ia, ib))].astype(intp), pos[np.concatenate((ia, ib))].astype(intp),
+            ends[np.concatenate((ia, ib))].T.astype(intp),
+            support[np.concatenate((ia, ib))], radius[ia[closed]], radius[ib[closed]],
+            np.flatnonzero(ta), np.flatnonzero(tb & ~ta))
+
+
+@dataclass(frozen=True)
 class _Resolved:
     """A :class:`SelfCollision` bound to one robot: frame indices, pair indices, arrays."""
 
@@ -109,10 +160,16 @@ class _Resolved:
     radius: np.ndarray  # (N,)
     closed: np.ndarray  # (P,) bool: both sphere/capsule (closed form), else coal
     pairs: tuple[tuple[str, str], ...]
+    kernel: _Kernel = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kernel", _Kernel.build(
+            self.frame_ids, self.support, self.ia, self.ib, self.seg_a, self.seg_b,
+            self.radius, self.closed))
 
     @property
     def frame_list(self) -> list[int]:
-        return [int(f) for f in self.frame_ids]
+        return list(self.kernel.frames)
 
 
 def _segments(obs: Sequence[Observer]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -186,6 +243,87 @@ def _fallback_normals(d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
         v = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
         out[i] = v / np.linalg.norm(v)
     return out
+
+
+def _homogeneous(oMf: Any, frames: tuple[int, ...]) -> np.ndarray:
+    """(N, 4, 4) placements of ``frames`` in ``oMf`` (Pinocchio's vector of SE3)."""
+    # One bulk conversion of the vector, then plain list indexing: indexing the Pinocchio
+    # vector itself costs about a microsecond per element.
+    placements = oMf.tolist() if hasattr(oMf, "tolist") else oMf
+    if not frames:
+        return np.empty((0, 4, 4))
+    return np.array([placements[f].homogeneous for f in frames])
+
+
+def _closed_form(k: _Kernel, H: np.ndarray, full: bool
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The closed-form pairs at placements ``H`` (N, 4, 4): distances (C,) and, when
+    ``full``, the normals and both witnesses (C, 3) each.
+
+    :func:`closest_segment_points` and the witnesses as :meth:`SelfCollision.measure`
+    always computed them, bit for bit: the same operations on arrays of the same layout
+    (einsum's sums depend on it), with the degenerate branches applied to the pairs that
+    have a point instead of to every pair.
+    """
+    R = H[:, :3, :3]
+    t = H[:, :3, 3]
+    # Segment ends in the world, once per observer, then gathered per pair.
+    ends = np.concatenate((np.einsum("nij,nj->ni", R, k.seg_a) + t,
+                           np.einsum("nij,nj->ni", R, k.seg_b) + t), axis=1)
+    g = ends.take(k.take_ends)  # (2C, 6): the A rows, then the B rows
+    C = len(g) // 2
+    axes = g[:, 3:] - g[:, :3]  # each row as the reference's q − p
+    p1, p2 = g[:C, :3], g[C:, :3]
+    d1, d2 = axes[:C], axes[C:]
+    r = p1 - p2
+    squares = np.einsum("ij,ij->i", axes, axes)  # row by row: a, then e
+    a, e = squares[:C], squares[C:]
+    f = np.einsum("ij,ij->i", d2, r)
+    c = np.einsum("ij,ij->i", d1, r)
+    b = np.einsum("ij,ij->i", d1, d2)
+    eps = 1e-18
+    safe_a = np.where(a <= eps, 1.0, a)
+    safe_e = np.where(e <= eps, 1.0, e)
+    ae = a * e
+    denom = ae - b * b
+    # General case: s from the unclamped solution (0 when parallel), then t, then re-clamp s.
+    s = np.divide(b * f - c * e, denom, out=np.zeros(len(a)),
+                  where=denom > eps * np.maximum(ae, eps))
+    _clip01(s)
+    t = (b * s + f) / safe_e
+    below = t < 0.0
+    # t clamped to an end: s from that end, −c / a at t = 0, (b − c) / a at t = 1.
+    s_end = _clip01((np.where(below, 0.0, b) - c) / safe_a)
+    s = np.where(below | (t > 1.0), s_end, s)
+    _clip01(t)
+    if k.point_a.size:  # first segment a point: s = 0, t from f (0 when both are points)
+        i = k.point_a
+        t[i] = np.where(e[i] <= eps, 0.0, _clip01(f[i] / safe_e[i]))
+        s[i] = 0.0
+    if k.point_b_only.size:  # second segment a point: t = 0, s from c
+        i = k.point_b_only
+        s[i] = _clip01(-c[i] / safe_a[i])
+        t[i] = 0.0
+    ca = p1 + s[:, None] * d1
+    cb = p2 + t[:, None] * d2
+    gap = cb - ca
+    axis_d = np.sqrt(np.add.reduce(gap * gap, axis=1))  # np.linalg.norm's own arithmetic
+    dist = axis_d - k.ra - k.rb
+    if not full:
+        return dist, gap, ca, cb
+    ok = axis_d > 1e-12
+    if ok.all():
+        n = gap / axis_d[:, None]
+    else:  # axes that meet: no direction from the closest points
+        n = gap / np.where(ok, axis_d, 1.0)[:, None]
+        n[~ok] = _fallback_normals(d1[~ok], d2[~ok])
+    return dist, n, ca + k.ra[:, None] * n, cb - k.rb[:, None] * n
+
+
+def _clip01(x: np.ndarray) -> np.ndarray:
+    """``x`` clipped to [0, 1] in place (what ``np.clip`` gives, in two ufunc calls)."""
+    np.maximum(x, 0.0, out=x)
+    return np.minimum(x, 1.0, out=x)
 
 
 def _world_shape(shape: Any, R: np.ndarray, t: np.ndarray) -> Sphere | Capsule | Cylinder:
@@ -352,45 +490,53 @@ class SelfCollision:
                              self._resolve(robot))
 
     def _measure(self, oMf: Any, res: _Resolved) -> SelfDistances:
+        """Every pair at placements ``oMf``: the closed form for spheres and capsules, coal
+        for pairs with a cylinder."""
         P = len(res.ia)
-        # One homogeneous matrix per observer (one Pinocchio call each, not two).
-        H = np.array([oMf[f].homogeneous for f in res.frame_list]).reshape(-1, 4, 4)
+        k = res.kernel
+        H = _homogeneous(oMf, k.frames)
+        if k.all_closed:
+            dist, normal, wa, wb = _closed_form(k, H, True)
+        else:
+            dist = np.empty(P)
+            normal = np.empty((P, 3))
+            wa = np.empty((P, 3))
+            wb = np.empty((P, 3))
+            if k.closed.size:
+                c = k.closed
+                dist[c], normal[c], wa[c], wb[c] = _closed_form(k, H, True)
+            R = H[:, :3, :3]
+            t = H[:, :3, 3]
+            for m in np.flatnonzero(~res.closed):
+                prox = self._coal_pair(int(res.ia[m]), int(res.ib[m]), R, t)
+                dist[m] = prox.distance
+                normal[m] = prox.normal
+                wa[m] = prox.point_obstacle
+                wb[m] = prox.point_other
+        # The witnesses in their frames: Rᵀ (w − t), rotations and origins gathered per pair,
+        # A's rows then B's.
+        local = np.einsum("nji,nj->ni", H.take(k.take_rot),
+                          np.concatenate((wa, wb)) - H.take(k.take_pos))
+        return SelfDistances(res.pairs, dist, normal, wa, wb, local[:P], local[P:])
+
+    def _distances_only(self, oMf: Any, res: _Resolved) -> np.ndarray:
+        """(P,) the distances of :meth:`_measure`, without normals or witnesses."""
+        k = res.kernel
+        H = _homogeneous(oMf, k.frames)
+        if k.all_closed:
+            return _closed_form(k, H, False)[0]
+        dist = np.empty(len(res.ia))
+        if k.closed.size:
+            dist[k.closed] = _closed_form(k, H, False)[0]
         R = H[:, :3, :3]
         t = H[:, :3, 3]
-        dist = np.empty(P)
-        normal = np.empty((P, 3))
-        wa = np.empty((P, 3))
-        wb = np.empty((P, 3))
-        c = np.flatnonzero(res.closed)
-        if c.size:
-            ia, ib = res.ia[c], res.ib[c]
-            # Segment ends in the world, once per observer, then gathered per pair.
-            start = np.einsum("nij,nj->ni", R, res.seg_a) + t
-            end = np.einsum("nij,nj->ni", R, res.seg_b) + t
-            pa, qa, pb, qb = start[ia], end[ia], start[ib], end[ib]
-            ca, cb = closest_segment_points(pa, qa, pb, qb)
-            gap = cb - ca
-            axis_d = np.linalg.norm(gap, axis=1)
-            ok = axis_d > 1e-12
-            n = gap / np.where(ok, axis_d, 1.0)[:, None]
-            if not ok.all():  # axes that meet: no direction from the closest points
-                n[~ok] = _fallback_normals((qa - pa)[~ok], (qb - pb)[~ok])
-            ra, rb = res.radius[ia], res.radius[ib]
-            dist[c] = axis_d - ra - rb
-            normal[c] = n
-            wa[c] = ca + ra[:, None] * n
-            wb[c] = cb - rb[:, None] * n
-        for k in np.flatnonzero(~res.closed):
-            i, j = int(res.ia[k]), int(res.ib[k])
-            a_world = _world_shape(self.observers[i].shape, R[i], t[i])
-            prox = self._query.shape_distance(a_world, self.observers[j].shape, R[j], t[j])
-            dist[k] = prox.distance
-            normal[k] = prox.normal
-            wa[k] = prox.point_obstacle
-            wb[k] = prox.point_other
-        local_a = np.einsum("nji,nj->ni", R[res.ia], wa - t[res.ia]) if P else wa
-        local_b = np.einsum("nji,nj->ni", R[res.ib], wb - t[res.ib]) if P else wb
-        return SelfDistances(res.pairs, dist, normal, wa, wb, local_a, local_b)
+        for m in np.flatnonzero(~res.closed):
+            dist[m] = self._coal_pair(int(res.ia[m]), int(res.ib[m]), R, t).distance
+        return dist
+
+    def _coal_pair(self, i: int, j: int, R: np.ndarray, t: np.ndarray) -> Any:
+        a_world = _world_shape(self.observers[i].shape, R[i], t[i])
+        return self._query.shape_distance(a_world, self.observers[j].shape, R[j], t[j])
 
     def relative_jacobians(self, kin: Kinematics, state: SelfDistances) -> np.ndarray:
         """(P, 3, nv) ``J_a − J_b`` of the witness points, fixed in their links.
@@ -435,6 +581,18 @@ class SelfPromotion:
     jacobian: np.ndarray = field(repr=False)
 
 
+_PROMOTION_FIELDS = tuple(f.name for f in dataclasses.fields(SelfPromotion))
+
+
+def _promotion(*values: Any) -> SelfPromotion:
+    """A :class:`SelfPromotion` of ``values`` (its fields in order) without the frozen
+    dataclass's ``__init__``, one ``object.__setattr__`` per field: it has nothing to check,
+    and an update makes dozens."""
+    promotion = object.__new__(SelfPromotion)
+    promotion.__dict__.update(zip(_PROMOTION_FIELDS, values, strict=True))
+    return promotion
+
+
 class SelfPass:
     """One update's self-collision work (used by :meth:`smoothik.IK.step`).
 
@@ -458,14 +616,38 @@ class SelfPass:
         self.resolved = sc._resolve(kin.robot)
         self.state = sc.measure(kin)
         self.reach = reach
+        # (state, close pairs, their J_a − J_b) of the last guard_rows: promotions reuse it.
+        self._close_jacobians: tuple[SelfDistances, np.ndarray, np.ndarray] | None = None
 
     def __len__(self) -> int:
         return len(self.state.pairs)
 
     def _jacobians(self, index: np.ndarray) -> np.ndarray:
-        res, st, J = self.resolved, self.state, self.kin.data.J
-        return (_point_jacobians(J, st.witness_a[index], res.support[res.ia[index]])
-                - _point_jacobians(J, st.witness_b[index], res.support[res.ib[index]]))
+        """(k, 3, nv) ``J_a − J_b`` of the pairs ``index`` (as :meth:`SelfCollision.
+        relative_jacobians` computes them, both witnesses in one pass); the close pairs'
+        are kept from :meth:`guard_rows` for :meth:`promotions`."""
+        cached = self._close_jacobians
+        if cached is not None and cached[0] is self.state:
+            _, close, J = cached
+            at = np.minimum(np.searchsorted(close, index), close.size - 1)
+            kept = close[at] == index
+            if kept.all():
+                return J[at]
+            if kept.any():  # the rest computed as below, each pair's rows on their own
+                out = np.empty((index.size, 3, J.shape[2]))
+                out[kept] = J[at[kept]]
+                out[~kept] = self._jacobians_of(index[~kept])
+                return out
+        return self._jacobians_of(index)
+
+    def _jacobians_of(self, index: np.ndarray) -> np.ndarray:
+        """(k, 3, nv) ``J_a − J_b`` of the pairs ``index``, computed."""
+        st, P, m = self.state, len(self), index.size
+        cols = np.concatenate((index, P + index))
+        points = np.concatenate((st.witness_a[index], st.witness_b[index]))
+        jac = _point_jacobians_into(self.kin.data.J, points,
+                                    self.resolved.kernel.support_ab[cols])
+        return jac[:m] - jac[m:]
 
     def guard_rows(self) -> LinearInequalities | None:
         """The linearised non-penetration rows of the close pairs (None when none is close)."""
@@ -473,17 +655,20 @@ class SelfPass:
         if not close.size:
             return None
         J = self._jacobians(close)
+        self._close_jacobians = (self.state, close, J)
         rows = -np.einsum("pi,pin->pn", self.state.normals[close], J)
         return LinearInequalities.at_least(rows, -np.maximum(self.state.distances[close], 0.0))
 
     def relative_motion(self, dq: np.ndarray) -> np.ndarray:
         """(P, 3) displacement of each A witness relative to its B witness under ``dq`` [m]."""
-        res, st = self.resolved, self.state
-        # World twists of every observer's frame at once, then v₀ + ω × p at each witness.
-        tw = (res.support * dq) @ self.kin.data.J.T  # (N, 6)
-        da = tw[res.ia, :3] + np.cross(tw[res.ia, 3:], st.witness_a)
-        db = tw[res.ib, :3] + np.cross(tw[res.ib, 3:], st.witness_b)
-        return np.asarray(da - db)
+        k, st, P = self.resolved.kernel, self.state, len(self)
+        # World twists of every observer's frame at once, then v₀ + ω × p at each witness:
+        # both witnesses of every pair as (3, 2P) rows (the same products, element by element).
+        tw = (self.resolved.support * dq) @ self.kin.data.J.T  # (N, 6)
+        g = tw.take(k.take_twist_rows)  # (6, 2P): v₀ then ω, A then B
+        w = np.concatenate((st.witness_a.T, st.witness_b.T), axis=1)  # contiguous rows
+        vel = g[:3] + _cross_rows(g[3:], w)
+        return np.ascontiguousarray((vel[:, :P] - vel[:, P:]).T)
 
     def promotions(self, dq: np.ndarray, law: Any, hard_only: bool,
                    skip: frozenset[tuple[str, str]] = frozenset()) -> list[SelfPromotion]:
@@ -497,30 +682,33 @@ class SelfPass:
         d0 = st.distances
         end = d0 + dn
         hard = end < 0.0
-        zone = ~hard & (dn < 0.0) & (end < D) if not hard_only else np.zeros_like(hard)
-        picked = np.flatnonzero(hard | zone)
+        picked = np.flatnonzero(hard if hard_only else hard | ((dn < 0.0) & (end < D)))
         if not picked.size:
             return []
-        corrected = delta[picked].copy()
+        delta_p, m_p = delta[picked], m[picked]
+        end_p, d0_p, dn_p = end[picked], d0[picked], dn[picked]
         h = hard[picked]
-        corrected[h] -= end[picked][h, None] * m[picked][h]
+        # Along m, a hard pair's end is pushed onto the surface (by −d'); a zone pair's
+        # approach inside the zone is damped by η(d', D), the part that brings A to the
+        # zone's border kept.
+        push = end_p.copy()
         z = ~h
         if z.any():
-            eta = np.asarray(law(end[picked][z], D), dtype=float)
-            dn_z, d0_z = dn[picked][z], d0[picked][z]
-            # Partial entry: the part of the approach that brings A to the zone border is kept.
-            dn_out = np.where(d0_z < D, 0.0, np.maximum(dn_z, -(d0_z - D)))
-            dn_in = dn_z - dn_out
-            corrected[z] -= (eta * dn_in)[:, None] * m[picked][z]
+            eta = np.asarray(law(end_p[z], D), dtype=float)
+            dn_z, d0_z = dn_p[z], d0_p[z]
+            dn_out = np.where(d0_z < D, 0.0, np.maximum(dn_z, D - d0_z))
+            push[z] = eta * (dn_z - dn_out)
+        corrected = delta_p - push[:, None] * m_p
         J = self._jacobians(picked)
         out = []
-        for k, idx in enumerate(picked):
-            pair = st.pairs[int(idx)]
+        pairs = st.pairs
+        for k, (idx, dist, end_k, is_hard) in enumerate(zip(
+                picked.tolist(), d0_p.tolist(), end_p.tolist(), h.tolist(), strict=True)):
+            pair = pairs[idx]
             if pair in skip:
                 continue
-            out.append(SelfPromotion(pair, float(d0[idx]), float(end[idx]),
-                                     "hard" if hard[idx] else "zone", delta[idx].copy(),
-                                     corrected[k], m[idx].copy(), J[k]))
+            out.append(_promotion(pair, dist, end_k, "hard" if is_hard else "zone",
+                                  delta_p[k], corrected[k], m_p[k], J[k]))
         return out
 
     @staticmethod
@@ -546,7 +734,32 @@ class SelfPass:
     def distances_at(self, q: np.ndarray) -> np.ndarray:
         """Every pair's distance at ``q`` (look-ahead data) [m]."""
         robot = self.kin.robot
-        return self.sc._measure(robot.frame_placements_at(q), self.resolved).distances
+        return self.sc._distances_only(robot.frame_placements_at(q), self.resolved)
+
+
+def _cross_rows(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(3, M) ``u × v`` of (3, M) rows: ``np.cross``'s products and differences, element by
+    element (so its results, bit for bit)."""
+    out = np.empty((3, u.shape[1]))
+    np.subtract(u[1] * v[2], u[2] * v[1], out=out[0])
+    np.subtract(u[2] * v[0], u[0] * v[2], out=out[1])
+    np.subtract(u[0] * v[1], u[1] * v[0], out=out[2])
+    return out
+
+
+#: Row i of p × ω is p_j ω_k − p_k ω_j for (j, k) = (1, 2), (2, 0), (0, 1).
+_J_OF_ROW = np.array([1, 2, 0])
+_K_OF_ROW = np.array([2, 0, 1])
+
+
+def _point_jacobians_into(J: np.ndarray, points: np.ndarray, support: np.ndarray
+                          ) -> np.ndarray:
+    """:func:`_point_jacobians` as five whole-array operations: the same products and
+    differences element by element, so the same values, bit for bit."""
+    Jv, Jw = J[:3], J[3:]
+    cross = (points[:, _J_OF_ROW, None] * Jw[_K_OF_ROW]
+             - points[:, _K_OF_ROW, None] * Jw[_J_OF_ROW])
+    return (Jv - cross) * support[:, None, :]
 
 
 def _point_jacobians(J: np.ndarray, points: np.ndarray, support: np.ndarray) -> np.ndarray:
