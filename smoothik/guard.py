@@ -98,7 +98,7 @@ def approach_rows(oset: ObserverSet, kin: Kinematics, state: ObserverState,
     normals = state.normals[i_obs, k_obs]
     arms = cross(normals, state.anchors[i_obs, k_obs])
     rows = (np.concatenate([normals, -arms], axis=1) @ kin.data.J) * oset.support[i_obs]
-    limits = LinearInequalities.at_least(rows, -np.maximum(state.distances[i_obs, k_obs], 0.0))
+    limits = LinearInequalities.unchecked(rows, -np.maximum(state.distances[i_obs, k_obs], 0.0))
     return ApproachRows(limits, i_obs, k_obs)
 
 
@@ -262,4 +262,4 @@ def _second_order_limits(rows: ApproachRows, state: ObserverState, dq: np.ndarra
     lower = np.minimum(limits.lower + 1.5 * lost, 0.0)  # 1.5: the loss grows with the step
     if not (lower > limits.lower).any():
         return None
-    return LinearInequalities(limits.matrix, lower, limits.upper)
+    return LinearInequalities.unchecked(limits.matrix, lower, limits.upper)

@@ -97,13 +97,26 @@ class LinearInequalities:
         lo = np.asarray(lower, dtype=np.float64)
         return cls(matrix, lo, np.full(lo.shape, np.inf))
 
+    @classmethod
+    def unchecked(cls, matrix: np.ndarray, lower: np.ndarray,
+                  upper: np.ndarray | None = None) -> LinearInequalities:
+        """Rows built from checked pieces (the guard's, every update), not checked again:
+        float64 arrays, ``matrix`` (p, n) finite, ``lower`` ≤ ``upper`` (p,), ``upper`` +inf
+        when None."""
+        rows = object.__new__(cls)
+        object.__setattr__(rows, "matrix", matrix)
+        object.__setattr__(rows, "lower", lower)
+        object.__setattr__(rows, "upper", np.full(lower.shape, np.inf) if upper is None
+                           else upper)
+        return rows
+
     def stacked(self, other: LinearInequalities | None) -> LinearInequalities:
         """These rows and ``other``'s as one set (``self`` when ``other`` is None)."""
         if other is None:
             return self
-        return LinearInequalities(np.vstack([self.matrix, other.matrix]),
-                                  np.concatenate([self.lower, other.lower]),
-                                  np.concatenate([self.upper, other.upper]))
+        return LinearInequalities.unchecked(np.vstack([self.matrix, other.matrix]),
+                                            np.concatenate([self.lower, other.lower]),
+                                            np.concatenate([self.upper, other.upper]))
 
     def held_at(self, start: np.ndarray) -> LinearInequalities:
         """The rows relaxed, where needed, so that ``start`` satisfies them: a row ``start``
@@ -113,8 +126,8 @@ class LinearInequalities:
         at_start = self.matrix @ start
         if (at_start >= self.lower).all() and (at_start <= self.upper).all():
             return self
-        return LinearInequalities(self.matrix, np.minimum(self.lower, at_start),
-                                  np.maximum(self.upper, at_start))
+        return LinearInequalities.unchecked(self.matrix, np.minimum(self.lower, at_start),
+                                            np.maximum(self.upper, at_start))
 
     def violation(self, x: np.ndarray) -> float:
         """Largest excursion of ``G x`` beyond its bounds (0 when all hold)."""

@@ -292,8 +292,7 @@ def second_pass(first: HierarchyProblem, promotions: Sequence[Promotion],
     self_levels = SelfPass.levels(self_promotions, avoidance.promoted_rows)
     user = first.levels
     keep = min(self_below_levels, len(user))
-    levels = (*promoted, *user[:keep], *(LevelRows(*rows) for rows in self_levels),
-              *user[keep:])
+    levels = (*promoted, *user[:keep], *self_levels, *user[keep:])
     above, between = len(promoted), len(self_levels)
     user_levels = (*range(above, above + keep),
                    *range(above + keep + between, above + between + len(user)))

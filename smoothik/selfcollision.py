@@ -34,8 +34,8 @@ import numpy as np
 
 from smoothik.errors import InvalidInput, InvalidPair, ObserverNotFound
 from smoothik.geometry import Capsule, Cylinder, DistanceQuery, Sphere
-from smoothik.hierarchy import LinearInequalities
 from smoothik.observers import Observer
+from smoothik.problem import LevelRows, LinearInequalities
 from smoothik.robot import Kinematics, Robot
 
 
@@ -486,8 +486,10 @@ class SelfCollision:
     def distances(self, robot: Robot, q: np.ndarray) -> SelfDistances:
         """Every checked pair at ``q``, from the robot's look-ahead data (``robot.data``, and
         so any :class:`~smoothik.Kinematics` view of it, is left untouched)."""
-        return self._measure(robot.frame_placements_at(robot.validate_q(q)),
-                             self._resolve(robot))
+        # Resolved first: resolving the auto pairs measures at the reference configuration on
+        # the same look-ahead data, which would overwrite placements read before it.
+        resolved = self._resolve(robot)
+        return self._measure(robot.frame_placements_at(robot.validate_q(q)), resolved)
 
     def _measure(self, oMf: Any, res: _Resolved) -> SelfDistances:
         """Every pair at placements ``oMf``: the closed form for spheres and capsules, coal
@@ -657,7 +659,7 @@ class SelfPass:
         J = self._jacobians(close)
         self._close_jacobians = (self.state, close, J)
         rows = -np.einsum("pi,pin->pn", self.state.normals[close], J)
-        return LinearInequalities.at_least(rows, -np.maximum(self.state.distances[close], 0.0))
+        return LinearInequalities.unchecked(rows, -np.maximum(self.state.distances[close], 0.0))
 
     def relative_motion(self, dq: np.ndarray) -> np.ndarray:
         """(P, 3) displacement of each A witness relative to its B witness under ``dq`` [m]."""
@@ -713,8 +715,8 @@ class SelfPass:
 
     @staticmethod
     def levels(promotions: Sequence[SelfPromotion], rows: str = "position"
-               ) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Level blocks ``(A, b)``: the hard pairs, then the zone pairs, closest first."""
+               ) -> list[LevelRows]:
+        """The promoted pairs' levels: the hard pairs, then the zone pairs, closest first."""
         hard = [p for p in promotions if p.state == "hard"]
         smooth = sorted((p for p in promotions if p.state != "hard"),
                         key=lambda p: p.end_distance)
@@ -728,7 +730,7 @@ class SelfPass:
             else:
                 A = np.vstack([p.jacobian for p in group])
                 b = np.concatenate([p.corrected for p in group])
-            blocks.append((A, b))
+            blocks.append(LevelRows(A, b))
         return blocks
 
     def distances_at(self, q: np.ndarray) -> np.ndarray:

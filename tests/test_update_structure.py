@@ -144,3 +144,37 @@ def test_the_centre_of_mass_is_computed_only_for_a_task_that_needs_it():
     assert needs == [any(isinstance(t, sik.CoMTask) for t in ts) for ts in tasks]
     assert any(needs) and not all(needs)
     assert sik.CoMTask.needs_com and not sik.PositionTask.needs_com
+
+
+def test_the_guard_rows_built_unchecked_are_the_checked_ones(chain15):
+    """The guard builds its rows without re-checking them each update: the same arrays as
+    the checked constructor gives, and a pass keeps them as it kept the checked ones."""
+    from smoothik.guard import approach_rows
+    from smoothik.observers import ObserverSet, observe
+
+    levels, obstacles, observers = _chain_case()
+    oset = ObserverSet.from_observers(chain15, observers)
+    kin = chain15.compute_kinematics(np.full(15, 0.1))
+    batch = sik.geometry.ObstacleBatch(obstacles)
+    rows = approach_rows(oset, kin, observe(oset, kin, batch), batch, reach=10.0)
+    assert rows is not None
+    checked = sik.LinearInequalities.at_least(rows.limits.matrix, rows.limits.lower)
+    for name in ("matrix", "lower", "upper"):
+        got, want = getattr(rows.limits, name), getattr(checked, name)
+        assert got.dtype == want.dtype and got.flags.c_contiguous
+        np.testing.assert_array_equal(got, want)
+
+
+def test_a_fresh_self_collision_measures_where_it_is_asked():
+    """Resolving the auto pairs measures at the reference configuration on the look-ahead
+    data; a fresh SelfCollision's first distances() read their placements after it."""
+    robot = sik.load_robot("g1")
+    q = robot.q0.copy()
+    q[7:] += 0.2  # every joint moved: not the reference configuration
+    q = np.clip(q, robot.model.lowerPositionLimit, robot.model.upperPositionLimit)
+    observers = sik.observers_from_collision(robot)
+    first = sik.SelfCollision(observers).distances(robot, q).distances
+    warm = sik.SelfCollision(observers)
+    warm.distances(robot, robot.q0)
+    np.testing.assert_array_equal(first, warm.distances(robot, q).distances)
+    assert not np.array_equal(first, warm.distances(robot, robot.q0).distances)
