@@ -189,8 +189,8 @@ class HierarchySolver:
             As :meth:`solve`, the same answer bit for bit whether trusted or not.
 
         Raises:
-            As :meth:`solve`; with ``trusted``, what a malformed problem raises is not
-            defined on the Python core.
+            SmoothIKError: as :meth:`solve` (with ``trusted``, what a malformed problem raises
+                is not defined on the Python core).
         """
         if not trusted:
             return self.solve(problem.levels, problem.lower, problem.upper, problem.damping,
@@ -294,15 +294,19 @@ def solve_hierarchy(
     global cache) running ``core``.
 
     Args:
-        levels, lower, upper, damping, inequalities: as :meth:`HierarchySolver.solve`.
+        levels: the levels, as :meth:`HierarchySolver.solve` takes them.
+        lower: lower bounds on ``x``, or None.
+        upper: upper bounds on ``x``, or None.
+        damping: ``λ ≥ 0``.
         solver: the solver to use (its proxsuite objects are reused), or None.
+        inequalities: rows every level keeps, or None.
         core: ``"compiled"`` or ``"python"`` (:mod:`smoothik.core`) for a fresh solver.
 
     Returns:
-        As :meth:`HierarchySolver.solve`.
+        The :class:`HierarchySolution`, as :meth:`HierarchySolver.solve` returns it.
 
     Raises:
-        As :meth:`HierarchySolver.solve`.
+        SmoothIKError: as :meth:`HierarchySolver.solve` raises it.
     """
     return (solver if solver is not None else HierarchySolver(core=core)).solve(
         levels, lower, upper, damping, inequalities
