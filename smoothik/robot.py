@@ -124,9 +124,15 @@ class Kinematics:
             return int(frame)
         raise InvalidInput("frame", frame, "a frame name (str) or index (int)")
 
-    def frame_placement(self, frame: int | str) -> pin.SE3:
-        """World placement of a frame, given by name or index (translation in metres); a copy."""
-        return pin.SE3(self._data.oMf[self._frame(frame)])
+    def frame_placement(self, frame: int | str, *, copy: bool = True) -> pin.SE3:
+        """World placement of a frame, given by name or index (translation in metres).
+
+        A copy by default; ``copy=False`` returns the placement held in the data itself,
+        cheaper, for immediate use only: the next computation of the kinematics overwrites
+        it (the tasks read their frames so, once per update).
+        """
+        placement = self._data.oMf[self._frame(frame)]
+        return pin.SE3(placement) if copy else placement
 
     def frame_jacobian(self, frame: int | str) -> np.ndarray:
         """(6, nv) frame Jacobian in LOCAL_WORLD_ALIGNED: rows [linear; angular]."""

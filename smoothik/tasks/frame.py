@@ -141,12 +141,12 @@ class OrientationTask(Task):
             target_rotation=as_rotation(target_rotation, "target_rotation"))
 
     def compute_error(self, kin: Kinematics) -> np.ndarray:
-        R = kin.frame_placement(kin.robot.frame_id(self.frame)).rotation
+        R = kin.frame_placement(kin.robot.frame_id(self.frame), copy=False).rotation
         return pin.log3(R @ self.target_rotation.T)
 
     def compute_jacobian(self, kin: Kinematics) -> np.ndarray:
         fid = kin.robot.frame_id(self.frame)
-        R = kin.frame_placement(fid).rotation
+        R = kin.frame_placement(fid, copy=False).rotation
         return _rotation_error_and_jacobian(R, self.target_rotation, kin.frame_jacobian(fid)[3:])[1]
 
     def asked_step(self, error: np.ndarray) -> np.ndarray:
@@ -194,7 +194,7 @@ class FrameTask(Task):
         return self._retargeted(target=_as_placement(target))
 
     def compute_error(self, kin: Kinematics) -> np.ndarray:
-        oMf = kin.frame_placement(kin.robot.frame_id(self.frame))
+        oMf = kin.frame_placement(kin.robot.frame_id(self.frame), copy=False)
         return np.concatenate(
             [
                 oMf.translation - self.target.translation,
@@ -205,7 +205,7 @@ class FrameTask(Task):
     def compute_jacobian(self, kin: Kinematics) -> np.ndarray:
         fid = kin.robot.frame_id(self.frame)
         J = kin.frame_jacobian(fid)
-        R = kin.frame_placement(fid).rotation
+        R = kin.frame_placement(fid, copy=False).rotation
         J_rot = _rotation_error_and_jacobian(R, self.target.rotation, J[3:])[1]
         return np.vstack([J[:3], J_rot])
 
@@ -216,4 +216,5 @@ class FrameTask(Task):
         )
 
     def effector(self, kin: Kinematics) -> Effector:
-        return Effector(kin.frame_placement(kin.robot.frame_id(self.frame)).translation.copy(), 0)
+        return Effector(kin.frame_placement(kin.robot.frame_id(self.frame), copy=False)
+                        .translation.copy(), 0)
