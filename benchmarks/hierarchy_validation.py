@@ -90,13 +90,13 @@ def preparations(problem: HierarchyProblem) -> dict[str, Callable[[], object]]:
     """The Python preparation alone: validation (what ``solve`` runs on the Python core)
     against the trusted stacking (what ``solve_problem(trusted=True)`` runs), when the tree has
     both."""
-    from smoothik import hierarchy
+    from smoothik.hierarchy import validate
 
     tuples = [(lv.A, lv.b, lv.w) for lv in problem.levels]
 
     def validation() -> object:
-        st = hierarchy._validate_levels(tuples)
-        hierarchy._validate_bounds(problem.lower, problem.upper, st.n)
+        st = validate.validate_levels(tuples)
+        validate.validate_bounds(problem.lower, problem.upper, st.n)
         return st
 
     out: dict[str, Callable[[], object]] = {"validation": validation}

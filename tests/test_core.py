@@ -23,9 +23,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import smoothik as sik
-from smoothik import core, hierarchy
+from smoothik import core
 from smoothik.errors import InvalidInput, SolverError, UnknownName
-from smoothik.hierarchy import HierarchySolver, LinearInequalities
+from smoothik.hierarchy import HierarchySolver, LinearInequalities, qp_solvers, validate
 from smoothik.scenes import get_scene, run_scene, scene_names
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -233,9 +233,9 @@ def test_dual_qp_matches_daqp(seed: int, r: int, m: int) -> None:
     hi = rng.uniform(0.0, 1.0, m)
     lo[rng.random(m) < 0.2] = -np.inf
     y, lam, status, _ = _core.dual_qp(h, g, c, lo, hi)
-    y_ref, _, flag, _ = hierarchy._daqp_level(h, g, c, lo, hi, 300)
+    y_ref, _, flag, _ = qp_solvers.daqp_level(h, g, c, lo, hi, 300)
     assert status == 0 and y is not None and y_ref is not None
-    assert hierarchy._kkt_ok(y, lam, h, g, c, lo, hi)
+    assert qp_solvers.kkt_ok(y, lam, h, g, c, lo, hi)
     assert np.all(c @ y >= lo - 1e-10) and np.all(c @ y <= hi + 1e-10)
     np.testing.assert_allclose(y, y_ref, atol=1e-8 * (1.0 + np.abs(y_ref).max()))
 
@@ -254,8 +254,8 @@ def _bounded_stack(seed: int) -> tuple[Any, ...]:
 
 def _solve_forced_fallback(solver: HierarchySolver, levels: Any, lower: Any,
                            upper: Any) -> sik.HierarchySolution:
-    stack = hierarchy._validate_levels(levels)
-    lo, hi, width = hierarchy._validate_bounds(lower, upper, stack.n)
+    stack = validate.validate_levels(levels)
+    lo, hi, width = validate.validate_bounds(lower, upper, stack.n)
     return core.solve_compiled(solver, stack, lo, hi, width, 1e-8, None, force_fallback=True)
 
 

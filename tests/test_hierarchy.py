@@ -897,7 +897,9 @@ def test_daqp_spurious_infeasibility_is_retried() -> None:
     (9 of 10 bound rows active there, 7 variables) and 5 of 7 directions have only the damping
     (1e-8) as curvature.  y = 0 is feasible, so the flag is spurious; the level must still be
     solved by daqp, exactly, and agree with the independent primal active-set method."""
-    from smoothik.hierarchy import _daqp_level, _kkt_ok, _primal_active_set
+    from smoothik.hierarchy.qp_solvers import daqp_level as _daqp_level
+    from smoothik.hierarchy.qp_solvers import kkt_ok as _kkt_ok
+    from smoothik.hierarchy.qp_solvers import primal_active_set as _primal_active_set
 
     data = np.load(DATA / "daqp_spurious_infeasible.npz")
     h, g, c, lo, up = (data[k] for k in "hgclu")
@@ -922,9 +924,9 @@ def test_unknown_qp_solver_is_rejected(bad: Any) -> None:
 
 def test_a_rejected_daqp_answer_goes_to_proxsuite(monkeypatch: pytest.MonkeyPatch) -> None:
     """An answer that fails the optimality check is never kept: proxsuite solves the level."""
-    from smoothik import hierarchy
+    from smoothik.hierarchy import qp_solvers
 
-    monkeypatch.setattr(hierarchy, "_kkt_ok", lambda *args: False)
+    monkeypatch.setattr(qp_solvers, "kkt_ok", lambda *args: False)
     levels, lower, upper = _bounded_problem(np.random.default_rng(25))
     solver = HierarchySolver(core="python")  # the Python chain's order
     sol = solver.solve(levels, lower, upper)
@@ -934,7 +936,7 @@ def test_a_rejected_daqp_answer_goes_to_proxsuite(monkeypatch: pytest.MonkeyPatc
 
 
 def test_kkt_check_rejects_wrong_signs_and_stationarity() -> None:
-    from smoothik.hierarchy import _kkt_ok
+    from smoothik.hierarchy.qp_solvers import kkt_ok as _kkt_ok
 
     # min ½‖y‖² − 2 y₀  s.t.  y₀ ≤ 1: optimum y = (1, 0), multiplier +1 on the upper bound.
     h, g = np.ones(2), np.array([-2.0, 0.0])
@@ -986,14 +988,15 @@ def test_an_unchecked_answer_is_never_labelled_solved(monkeypatch: pytest.Monkey
     """When every checked method fails, proxsuite's unpolished answer (within the bounds) is
     kept with the status "unverified" — before, it was reported as "solved"."""
     from smoothik import hierarchy
+    from smoothik.hierarchy import qp_solvers
 
-    monkeypatch.setattr(hierarchy, "_polish", lambda *args: None)
-    monkeypatch.setattr(hierarchy, "_exact_box_qp", lambda *args: None)
-    monkeypatch.setattr(hierarchy, "_primal_active_set", lambda *args: None)
-    monkeypatch.setattr(hierarchy, "_daqp_level",
+    monkeypatch.setattr(qp_solvers, "polish", lambda *args: None)
+    monkeypatch.setattr(qp_solvers, "exact_box_qp", lambda *args: None)
+    monkeypatch.setattr(qp_solvers, "primal_active_set", lambda *args: None)
+    monkeypatch.setattr(qp_solvers, "daqp_level",
                         lambda *args: (None, 0, "DAQP_EXITFLAG_-1", np.inf))
     # proxsuite run tightly enough that its raw answer is inside the bounds.
-    monkeypatch.setattr(hierarchy, "_PROXSUITE_EPS_FACTOR", 1e-3)
+    monkeypatch.setattr(qp_solvers, "PROXSUITE_EPS_FACTOR", 1e-3)
     levels, lower, upper = _bounded_problem(np.random.default_rng(26))
     sol = HierarchySolver(core="python").solve(levels, lower, upper)  # the Python chain
     assert "unverified" in sol.status and "solved" not in sol.status

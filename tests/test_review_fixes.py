@@ -341,7 +341,7 @@ def test_daqp_claiming_infeasibility_is_retried_on_any_machine(monkeypatch):
     with proximal regularisation, and the retried answer is checked and used."""
     import daqp
 
-    from smoothik import hierarchy
+    from smoothik.hierarchy import qp_solvers
 
     real = daqp.solve
     calls: list[dict] = []
@@ -355,8 +355,8 @@ def test_daqp_claiming_infeasibility_is_retried_on_any_machine(monkeypatch):
 
     h, g = np.array([2.0, 1e-8]), np.array([-4.0, 0.0])
     c, lo, up = np.eye(2), np.array([-1.0, -1.0]), np.array([1.0, 1.0])
-    monkeypatch.setattr(hierarchy.daqp, "solve", first_infeasible)
-    y, _, status, _ = hierarchy._daqp_level(h, g, c, lo, up, 300)
+    monkeypatch.setattr(qp_solvers.daqp, "solve", first_infeasible)
+    y, _, status, _ = qp_solvers.daqp_level(h, g, c, lo, up, 300)
     assert status == "DAQP_SOLVED" and len(calls) == 2 and calls[1]["eps_prox"] > 0
     np.testing.assert_allclose(y, [1.0, 0.0], atol=1e-9)
 

@@ -27,8 +27,8 @@ import numpy as np
 import pinocchio as pin
 from proxsuite import proxqp
 
-from smoothik import hierarchy
-from smoothik.hierarchy import _DAQP_OPTIONS, _PROXSUITE_EPS_FACTOR, _PROXSUITE_MAX_ITER_IN
+from smoothik.hierarchy import qp_solvers
+from smoothik.hierarchy.qp_solvers import DAQP_OPTIONS, PROXSUITE_EPS_FACTOR, PROXSUITE_MAX_ITER_IN
 from smoothik.options import SolverOptions
 from smoothik.robot import Kinematics, Robot
 from smoothik.scenes.base import SceneSetup, scene_updates
@@ -242,7 +242,7 @@ def record_floor(setup: SceneSetup, mode: str, steps: int, **ik_overrides: Any) 
     ik, robot = runner.ik, setup.robot
     seen: list[LevelQP] = []
     calls: list[tuple[np.ndarray, bool]] = []
-    real_daqp_level = hierarchy._daqp_level
+    real_daqp_level = qp_solvers.daqp_level
 
     def recording_daqp(h: np.ndarray, g: np.ndarray, c_mat: np.ndarray, l_vec: np.ndarray,
                        u_vec: np.ndarray, max_iter: int) -> Any:
@@ -265,8 +265,8 @@ def record_floor(setup: SceneSetup, mode: str, steps: int, **ik_overrides: Any) 
 
     robot.compute_kinematics = recording  # type: ignore[method-assign]
     try:
-        with mock.patch.object(hierarchy, "proxqp", _RecordingProxQP(seen)), \
-                mock.patch.object(hierarchy, "_daqp_level", recording_daqp):
+        with mock.patch.object(qp_solvers, "proxqp", _RecordingProxQP(seen)), \
+                mock.patch.object(qp_solvers, "daqp_level", recording_daqp):
             for update in scene_updates(setup, ik, steps, before_step=reset):
                 levels, obstacles = update.levels, update.obstacles
                 all_frames = set(_frames_of(levels, robot))
@@ -307,8 +307,8 @@ class FloorRunner:
         qp = self._qps.get(item.dims)
         if qp is None:
             qp = proxqp.dense.QP(*item.dims)
-            qp.settings.eps_abs = _PROXSUITE_EPS_FACTOR * self.eps_abs  # as the hierarchy does
-            qp.settings.max_iter_in = _PROXSUITE_MAX_ITER_IN
+            qp.settings.eps_abs = PROXSUITE_EPS_FACTOR * self.eps_abs  # as the hierarchy does
+            qp.settings.max_iter_in = PROXSUITE_MAX_ITER_IN
             qp.settings.eps_rel = 0.0
             qp.settings.max_iter = self.max_iter
             qp.settings.verbose = False
@@ -345,7 +345,7 @@ class FloorRunner:
                 if qp is None:
                     h_mat, g, _, _, c_mat, l_vec, u_vec = item.data
                     daqp.solve(h_mat, g, c_mat, u_vec, l_vec, self._sense(item.dims[2]),
-                               iter_limit=self.max_iter, **_DAQP_OPTIONS)
+                               iter_limit=self.max_iter, **DAQP_OPTIONS)
                     continue
                 qp.update(*item.data)
                 qp.solve()

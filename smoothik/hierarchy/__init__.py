@@ -65,36 +65,11 @@ Where the pieces live:
 * :mod:`~smoothik.hierarchy.qp_solvers`: the named solvers of that chain, in order.
 """
 
-# Besides the public names, the package re-exports the solvers' internals under their former
-# private names (for the tests and the bench, see _FORWARDED below).
-# ruff: noqa: F401
-
 from __future__ import annotations
 
-import sys
-import types
-
-import daqp
-
-from smoothik.hierarchy import qp_solvers as _qp_solvers
-from smoothik.hierarchy.level_qp import BOUND_TOL as _BOUND_TOL
-from smoothik.hierarchy.level_qp import FALLBACK_TOL as _FALLBACK_TOL
-from smoothik.hierarchy.level_qp import FIXED_WIDTH as _FIXED_WIDTH
-from smoothik.hierarchy.level_qp import Limits as _Limits
 from smoothik.hierarchy.nullspace import LEVEL_STATUSES, HierarchySolution
-from smoothik.hierarchy.nullspace import StackedRows as _Stack
-from smoothik.hierarchy.qp_solvers import DAQP_OPTIONS as _DAQP_OPTIONS
-from smoothik.hierarchy.qp_solvers import PROXSUITE_EPS_FACTOR as _PROXSUITE_EPS_FACTOR
-from smoothik.hierarchy.qp_solvers import PROXSUITE_MAX_ITER_IN as _PROXSUITE_MAX_ITER_IN
-from smoothik.hierarchy.qp_solvers import QP_SOLVERS, proxqp
-from smoothik.hierarchy.qp_solvers import daqp_level as _daqp_level
-from smoothik.hierarchy.qp_solvers import exact_box_qp as _exact_box_qp
-from smoothik.hierarchy.qp_solvers import kkt_ok as _kkt_ok
-from smoothik.hierarchy.qp_solvers import polish as _polish
-from smoothik.hierarchy.qp_solvers import primal_active_set as _primal_active_set
+from smoothik.hierarchy.qp_solvers import QP_SOLVERS
 from smoothik.hierarchy.solver import HierarchySolver, LevelBlocks, solve_hierarchy
-from smoothik.hierarchy.validate import validate_bounds as _validate_bounds
-from smoothik.hierarchy.validate import validate_levels as _validate_levels
 from smoothik.problem import HierarchyProblem, LevelRows, LinearInequalities
 
 __all__ = [
@@ -108,29 +83,3 @@ __all__ = [
     "LinearInequalities",
     "solve_hierarchy",
 ]
-
-# The private names above are the solvers' internals under their former names, for the tests
-# and the bench that replace them (``monkeypatch.setattr(hierarchy, "_kkt_ok", ...)``,
-# ``mock.patch.object(hierarchy, "proxqp", ...)``).  A replacement must reach the module that
-# calls the function, so setting one of these on the package sets it there too.
-_FORWARDED = {
-    "_daqp_level": "daqp_level",
-    "_exact_box_qp": "exact_box_qp",
-    "_kkt_ok": "kkt_ok",
-    "_polish": "polish",
-    "_primal_active_set": "primal_active_set",
-    "_PROXSUITE_EPS_FACTOR": "PROXSUITE_EPS_FACTOR",
-    "proxqp": "proxqp",
-}
-
-
-class _Package(types.ModuleType):
-    """``smoothik.hierarchy`` itself: forwards the names of :data:`_FORWARDED` when set."""
-
-    def __setattr__(self, name: str, value: object) -> None:
-        if name in _FORWARDED:
-            setattr(_qp_solvers, _FORWARDED[name], value)
-        super().__setattr__(name, value)
-
-
-sys.modules[__name__].__class__ = _Package
