@@ -121,6 +121,12 @@ def test_kinematics_read_after_a_later_computation_raise(chain15):
     np.testing.assert_array_equal(placement.translation, tip1)
     assert not np.allclose(kin2.frame_placement("tip").translation, tip1)
     np.testing.assert_array_equal(chain15.compute_kinematics(q1).com, com1)
+    # copy=False is the data's own placement, for immediate use: the next computation moves it.
+    view = chain15.compute_kinematics(q2).frame_placement("tip", copy=False)
+    at_q2 = view.translation.copy()
+    chain15.compute_kinematics(q1)
+    np.testing.assert_array_equal(view.translation, tip1)
+    assert not np.array_equal(at_q2, tip1)
     # Kinematics on a data of their own are never stale.
     own = sik.Kinematics(chain15, q1, chain15.model.createData(), False)
     chain15.compute_kinematics(q2)
