@@ -15,7 +15,6 @@ re-checking them at every update is what the hot path must not do.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -158,21 +157,6 @@ class HierarchyProblem:
     damping: float = 1e-8
     inequalities: LinearInequalities | None = None
 
-    @property
-    def n(self) -> int:
-        """Number of variables (columns of every level's ``A``)."""
-        return int(self.levels[0].A.shape[1]) if self.levels else 0
-
     def residuals(self, x: np.ndarray) -> np.ndarray:
         """(K,) ``‖A_k x − b_k‖₂`` of every level for the step ``x``."""
         return np.array([level.residual(x) for level in self.levels])
-
-    @classmethod
-    def from_blocks(cls, levels: Sequence[object], lower: np.ndarray | None = None,
-                    upper: np.ndarray | None = None, damping: float = 1e-8,
-                    inequalities: LinearInequalities | None = None) -> HierarchyProblem:
-        """A problem from levels given as :class:`LevelRows` or ``(A, b)`` / ``(A, b, w)``
-        tuples (the form :meth:`smoothik.hierarchy.HierarchySolver.solve` accepts)."""
-        rows = tuple(level if isinstance(level, LevelRows) else LevelRows(*level)  # type: ignore[misc]
-                     for level in levels)
-        return cls(rows, lower, upper, damping, inequalities)

@@ -21,7 +21,8 @@ from smoothik.hierarchy import HierarchySolver
 from smoothik.limits import JointLimits
 from smoothik.observers import ObserverSet, observe
 from smoothik.problem import HierarchyProblem, LevelRows
-from smoothik.robot import Kinematics, Robot
+from smoothik.robot import Robot
+from smoothik.stack import Stack
 from smoothik.tasks.base import Level
 
 __all__ = ["Refiner", "TopLevel"]
@@ -45,11 +46,11 @@ class TopLevel:
     jacobian: np.ndarray
 
     @classmethod
-    def highest(cls, levels: Sequence[Level], kin: Kinematics) -> TopLevel:
-        """The highest level with tasks (empty levels are skipped, as the solver does)."""
-        level = next(lv for lv in levels if lv.tasks)  # validate_levels: one has tasks
-        return cls(level, np.concatenate([t.compute_error(kin) for t in level.tasks]),
-                   np.vstack([t.compute_jacobian(kin) for t in level.tasks]))
+    def highest(cls, levels: Sequence[Level], stack: Stack) -> TopLevel:
+        """The highest level with tasks (empty levels are skipped, as the solver does), its
+        error and Jacobian read from the rows pass 1 was built from (``A = J``)."""
+        k = next(k for k, lv in enumerate(levels) if lv.tasks)  # validate_levels: one has
+        return cls(levels[k], stack.errors[k], stack.levels[k].A)
 
 
 @dataclass(frozen=True)

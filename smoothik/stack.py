@@ -33,10 +33,12 @@ class EffectorRef:
 
 @dataclass(frozen=True)
 class Stack:
-    """The rows of the user's levels (highest first) and the effectors they contain."""
+    """The rows of the user's levels (highest first), the effectors they contain, and each
+    level's task errors ``e(q)`` stacked (the rows' ``A`` is their Jacobian)."""
 
     levels: tuple[LevelRows, ...]
     effectors: tuple[EffectorRef, ...]
+    errors: tuple[np.ndarray, ...] = ()
 
 
 def validate_levels(levels: Sequence[Level]) -> tuple[Level, ...]:
@@ -71,9 +73,10 @@ def validate_obstacles(obstacles: Sequence[Obstacle] | Obstacle) -> tuple[Obstac
 def build_stack(levels: Sequence[Level], kin: Kinematics) -> Stack:
     """Rows of every task at the configuration of ``kin``, stacked level by level."""
     rows_of_levels = []
+    errors = []
     effectors = []
     for k, level in enumerate(levels):
-        A_parts, b_parts, w_parts = [], [], []
+        A_parts, b_parts, w_parts, e_parts = [], [], [], []
         row = 0
         for task in level.tasks:
             rows = task.compute_rows(kin)
@@ -82,13 +85,18 @@ def build_stack(levels: Sequence[Level], kin: Kinematics) -> Stack:
             A_parts.append(rows.A)
             b_parts.append(rows.b)
             w_parts.append(rows.w)
+            # A task overriding compute_rows may not say its error: asked for, then.
+            e_parts.append(rows.error if rows.error is not None
+                           else np.asarray(task.compute_error(kin), dtype=float))
             row += rows.b.size
         if A_parts:
             rows_of_levels.append(LevelRows(np.vstack(A_parts), np.concatenate(b_parts),
                                             np.concatenate(w_parts)))
+            errors.append(np.concatenate(e_parts))
         else:
             rows_of_levels.append(LevelRows.empty(kin.robot.nv))
-    return Stack(tuple(rows_of_levels), tuple(effectors))
+            errors.append(np.zeros(0))
+    return Stack(tuple(rows_of_levels), tuple(effectors), tuple(errors))
 
 
 @dataclass(frozen=True)
@@ -131,4 +139,4 @@ def correct_effectors(
     if not records:
         return stack, ()
     corrected = tuple(level.with_target(b) for level, b in zip(stack.levels, b_new, strict=True))
-    return Stack(corrected, stack.effectors), tuple(records)
+    return Stack(corrected, stack.effectors, stack.errors), tuple(records)

@@ -268,7 +268,7 @@ class IK:
         ctx = self._context(q, levels, obstacles, observers, obstacle_motion, self_collision)
         clock.lap("kinematics")
         # Pass 1: the user's levels, their effectors' displacements corrected.
-        first_problem, corrected, rows = self._first_pass(ctx)
+        first_problem, corrected, rows, top = self._first_pass(ctx)
         problems = [first_problem]
         clock.lap("tasks")
         second = None
@@ -292,7 +292,8 @@ class IK:
                 raise
             return _failed(ctx, corrected, failure, clock.done())
         # Landing: q ⊕ Δθ, the top level refined, the real clearances checked.
-        landing = self._land(ctx, problems[-1], second if second is not None else first, rows)
+        landing = self._land(ctx, problems[-1], second if second is not None else first, rows,
+                             top)
         clock.lap("integrate")
         user_levels = list(pass2.user_levels if pass2 else range(len(ctx.levels)))
         return StepResult(
@@ -340,28 +341,28 @@ class IK:
                                      self_collision, self.mode,
                                      tuple(name for name, *_ in outside))
 
-    def _first_pass(self, ctx: UpdateContext
-                    ) -> tuple[HierarchyProblem, tuple[EffectorCorrection, ...], GuardRows]:
-        """Pass 1's problem: the user's rows, effectors corrected, and the guard rows."""
+    def _first_pass(self, ctx: UpdateContext) -> tuple[
+            HierarchyProblem, tuple[EffectorCorrection, ...], GuardRows, TopLevel | None]:
+        """Pass 1's problem: the user's rows, effectors corrected, and the guard rows; and the
+        top level (its error and Jacobian at q) the landing refines, when it does."""
         stack = build_stack(ctx.levels, ctx.kin)
         corrected: tuple[EffectorCorrection, ...] = ()
         if ctx.avoid:
             stack, corrected = correct_effectors(stack, ctx.obstacles, self.avoidance.law,
                                                  ctx.hard_only, self.avoidance.overlap)
         rows = guard_rows(ctx) if ctx.avoid and self.safeguards.guard else GuardRows()
+        # Read from the rows now: the refinement recomputes the kinematics (on the same
+        # data) at each trial configuration.
+        top = TopLevel.highest(ctx.levels, stack) if self.safeguards.refine_top_level else None
         return (HierarchyProblem(stack.levels, ctx.lower, ctx.upper, self.damping,
-                                 rows.inequalities), corrected, rows)
+                                 rows.inequalities), corrected, rows, top)
 
     def _land(self, ctx: UpdateContext, problem: HierarchyProblem,
-              solution: HierarchySolution, rows: GuardRows) -> Landing:
+              solution: HierarchySolution, rows: GuardRows, top: TopLevel | None) -> Landing:
         """``q ⊕ Δq``, the top level refined and the clearances checked (:func:`guard.land`)."""
         guarded = ctx.avoid and self.safeguards.guard
         pairs = ((ctx.observers, ctx.obstacles)
                  if guarded and len(ctx.observers) and len(ctx.obstacles) else None)
-        # The top level's error and Jacobian at q, taken now: the refinement recomputes the
-        # kinematics (on the same data) at each trial configuration.
-        top = TopLevel.highest(ctx.levels, ctx.kin) if self.safeguards.refine_top_level else None
-
         def integrate(dq: np.ndarray) -> np.ndarray:
             q_next = self.robot.integrate(ctx.q, dq)
             return self.refiner(top, q_next, dq, pairs) if top is not None else q_next

@@ -89,6 +89,7 @@ class TaskRows:
     b: np.ndarray  # (m,)
     w: np.ndarray  # (m,), > 0
     effector: Effector | None = None
+    error: np.ndarray | None = None  # (m,) the task error e(q) the rows were built from
 
 
 @dataclass(frozen=True)
@@ -177,7 +178,7 @@ class Task(abc.ABC):
         if b.shape != error.shape:
             raise ShapeMismatch(f"asked step of task {self.name!r}", b.shape,
                                 f"shape {error.shape} like its error")
-        return TaskRows(A, b, w, self.effector(kin))
+        return TaskRows(A, b, w, self.effector(kin), error)
 
     def _row_weights(self, rows: int) -> np.ndarray:
         """(rows,) weight of each row, from ``weight`` (checked when the task was built)."""
