@@ -49,11 +49,14 @@ find_package(Eigen3 3.4 CONFIG REQUIRED)
 nanobind_add_module(_core NB_STATIC NOMINSIZE
   src/core/module.cpp
   src/core/hierarchy.cpp
-  src/core/dual_qp.cpp)
+  src/core/dual_qp.cpp
+  src/core/selfcollision.cpp)
 target_link_libraries(_core PRIVATE Eigen3::Eigen)
 target_include_directories(_core PRIVATE src/core)
 # The same results on every machine of this kind: no -march=native, no fast-math.
 target_compile_options(_core PRIVATE -Wall -Wextra)
+# The self-collision kernels repeat NumPy's arithmetic bit for bit: no multiply-add contraction.
+set_source_files_properties(src/core/selfcollision.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 
 if(SKBUILD_STATE STREQUAL "editable")
   # In place, next to the clone's sources (what the .pth above puts on sys.path).

@@ -66,8 +66,10 @@ class UpdateContext:
     def measure(cls, kin: Kinematics, levels: tuple[Level, ...], bounds: tuple[np.ndarray,
                 np.ndarray], obstacles: ObstacleBatch, observers: ObserverSet,
                 obstacle_motion: np.ndarray | None, self_collision: SelfCollision | None,
-                mode: str, outside_limits: tuple[str, ...]) -> UpdateContext:
-        """Measure every pair at the configuration of ``kin`` (inputs already validated)."""
+                mode: str, outside_limits: tuple[str, ...], core: str = "compiled"
+                ) -> UpdateContext:
+        """Measure every pair at the configuration of ``kin`` (inputs already validated);
+        ``core`` (resolved) chooses the self-collision kernels' implementation."""
         avoid = mode != "none"
         frames = placements(observers, kin)
         state = observe(observers, kin, obstacles, frames)
@@ -77,7 +79,8 @@ class UpdateContext:
             before = ObstacleBatch([o.translated(-dx) for o, dx in
                                     zip(obstacles.obstacles, obstacle_motion, strict=True)])
             start_distances = observe(observers, kin, before, frames).distances
-        self_pass = SelfPass(self_collision, kin) if self_collision is not None else None
+        self_pass = (SelfPass(self_collision, kin, core=core) if self_collision is not None
+                     else None)
         return cls(kin.q, kin, levels, bounds[0], bounds[1], obstacles, observers, state,
                    obstacle_motion, start_distances, self_pass, avoid, mode == "hard",
                    outside_limits)

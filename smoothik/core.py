@@ -38,7 +38,8 @@ if TYPE_CHECKING:
     from smoothik.hierarchy.nullspace import HierarchySolution, StackedRows
     from smoothik.problem import LinearInequalities
 
-__all__ = ["CORES", "CompiledCoreMissing", "available", "default_core", "resolve"]
+__all__ = ["CORES", "CompiledCoreMissing", "available", "default_core", "extension",
+           "resolve"]
 
 #: The implementations of the hierarchy, by name.
 CORES = ("compiled", "python")
@@ -67,6 +68,11 @@ class CompiledCoreMissing(UserWarning):
 def available() -> bool:
     """Whether the compiled extension ``smoothik._core`` could be imported."""
     return _ext is not None
+
+
+def extension() -> Any:
+    """The compiled extension module ``smoothik._core``, or None when it is not installed."""
+    return _ext
 
 
 def default_core() -> str:

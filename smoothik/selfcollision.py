@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from smoothik import core as _core_switch
 from smoothik.errors import InvalidInput, InvalidPair, ObserverNotFound
 from smoothik.geometry import Capsule, Cylinder, DistanceQuery, Sphere
 from smoothik.observers import Observer
@@ -161,11 +162,29 @@ class _Resolved:
     closed: np.ndarray  # (P,) bool: both sphere/capsule (closed form), else coal
     pairs: tuple[tuple[str, str], ...]
     kernel: _Kernel = field(init=False, repr=False, compare=False)
+    #: The compiled kernel (``smoothik._core.SelfKernel``) of these pairs, when the extension
+    #: is installed and every pair has the closed form (pairs with a cylinder go to coal).
+    native: Any = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "kernel", _Kernel.build(
-            self.frame_ids, self.support, self.ia, self.ib, self.seg_a, self.seg_b,
-            self.radius, self.closed))
+        k = _Kernel.build(self.frame_ids, self.support, self.ia, self.ib, self.seg_a,
+                          self.seg_b, self.radius, self.closed)
+        object.__setattr__(self, "kernel", k)
+        ext = _core_switch.extension()
+        native = None
+        if ext is not None and len(self.ia) and k.all_closed:
+            point_a = np.zeros(len(self.ia), dtype=bool)
+            point_a[k.point_a] = True
+            point_b_only = np.zeros(len(self.ia), dtype=bool)
+            point_b_only[k.point_b_only] = True
+            native = ext.SelfKernel(self.seg_a, self.seg_b, self.ia.tolist(), self.ib.tolist(),
+                                    k.ra, k.rb, point_a.tolist(), point_b_only.tolist(),
+                                    np.ascontiguousarray(self.support, dtype=float))
+        object.__setattr__(self, "native", native)
+
+    def compiled(self, core: str) -> Any:
+        """The compiled kernel when ``core`` (resolved) is ``"compiled"`` and there is one."""
+        return self.native if core == "compiled" else None
 
     @property
     def frame_list(self) -> list[int]:
@@ -479,24 +498,36 @@ class SelfCollision:
         return self._resolve(robot).pairs
 
     # -- distances and Jacobians -------------------------------------------------------------
-    def measure(self, kin: Kinematics) -> SelfDistances:
-        """Every checked pair at the configuration of ``kin``."""
-        return self._measure(kin.data.oMf, self._resolve(kin.robot))
+    def measure(self, kin: Kinematics, *, core: str | None = None) -> SelfDistances:
+        """Every checked pair at the configuration of ``kin``.
 
-    def distances(self, robot: Robot, q: np.ndarray) -> SelfDistances:
+        Args:
+            kin: the kinematics at the configuration.
+            core: ``"compiled"`` (the default) or ``"python"``: which implementation of the
+                closed form runs (the same results, bit for bit; see :mod:`smoothik.core`).
+        """
+        return self._measure(kin.data.oMf, self._resolve(kin.robot), _core_switch.resolve(core))
+
+    def distances(self, robot: Robot, q: np.ndarray, *, core: str | None = None
+                  ) -> SelfDistances:
         """Every checked pair at ``q``, from the robot's look-ahead data (``robot.data``, and
-        so any :class:`~smoothik.Kinematics` view of it, is left untouched)."""
+        so any :class:`~smoothik.Kinematics` view of it, is left untouched); ``core`` as for
+        :meth:`measure`."""
         # Resolved first: resolving the auto pairs measures at the reference configuration on
         # the same look-ahead data, which would overwrite placements read before it.
         resolved = self._resolve(robot)
-        return self._measure(robot.frame_placements_at(robot.validate_q(q)), resolved)
+        return self._measure(robot.frame_placements_at(robot.validate_q(q)), resolved,
+                             _core_switch.resolve(core))
 
-    def _measure(self, oMf: Any, res: _Resolved) -> SelfDistances:
+    def _measure(self, oMf: Any, res: _Resolved, core: str = "python") -> SelfDistances:
         """Every pair at placements ``oMf``: the closed form for spheres and capsules, coal
-        for pairs with a cylinder."""
+        for pairs with a cylinder; the compiled kernel when ``core`` says so and has one."""
         P = len(res.ia)
         k = res.kernel
         H = _homogeneous(oMf, k.frames)
+        native = res.compiled(core)
+        if native is not None:
+            return SelfDistances(res.pairs, *native.measure(H))
         if k.all_closed:
             dist, normal, wa, wb = _closed_form(k, H, True)
         else:
@@ -521,10 +552,13 @@ class SelfCollision:
                           np.concatenate((wa, wb)) - H.take(k.take_pos))
         return SelfDistances(res.pairs, dist, normal, wa, wb, local[:P], local[P:])
 
-    def _distances_only(self, oMf: Any, res: _Resolved) -> np.ndarray:
+    def _distances_only(self, oMf: Any, res: _Resolved, core: str = "python") -> np.ndarray:
         """(P,) the distances of :meth:`_measure`, without normals or witnesses."""
         k = res.kernel
         H = _homogeneous(oMf, k.frames)
+        native = res.compiled(core)
+        if native is not None:
+            return native.measure(H, False)[0]
         if k.all_closed:
             return _closed_form(k, H, False)[0]
         dist = np.empty(len(res.ia))
@@ -612,11 +646,15 @@ class SelfPass:
       ``(J_a − J_b) Δθ = Δc`` (or their normal row only), hard pairs in the level above.
     """
 
-    def __init__(self, sc: SelfCollision, kin: Kinematics, reach: float = 2.0) -> None:
+    def __init__(self, sc: SelfCollision, kin: Kinematics, reach: float = 2.0, *,
+                 core: str | None = None) -> None:
         self.sc = sc
         self.kin = kin
         self.resolved = sc._resolve(kin.robot)
-        self.state = sc.measure(kin)
+        self.core = _core_switch.resolve(core)
+        # The compiled kernel or None (the NumPy reference then runs): same results, bit for bit.
+        self._native = self.resolved.compiled(self.core)
+        self.state = sc._measure(kin.data.oMf, self.resolved, self.core)
         self.reach = reach
         # (state, close pairs, their J_a − J_b) of the last guard_rows: promotions reuse it.
         self._close_jacobians: tuple[SelfDistances, np.ndarray, np.ndarray] | None = None
@@ -645,6 +683,9 @@ class SelfPass:
     def _jacobians_of(self, index: np.ndarray) -> np.ndarray:
         """(k, 3, nv) ``J_a − J_b`` of the pairs ``index``, computed."""
         st, P, m = self.state, len(self), index.size
+        if self._native is not None:
+            return self._native.relative_jacobians(self.kin.data.J, st.witness_a, st.witness_b,
+                                                   index.astype(np.int64, copy=False))
         cols = np.concatenate((index, P + index))
         points = np.concatenate((st.witness_a[index], st.witness_b[index]))
         jac = _point_jacobians_into(self.kin.data.J, points,
@@ -667,6 +708,8 @@ class SelfPass:
         # World twists of every observer's frame at once, then v₀ + ω × p at each witness:
         # both witnesses of every pair as (3, 2P) rows (the same products, element by element).
         tw = (self.resolved.support * dq) @ self.kin.data.J.T  # (N, 6)
+        if self._native is not None:
+            return self._native.relative_motion(tw, st.witness_a, st.witness_b)
         g = tw.take(k.take_twist_rows)  # (6, 2P): v₀ then ω, A then B
         w = np.concatenate((st.witness_a.T, st.witness_b.T), axis=1)  # contiguous rows
         vel = g[:3] + _cross_rows(g[3:], w)
@@ -736,7 +779,7 @@ class SelfPass:
     def distances_at(self, q: np.ndarray) -> np.ndarray:
         """Every pair's distance at ``q`` (look-ahead data) [m]."""
         robot = self.kin.robot
-        return self.sc._distances_only(robot.frame_placements_at(q), self.resolved)
+        return self.sc._distances_only(robot.frame_placements_at(q), self.resolved, self.core)
 
 
 def _cross_rows(u: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -339,7 +339,7 @@ class IK:
                                             with_com=any(lv.needs_com for lv in levels))
         return UpdateContext.measure(kin, levels, self.limits.bounds(q), batch, oset, motion,
                                      self_collision, self.mode,
-                                     tuple(name for name, *_ in outside))
+                                     tuple(name for name, *_ in outside), self.solver.core)
 
     def _first_pass(self, ctx: UpdateContext) -> tuple[
             HierarchyProblem, tuple[EffectorCorrection, ...], GuardRows, TopLevel | None]:
@@ -443,7 +443,8 @@ class IK:
         oset, batch = self._observers(observers), self._obstacles(obstacles)
         clearance.append(observe_at(oset, self.robot, q, batch).min_clearance()
                          if len(oset) and len(batch) else float("inf"))
-        self_clearance.append(self_collision.distances(self.robot, q).min_clearance
+        self_clearance.append(self_collision.distances(self.robot, q, core=self.solver.core)
+                              .min_clearance
                               if self_collision is not None else float("inf"))
         return SolveResult(q, tuple(trajectory), errors, len(trajectory) - 1, converged, last,
                            tuple(clearance), tuple(self_clearance))

@@ -53,6 +53,9 @@ def test_self_collision_case() -> None:
         assert o["pairs"] == pairs
         assert _positive(o["per_pair_us"]) and _positive(o["measure_per_pair_us"])
         assert o["per_pair_us"] == pytest.approx(o["update_us"]["median"] / pairs)
+        # The NumPy reference measured beside the compiled kernels, in the same run.
+        assert o["core"] in ("compiled", "python") and _positive(o["python_per_pair_us"])
+        assert o["python_per_pair_us"] == pytest.approx(o["python_update_us"] / pairs)
         (target,) = o["targets"]
         assert target["limit"] == 1.0 and target["unit"] == "us"
 

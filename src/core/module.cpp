@@ -13,6 +13,9 @@
 
 namespace nb = nanobind;
 using namespace nb::literals;
+
+// selfcollision.cpp
+void bind_self_collision(nb::module_& m);
 using smoothik::Mat;
 using smoothik::RMat;
 using smoothik::Vec;
@@ -208,7 +211,10 @@ nb::tuple dual_qp(VecRef h, VecRef g, RMatRef c, VecRef l, VecRef u, int max_ite
 }  // namespace
 
 NB_MODULE(_core, m) {
-  m.doc() = "smoothik's compiled hot path: the level hierarchy and its exact dual QP solver.";
+  m.doc() =
+      "smoothik's compiled hot path: the level hierarchy, its exact dual QP solver and the "
+      "self-collision kernels.";
+  bind_self_collision(m);
   m.def("solve_hierarchy", &solve_hierarchy, "a"_a, "b"_a, "sqrt_w"_a, "starts"_a, "bounded"_a,
         "lower"_a, "upper"_a, "g_mat"_a, "g_lower"_a, "g_upper"_a, "damping"_a, "rank_tol"_a,
         "eps_abs"_a, "max_iter"_a, "fallback"_a.none(), "force_fallback"_a = false,
