@@ -722,7 +722,9 @@ def test_regression_nearly_dependent_bounded_stack(damping: float) -> None:
     """Found by a Hypothesis run: level 1's feasible set is the single point y = 0, a vertex
     with three active rows in two free directions, two of them nearly dependent (5.96e-8).
     proxsuite stalls, the polish and both dual active-set fallbacks fail; the primal
-    active-set last resort from y = 0 must solve it."""
+    active-set last resort from y = 0 must solve it.  Which method answers depends on the
+    core and on rounding (the compiled dual active set may, from another null-space basis):
+    the answer must be a checked one."""
     levels = [
         (np.array([[0, 0, 1, 0, 0, 1], [0, 1, 5.96e-8, 0, 1, 0], [0, 0, 0, 0, 0, 0.0]]),
          np.array([0, -2, 0.0])),
@@ -737,7 +739,7 @@ def test_regression_nearly_dependent_bounded_stack(damping: float) -> None:
     # Level 1 may not do worse than leaving level 0's answer as it is.
     a1, b1 = levels[1]
     assert sol.residuals[1] <= np.linalg.norm(a1 @ alone.x - b1) + RES_TOL
-    assert sol.status[1] == "solved_fallback"
+    assert sol.status[1] in ("solved", "solved_fallback")
 
 
 # ---------------------------------------------------------------------------- general inequalities
