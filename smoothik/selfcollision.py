@@ -504,7 +504,9 @@ class SelfCollision:
         Args:
             kin: the kinematics at the configuration.
             core: ``"compiled"`` (the default) or ``"python"``: which implementation of the
-                closed form runs (the same results, bit for bit; see :mod:`smoothik.core`).
+                closed form runs (the same arithmetic in the same order: the same results bit
+                for bit on this kind of machine, to rounding on any; see
+                :mod:`smoothik.core`).
         """
         return self._measure(kin.data.oMf, self._resolve(kin.robot), _core_switch.resolve(core))
 
@@ -652,7 +654,7 @@ class SelfPass:
         self.kin = kin
         self.resolved = sc._resolve(kin.robot)
         self.core = _core_switch.resolve(core)
-        # The compiled kernel or None (the NumPy reference then runs): same results, bit for bit.
+        # The compiled kernel or None (the NumPy reference then runs): the same arithmetic.
         self._native = self.resolved.compiled(self.core)
         self.state = sc._measure(kin.data.oMf, self.resolved, self.core)
         self.reach = reach
