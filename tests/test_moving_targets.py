@@ -122,3 +122,28 @@ def test_200_updates_with_moving_targets_give_the_answers_of_rebuilt_levels(talo
     hand = [talos.compute_kinematics(q).frame_placement(talos.frame_id("gripper_right_base_link"))
             .translation.copy() for q in moved.trajectory[100:]]
     assert np.ptp(np.array(hand)[:, 1]) > 0.10
+
+
+@dataclasses.dataclass(frozen=True)
+class _OffsetTarget(sik.PositionTask):
+    """A user's task that derives state from its target in its own ``__post_init__``."""
+
+    offset: float = 0.1
+    lifted: np.ndarray | None = dataclasses.field(default=None, init=False)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.offset < 0:
+            raise InvalidInput("offset", self.offset, "a height >= 0 [m]")
+        object.__setattr__(self, "lifted", self.target + [0.0, 0.0, self.offset])
+
+
+def test_with_target_on_a_user_subclass_runs_its_post_init() -> None:
+    task = _OffsetTarget("tip", [0.1, 0.2, 0.0], offset=0.1, name="lifted tip", gain=0.5)
+    moved = task.with_target([0.3, 0.0, 0.2])
+    assert type(moved) is _OffsetTarget
+    # Derived from the new target, not carried over from the old one.
+    np.testing.assert_array_equal(moved.lifted, np.array([0.3, 0.0, 0.2]) + [0.0, 0.0, 0.1])
+    assert (moved.name, moved.gain, moved.offset) == ("lifted tip", 0.5, 0.1)
+    with pytest.raises(InvalidInput, match="target"):
+        task.with_target([np.nan, 0.0, 0.0])

@@ -9,6 +9,7 @@ the fraction ``gain`` of the error:  ``J Δq = −gain · e``.
 from __future__ import annotations
 
 import abc
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -22,6 +23,9 @@ if TYPE_CHECKING:
     from smoothik.robot import Kinematics
 
 _T = TypeVar("_T", bound="Task")
+#: The modules of smoothik's own task classes, whose ``__post_init__`` only validates (so
+#: that :meth:`Task._retargeted` may skip it).
+_OWN_TASK_MODULES = "smoothik.tasks."
 
 
 def as_vector(value: Any, name: str, size: int | None = None) -> np.ndarray:
@@ -150,8 +154,15 @@ class Task(abc.ABC):
         ``dataclasses.replace``: only the new target is validated, the name, weight, gain and
         step bounds are carried over as they are (they were checked when the task was built),
         so moving a target every update costs one validation of a few numbers.
+
+        A subclass defined outside smoothik may derive state from its fields in its own
+        ``__post_init__``: its tasks are rebuilt by ``dataclasses.replace`` (every field
+        validated again, ``__post_init__`` run), so nothing derived from the old target stays.
         """
-        new = object.__new__(type(self))
+        cls = type(self)
+        if not cls.__module__.startswith(_OWN_TASK_MODULES):
+            return dataclasses.replace(self, **fields)
+        new = object.__new__(cls)
         new.__dict__.update(self.__dict__)
         new.__dict__.update(fields)  # frozen: set as dataclasses' own __init__ does
         return new
