@@ -23,7 +23,8 @@ hands driven across the body, near or into the torso, or anywhere near), observe
 collision model and every auto pair checked; after every update it makes the same checks, with
 the pairs' distances in place of the obstacles', and counts the runs whose hands end short of
 their targets.  Both sweeps step their scenes with the one scene loop,
-:func:`smoothik.scenes.base.scene_updates`.
+:func:`smoothik.scenes.base.scene_updates`, and both run on many workers through
+:mod:`smoothik.sweep` (:data:`SWEEPS` names what each is made of).
 
 Lengths are in metres, angles in radians, times in seconds.
 """
@@ -35,7 +36,7 @@ import time
 import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Generic, Protocol, TypeVar
+from typing import Any, Generic, Protocol, TypeVar, cast
 
 import numpy as np
 
@@ -496,6 +497,8 @@ _SELF_KEYS = ("runs", "updates", "self_penetrations", "self_penetrating_runs", "
               "exceptions", "shortened_steps", "seconds", "worst_feet_error_m")
 #: Counts that are seconds or metres, not integers.
 _REAL_KEYS = ("seconds", "worst_feet_error_m")
+#: Counts kept as the largest value seen, not summed (scene by scene as update by update).
+_MAX_KEYS = ("worst_feet_error_m",)
 
 
 class _Tally:
@@ -512,6 +515,24 @@ class _Tally:
     def most(self, key: str, value: float) -> None:
         """Keep the largest value seen under ``key``."""
         self.counts[key] = max(self.counts[key], value)
+
+    def as_row(self) -> dict[str, Any]:
+        """The counts as one JSON-ready row (a scene's mode in a sweep's results file)."""
+        row: dict[str, Any] = {k: (float(v) if k in _REAL_KEYS else int(v))
+                               for k, v in self.counts.items()}
+        row["worst_clearance_m"] = self.worst if np.isfinite(self.worst) else None
+        return row
+
+    def add_row(self, row: dict[str, Any]) -> None:
+        """Add a row of :meth:`as_row` as the sweep would have counted it: integers summed,
+        the worst clearance a minimum, the largest feet error a maximum."""
+        for key in self.counts:
+            if key in _MAX_KEYS:
+                self.most(key, float(row[key]))
+            else:
+                self.add(key, float(row[key]) if key in _REAL_KEYS else int(row[key]))
+        if row["worst_clearance_m"] is not None:
+            self.worst = min(self.worst, float(row["worst_clearance_m"]))
 
     def _split(self) -> tuple[dict[str, int], dict[str, float]]:
         c = self.counts
@@ -653,34 +674,66 @@ def run_check(scenes: int, seed: int = 0, *, updates: int = DEFAULT_UPDATES, fir
     Returns:
         The :class:`CheckReport` with the counts of every mode.
     """
-    tallies, robots, incidents, seconds = _sweep(
-        scenes, seed, updates, first, modes, progress, random_scene, run_scene_checks, ROBOTS)
-    return CheckReport(int(seed), int(first), int(scenes), int(updates), robots,
-                       tuple(t.freeze() for t in tallies), incidents, seconds)
+    return cast(CheckReport,
+                _sweep(SWEEPS["obstacles"], scenes, seed, updates, first, modes, progress))
 
 
-def _sweep(scenes: int, seed: int, updates: int, first: int, modes: Sequence[str],
-           progress: Callable[[int, float], None] | None,
-           draw: Callable[[int, int], RandomScene],
-           checks: Callable[[RandomScene, str, int, _Tally], list[Incident]],
-           robot_names: Sequence[str], keys: Sequence[str] | None = None,
-           ) -> tuple[list[_Tally], dict[str, int], tuple[Incident, ...], float]:
-    """Scenes ``draw(seed, first + k)`` run by ``checks`` in every mode: the tallies, the
-    scenes per robot, the first incidents and the wall time [s]."""
+@dataclass(frozen=True)
+class SweepKind:
+    """What a sweep is made of: how its scenes are drawn and checked, what it counts and how
+    it reports (:data:`SWEEPS`; the serial sweeps here and the parallel one of
+    :mod:`smoothik.sweep` run the same kinds).
+
+    Attributes:
+        name: ``"obstacles"`` (``smoothik check``) or ``"self-collision"``.
+        draw: scene ``(seed, index)``.
+        checks: one scene in one mode, its counts added to a tally; the failed checks.
+        keys: what a tally counts per mode (besides the worst clearance).
+        robots: the robots scenes are drawn from.
+        freeze: a tally's frozen counts (:class:`ModeCounts` or :class:`SelfModeCounts`).
+        report_type: the report (:class:`CheckReport` or :class:`SelfCheckReport`).
+    """
+
+    name: str
+    draw: Callable[[int, int], RandomScene]
+    checks: Callable[[RandomScene, str, int, _Tally], list[Incident]]
+    keys: tuple[str, ...]
+    robots: tuple[str, ...]
+    freeze: Callable[[_Tally], Any]
+    report_type: type[CheckReport] | type[SelfCheckReport]
+
+    def tally(self, mode: str) -> _Tally:
+        """The empty counts of one mode."""
+        return _Tally(mode, self.keys)
+
+    def report(self, seed: int, first: int, scenes: int, updates: int, robots: dict[str, int],
+               tallies: Sequence[_Tally], incidents: Sequence[Incident],
+               seconds: float) -> CheckReport | SelfCheckReport:
+        """The sweep's report of its per-mode tallies."""
+        return self.report_type(int(seed), int(first), int(scenes), int(updates), robots,
+                                tuple(self.freeze(t) for t in tallies), tuple(incidents),
+                                float(seconds))
+
+
+def _sweep(kind: SweepKind, scenes: int, seed: int, updates: int, first: int,
+           modes: Sequence[str], progress: Callable[[int, float], None] | None,
+           ) -> CheckReport | SelfCheckReport:
+    """Scenes ``kind.draw(seed, first + k)`` run by ``kind.checks`` in every mode, serially."""
     _validate_sweep(scenes, seed, updates, first, modes)
-    tallies = [_Tally(m) if keys is None else _Tally(m, keys) for m in modes]
-    robots = {name: 0 for name in robot_names}
+    tallies = [kind.tally(m) for m in modes]
+    robots = {name: 0 for name in kind.robots}
     incidents: list[Incident] = []
     t0 = time.perf_counter()
     for k in range(scenes):
-        scene = draw(seed, first + k)
+        scene = kind.draw(seed, first + k)
         robots[scene.robot] += 1
         for tally in tallies:
-            found = checks(scene, tally.mode, updates, tally)
+            found = kind.checks(scene, tally.mode, updates, tally)
             incidents.extend(found[: max(0, MAX_INCIDENTS - len(incidents))])
         if progress is not None:
             progress(k + 1, time.perf_counter() - t0)
-    return tallies, robots, tuple(incidents), time.perf_counter() - t0
+    return kind.report(seed, first, scenes, updates, robots, tallies, incidents,
+                       time.perf_counter() - t0)
 
 
 # -- self-collision sweep (issue 15) -----------------------------------------------------------
@@ -919,11 +972,17 @@ def run_self_check(scenes: int, seed: int = 0, *, updates: int = DEFAULT_UPDATES
     Returns:
         The :class:`SelfCheckReport` with the counts of every mode.
     """
-    tallies, robots, incidents, seconds = _sweep(
-        scenes, seed, updates, first, modes, progress, random_self_scene,
-        run_self_scene_checks, SELF_ROBOTS, _SELF_KEYS)
-    return SelfCheckReport(int(seed), int(first), int(scenes), int(updates), robots,
-                           tuple(t.freeze_self() for t in tallies), incidents, seconds)
+    return cast(SelfCheckReport,
+                _sweep(SWEEPS["self-collision"], scenes, seed, updates, first, modes, progress))
+
+
+#: The sweeps of ``smoothik check`` by name (``--self-collision`` runs the second).
+SWEEPS: dict[str, SweepKind] = {
+    "obstacles": SweepKind("obstacles", random_scene, run_scene_checks, _CHECK_KEYS, ROBOTS,
+                           _Tally.freeze, CheckReport),
+    "self-collision": SweepKind("self-collision", random_self_scene, run_self_scene_checks,
+                                _SELF_KEYS, SELF_ROBOTS, _Tally.freeze_self, SelfCheckReport),
+}
 
 
 # -- command line -------------------------------------------------------------------------------
@@ -958,15 +1017,12 @@ def add_check_parser(sub: Any) -> None:
 def main_check(args: Any) -> int:
     """``smoothik check``: exit code 0 without failure, 1 with failed checks."""
     scale_out = [k for k in ("workers", "ray", "out") if getattr(args, k, None) is not None]
-    if getattr(args, "self_collision", False):
-        if scale_out:
-            raise InvalidInput(f"--{scale_out[0]}", getattr(args, scale_out[0]),
-                               "no scale-out option with --self-collision (a serial sweep)")
-        return _serial_check(args, run_self_check, "check --self-collision")
     if scale_out:
         from smoothik.sweep import main_sweep
 
         return main_sweep(args)
+    if getattr(args, "self_collision", False):
+        return _serial_check(args, run_self_check, "check --self-collision")
     return _serial_check(args, run_check, "check")
 
 
@@ -1003,6 +1059,8 @@ __all__ = [
     "SELF_ZONES_M",
     "SelfCheckReport",
     "SelfModeCounts",
+    "SWEEPS",
+    "SweepKind",
     "UNREACHED_TOL_M",
     "add_check_parser",
     "main_check",

@@ -1,16 +1,18 @@
 """The safety sweep of ``smoothik check`` on many workers, resumable from a results file.
 
-:func:`run_sweep` runs the scenes of :func:`smoothik.check.run_check` on a pool of
+:func:`run_sweep` runs the scenes of :func:`smoothik.check.run_check` (or, with
+``kind="self-collision"``, of :func:`smoothik.check.run_self_check`) on a pool of
 :mod:`smoothik.parallel` (worker processes, Ray, or this process), one scene per item, and adds
-the per-scene counts up in scene order: the :class:`~smoothik.check.CheckReport` is the serial
-run's, with the same counters bit for bit (every count is a sum of integers, the worst
-clearance a minimum, the incidents the first ``MAX_INCIDENTS`` in scene, mode and update
-order; only the times differ).  That holds because scene ``i`` of seed ``S`` depends only on
+the per-scene counts up in scene order: the report is the serial run's, with the same counters
+bit for bit (every count is a sum of integers, the worst clearance a minimum, the largest feet
+error a maximum, the incidents the first ``MAX_INCIDENTS`` in scene, mode and update order;
+only the times differ).  That holds because scene ``i`` of seed ``S`` depends only on
 ``S`` and ``i`` and is computed the same way in any process.
 
 With ``out``, each scene's result is appended to a JSONL file as soon as it is known: the first
 line holds the file format, the smoothik version that wrote it and the arguments (seed, first,
-scenes, updates, modes), each following line one scene.  A rerun with the same arguments reads
+scenes, updates, modes, and ``"sweep": "self-collision"`` for that sweep), each following line
+one scene.  A rerun with the same arguments reads
 the file and computes only the scenes missing from it (a line cut short by a kill is dropped);
 a file of other arguments, or written by another smoothik version (or by one that did not
 record its version), is refused (:class:`~smoothik.errors.SweepFileMismatch`): its scenes and
@@ -32,12 +34,10 @@ from typing import IO, Any
 from smoothik.check import (
     DEFAULT_UPDATES,
     MAX_INCIDENTS,
-    ROBOTS,
+    SWEEPS,
     CheckReport,
     Incident,
-    ModeCounts,
-    random_scene,
-    scene_counts,
+    SelfCheckReport,
 )
 from smoothik.errors import InvalidInput, SweepFileMismatch, UnknownName
 from smoothik.parallel import ProgressBar, WorkerLoss, dispatch, make_pool
@@ -45,18 +45,18 @@ from smoothik.two_pass import MODES
 
 #: Version of the JSONL layout (in the header line).
 FILE_FORMAT = 1
-_COUNT_KEYS = ("runs", "updates", "penetrations", "penetrating_runs", "limit_violations",
-               "non_finite", "bad_distances", "solver_failures", "exceptions", "shortened_steps")
 
 
 @dataclass(frozen=True)
 class SceneJob:
-    """One item of the sweep: scene ``index`` of ``seed`` in ``modes``, ``updates`` each."""
+    """One item of the sweep: scene ``index`` of ``seed`` in ``modes``, ``updates`` each, of
+    the sweep ``kind`` (a name of :data:`smoothik.check.SWEEPS`)."""
 
     seed: int
     index: int
     updates: int
     modes: tuple[str, ...]
+    kind: str = "obstacles"
 
 
 def _incident_json(inc: Incident) -> dict[str, Any]:
@@ -78,16 +78,14 @@ def check_scene(job: SceneJob) -> dict[str, Any]:
     Floats go through JSON unchanged (Python writes the shortest repr that reads back to the
     same double), so a record read from the file adds up exactly as the fresh one.
     """
-    scene = random_scene(job.seed, job.index)
+    kind = SWEEPS[job.kind]
+    scene = kind.draw(job.seed, job.index)
     modes: dict[str, Any] = {}
     incidents: list[Incident] = []
     for mode in job.modes:
-        counts, found = scene_counts(scene, mode, job.updates)
-        row: dict[str, Any] = {k: getattr(counts, k) for k in _COUNT_KEYS}
-        worst = counts.worst_clearance_m
-        row["worst_clearance_m"] = worst if math.isfinite(worst) else None
-        row["seconds"] = counts.seconds
-        modes[mode] = row
+        tally = kind.tally(mode)
+        found = kind.checks(scene, mode, job.updates, tally)
+        modes[mode] = tally.as_row()
         incidents.extend(found)
     # The report keeps the first MAX_INCIDENTS over all scenes: no scene needs more.
     return {"scene": job.index, "robot": scene.robot, "modes": modes,
@@ -96,38 +94,32 @@ def check_scene(job: SceneJob) -> dict[str, Any]:
 
 def report_from_records(seed: int, first: int, scenes: int, updates: int,
                         modes: Sequence[str], records: dict[int, dict[str, Any]],
-                        seconds: float) -> CheckReport:
-    """Add per-scene records up as :func:`~smoothik.check.run_check` does (scene order).
+                        seconds: float, kind: str = "obstacles"
+                        ) -> CheckReport | SelfCheckReport:
+    """Add per-scene records up as the serial sweep does (scene order): integer counts
+    summed, the worst clearance a minimum, the largest feet error a maximum.
 
     ``seconds`` is the report's wall time; each mode's ``seconds`` is the sum of its scenes'
     times (on whichever worker ran them).
     """
+    sweep = SWEEPS[kind]
     missing = [i for i in range(first, first + scenes) if i not in records]
     if missing:
         raise InvalidInput("records", f"{len(missing)} scenes missing, e.g. {missing[:5]}",
                            "one record per scene")
-    robots = {name: 0 for name in ROBOTS}
-    ints = {m: dict.fromkeys(_COUNT_KEYS, 0) for m in modes}
-    worst = dict.fromkeys(modes, math.inf)
-    times = dict.fromkeys(modes, 0.0)
+    robots = {name: 0 for name in sweep.robots}
+    tallies = {m: sweep.tally(m) for m in modes}
     incidents: list[Incident] = []
     for index in range(first, first + scenes):
         record = records[index]
         robots[record["robot"]] += 1
         for mode in modes:
-            row = record["modes"][mode]
-            for key in _COUNT_KEYS:
-                ints[mode][key] += int(row[key])
-            if row["worst_clearance_m"] is not None:
-                worst[mode] = min(worst[mode], float(row["worst_clearance_m"]))
-            times[mode] += float(row["seconds"])
+            tallies[mode].add_row(record["modes"][mode])
         room = MAX_INCIDENTS - len(incidents)
         if room > 0:
             incidents.extend(_incident(d) for d in record["incidents"][:room])
-    counts = tuple(ModeCounts(m, worst_clearance_m=worst[m], seconds=times[m], **ints[m])
-                   for m in modes)
-    return CheckReport(int(seed), int(first), int(scenes), int(updates), robots, counts,
-                       tuple(incidents), float(seconds))
+    return sweep.report(seed, first, scenes, updates, robots, [tallies[m] for m in modes],
+                        incidents, seconds)
 
 
 class SweepFile:
@@ -229,7 +221,7 @@ class SweepRun:
         backend, workers: what ran the scenes.
     """
 
-    report: CheckReport
+    report: CheckReport | SelfCheckReport
     computed: tuple[int, ...]
     resumed: tuple[int, ...]
     losses: tuple[WorkerLoss, ...]
@@ -241,8 +233,10 @@ def run_sweep(scenes: int, seed: int = 0, *, updates: int = DEFAULT_UPDATES, fir
               modes: Sequence[str] = MODES, backend: str = "process", workers: int | None = None,
               address: str | None = None, pool: Any = None, out: str | os.PathLike[str] |
               None = None, progress: Callable[[int, int], None] | None = None,
-              on_lost: Callable[[WorkerLoss], None] | None = None) -> SweepRun:
-    """:func:`smoothik.check.run_check` on a pool: the same report, scenes run in parallel.
+              on_lost: Callable[[WorkerLoss], None] | None = None,
+              kind: str = "obstacles") -> SweepRun:
+    """:func:`smoothik.check.run_check` (or :func:`~smoothik.check.run_self_check`) on a pool:
+    the same report, scenes run in parallel.
 
     Args:
         scenes: number of random scenes, as :func:`~smoothik.check.run_check`.
@@ -257,10 +251,14 @@ def run_sweep(scenes: int, seed: int = 0, *, updates: int = DEFAULT_UPDATES, fir
         out: JSONL results file: written as scenes finish, resumed when it exists.
         progress: ``progress(done, total)`` after each scene (resumed ones count as done).
         on_lost: called with each :class:`~smoothik.parallel.WorkerLoss`.
+        kind: the sweep, a name of :data:`smoothik.check.SWEEPS`: ``"obstacles"`` or
+            ``"self-collision"`` (random Talos and G1 two-hand scenes).
 
     Returns:
         The :class:`SweepRun`.
     """
+    if kind not in SWEEPS:
+        raise UnknownName("kind", kind, tuple(SWEEPS))
     for name, value, low in (("scenes", scenes, 1), ("updates", updates, 1), ("first", first, 0),
                              ("seed", seed, 0)):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
@@ -270,8 +268,10 @@ def run_sweep(scenes: int, seed: int = 0, *, updates: int = DEFAULT_UPDATES, fir
         if mode not in MODES:
             raise UnknownName("mode", mode, MODES)
     t0 = time.perf_counter()
-    header = {"seed": seed, "first": first, "scenes": scenes, "updates": updates,
-              "modes": list(modes)}
+    header: dict[str, Any] = {"seed": seed, "first": first, "scenes": scenes,
+                              "updates": updates, "modes": list(modes)}
+    if kind != "obstacles":  # the obstacle sweep's files stay as they were
+        header["sweep"] = kind
     store = SweepFile(out, header) if out is not None else None
     records: dict[int, dict[str, Any]] = dict(store.records) if store is not None else {}
     resumed = tuple(sorted(records))
@@ -294,7 +294,7 @@ def run_sweep(scenes: int, seed: int = 0, *, updates: int = DEFAULT_UPDATES, fir
 
         losses: list[WorkerLoss] = []
         if todo:
-            losses = dispatch(pool, ((i, SceneJob(seed, i, updates, modes)) for i in todo),
+            losses = dispatch(pool, ((i, SceneJob(seed, i, updates, modes, kind)) for i in todo),
                               check_scene, on_result=done, on_lost=on_lost)
     finally:
         if store is not None:
@@ -302,10 +302,10 @@ def run_sweep(scenes: int, seed: int = 0, *, updates: int = DEFAULT_UPDATES, fir
         if own and pool is not None:
             pool.close()
     report = report_from_records(seed, first, scenes, updates, modes, records,
-                                 time.perf_counter() - t0)
-    kind = pool.kind if pool is not None else backend
+                                 time.perf_counter() - t0, kind)
+    ran_on = pool.kind if pool is not None else backend
     size = pool.size if pool is not None else 0
-    return SweepRun(report, tuple(sorted(computed)), resumed, tuple(losses), kind, size)
+    return SweepRun(report, tuple(sorted(computed)), resumed, tuple(losses), ran_on, size)
 
 
 def main_sweep(args: Any) -> int:
@@ -338,7 +338,9 @@ def main_sweep(args: Any) -> int:
     try:
         run = run_sweep(args.scenes, args.seed, updates=args.updates, first=args.first,
                         backend=backend, workers=args.workers, address=address, out=args.out,
-                        progress=progress, on_lost=lost)
+                        progress=progress, on_lost=lost,
+                        kind="self-collision" if getattr(args, "self_collision", False)
+                        else "obstacles")
     finally:
         if bar is not None:
             bar.close()

@@ -119,5 +119,5 @@ def test_cli(capsys):
     data = json.loads(capsys.readouterr().out)
     assert data["scenes"] == 1 and set(data["modes"]) == {"none", "hard", "progressive"}
     assert all(m["updates"] == 3 for m in data["modes"].values())
-    assert main(["check", "--self-collision", "--scenes", "1", "--workers", "2"]) == 2
-    assert "--workers" in capsys.readouterr().err
+    assert main(["check", "--self-collision", "--scenes", "0"]) == 2
+    assert "scenes" in capsys.readouterr().err

@@ -22,7 +22,7 @@ from scaleout import SCENES, SEED, UPDATES, batch_problems, without_times
 
 import smoothik as sik
 from smoothik.batch import Problem, robot_loads, same_outcome, solve_many
-from smoothik.check import run_check
+from smoothik.check import run_check, run_self_check
 from smoothik.cli import main
 from smoothik.errors import (
     FrameNotFound,
@@ -361,3 +361,39 @@ def test_a_problem_a_worker_cannot_load_is_its_own_error(monkeypatch: pytest.Mon
     process = solve_many([good, bad], backend="process", workers=1)
     assert same_outcome(process[0], serial[0])
     assert isinstance(process[1], ProblemError) and "unpickle" in str(process[1])
+
+
+# -- the self-collision sweep on workers ----------------------------------------------------------
+
+SELF_SCENES = 4
+SELF_UPDATES = 4
+
+
+def test_self_collision_sweep_on_two_processes_gives_the_serial_report(
+        pool: Any, tmp_path: Path) -> None:
+    """`smoothik check --self-collision --workers 2`: the counters of run_self_check, bit for
+    bit; its results file is refused by the obstacle sweep (and the other way round)."""
+    serial = run_self_check(SELF_SCENES, SEED, updates=SELF_UPDATES).as_dict()
+    out = tmp_path / "self.jsonl"
+    run = run_sweep(SELF_SCENES, SEED, updates=SELF_UPDATES, pool=pool, out=out,
+                    kind="self-collision")
+    assert run.computed == tuple(range(SELF_SCENES)) and not run.losses
+    assert without_times(run.report.as_dict()) == without_times(serial)
+    assert serial["sweep"] == "self-collision" and set(serial["robots"]) == {"talos", "g1"}
+    # Resumed from the file: nothing computed, the same report.
+    again = run_sweep(SELF_SCENES, SEED, updates=SELF_UPDATES, backend="serial", out=out,
+                      kind="self-collision")
+    assert again.computed == () and again.resumed == tuple(range(SELF_SCENES))
+    assert without_times(again.report.as_dict()) == without_times(serial)
+    with pytest.raises(SweepFileMismatch):
+        run_sweep(SELF_SCENES, SEED, updates=SELF_UPDATES, backend="serial", out=out)
+    with pytest.raises(UnknownName, match="kind"):
+        run_sweep(1, SEED, updates=1, backend="serial", kind="mystery")
+
+
+def test_cli_self_collision_with_workers(capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["check", "--self-collision", "--scenes", "2", "--seed", str(SEED),
+                 "--updates", "2", "--workers", "2", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0 and out["sweep"] == "self-collision"
+    assert without_times(out) == without_times(run_self_check(2, SEED, updates=2).as_dict())

@@ -16,7 +16,7 @@ from scaleout import SCENES, SEED, UPDATES, batch_problems, without_times
 
 from smoothik.batch import robot_loads, same_outcome, solve_many
 from smoothik.bench import BenchOptions, results_json, run_bench, throughput
-from smoothik.check import run_check
+from smoothik.check import run_check, run_self_check
 from smoothik.sweep import run_sweep
 
 pytestmark = [
@@ -106,6 +106,13 @@ def test_ray_sweep_gives_the_serial_counters(ray_pool: Any) -> None:
     serial = run_check(SCENES, SEED, updates=UPDATES).as_dict()
     run = run_sweep(SCENES, SEED, updates=UPDATES, pool=ray_pool)
     assert run.backend == "ray" and run.computed == tuple(range(SCENES)) and not run.losses
+    assert without_times(run.report.as_dict()) == without_times(serial)
+
+
+def test_ray_self_collision_sweep_gives_the_serial_counters(ray_pool: Any) -> None:
+    serial = run_self_check(3, SEED, updates=3).as_dict()
+    run = run_sweep(3, SEED, updates=3, pool=ray_pool, kind="self-collision")
+    assert run.backend == "ray" and run.computed == (0, 1, 2) and not run.losses
     assert without_times(run.report.as_dict()) == without_times(serial)
 
 
