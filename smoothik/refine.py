@@ -87,10 +87,13 @@ class Refiner:
         meant = top.error + top.jacobian @ dq
         kin_next = self.robot.compute_kinematics(q_next, with_com=top.level.needs_com,
                                                validate=False)
-        miss = meant - np.concatenate([t.compute_error(kin_next) for t in tasks])
+        # Errors and Jacobians together (a pose task shares its rotation error between them);
+        # only a miss below rounding leaves the Jacobians unused.
+        rows = [t.error_and_jacobian(kin_next) for t in tasks]
+        miss = meant - np.concatenate([e for e, _ in rows])
         if float(np.max(np.abs(miss), initial=0.0)) < _MISS_TOL:
             return q_next
-        A = np.vstack([t.compute_jacobian(kin_next) for t in tasks])
+        A = np.vstack([J for _, J in rows])
         lower, upper = self.limits.bounds(q_next)
         # A joint still outside its limits at q' is being brought back at the step bound
         # already (Safeguards.outside_limits="recover"): the correction may not move it by

@@ -89,7 +89,11 @@ def build_stack(levels: Sequence[Level], kin: Kinematics) -> Stack:
             e_parts.append(rows.error if rows.error is not None
                            else np.asarray(task.compute_error(kin), dtype=float))
             row += rows.b.size
-        if A_parts:
+        if len(A_parts) == 1:  # a level of one task: its rows as they are (C order for the core)
+            rows_of_levels.append(LevelRows(np.ascontiguousarray(A_parts[0]), b_parts[0],
+                                            w_parts[0]))
+            errors.append(e_parts[0])
+        elif A_parts:
             rows_of_levels.append(LevelRows(np.vstack(A_parts), np.concatenate(b_parts),
                                             np.concatenate(w_parts)))
             errors.append(np.concatenate(e_parts))

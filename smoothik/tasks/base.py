@@ -69,7 +69,9 @@ def as_rotation(value: Any, name: str) -> np.ndarray:
 
 def clamp_norm(v: np.ndarray, max_norm: float) -> np.ndarray:
     """``v`` scaled down, if needed, to Euclidean norm ``max_norm``."""
-    norm = float(np.linalg.norm(v))
+    # np.linalg.norm's own arithmetic on a vector (sqrt of its dot product), without the
+    # call's overhead: the same norm, bit for bit.
+    norm = math.sqrt(float(v.dot(v)))
     return v * (max_norm / norm) if norm > max_norm else v
 
 
@@ -143,6 +145,11 @@ class Task(abc.ABC):
         """Right-hand side ``b = −gain · e``, clamped by the task's maximum step."""
         return -self.gain * error
 
+    def error_and_jacobian(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
+        """``(compute_error(kin), compute_jacobian(kin))``; a task whose two share work (an
+        orientation's rotation error, say) overrides it to do that work once."""
+        return self.compute_error(kin), self.compute_jacobian(kin)
+
     def effector(self, kin: Kinematics) -> Effector | None:
         """The position effector carried by this task, if any (see :class:`Effector`)."""
         return None
@@ -170,8 +177,9 @@ class Task(abc.ABC):
     # -- derived -------------------------------------------------------------------------------
     def compute_rows(self, kin: Kinematics) -> TaskRows:
         """Rows ``A x ≈ b`` for the level: ``A = J``, ``b = asked_step(e)``, weights ``w``."""
-        error = np.asarray(self.compute_error(kin), dtype=float)
-        A = np.asarray(self.compute_jacobian(kin), dtype=float)
+        error, jacobian = self.error_and_jacobian(kin)
+        error = np.asarray(error, dtype=float)
+        A = np.asarray(jacobian, dtype=float)
         nv = kin.robot.nv
         if error.ndim != 1 or A.shape != (error.size, nv):
             raise ShapeMismatch(f"rows of task {self.name!r}",
@@ -199,7 +207,13 @@ class Task(abc.ABC):
             weights.setflags(write=False)
             object.__setattr__(self, "_weights", weights)
         if weights.ndim == 0 or weights.size == 1:
-            return np.full(rows, float(weights.reshape(-1)[0]))
+            # One read-only row of weights per size, made once: the levels copy them.
+            full = self.__dict__.get("_full_weights")
+            if full is None or full.size != rows:
+                full = np.full(rows, float(weights.reshape(-1)[0]))
+                full.setflags(write=False)
+                object.__setattr__(self, "_full_weights", full)
+            return full
         if weights.shape != (rows,):
             raise InvalidInput("weight", self.weight, f"a scalar or {rows} weights "
                                f"(task {self.name!r})")

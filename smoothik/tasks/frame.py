@@ -149,6 +149,11 @@ class OrientationTask(Task):
         R = kin.frame_placement(fid, copy=False).rotation
         return _rotation_error_and_jacobian(R, self.target_rotation, kin.frame_jacobian(fid)[3:])[1]
 
+    def error_and_jacobian(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
+        fid = kin.robot.frame_id(self.frame)
+        R = kin.frame_placement(fid, copy=False).rotation
+        return _rotation_error_and_jacobian(R, self.target_rotation, kin.frame_jacobian(fid)[3:])
+
     def asked_step(self, error: np.ndarray) -> np.ndarray:
         return clamp_norm(-self.gain * error, self.max_step)
 
@@ -208,6 +213,15 @@ class FrameTask(Task):
         R = kin.frame_placement(fid, copy=False).rotation
         J_rot = _rotation_error_and_jacobian(R, self.target.rotation, J[3:])[1]
         return np.vstack([J[:3], J_rot])
+
+    def error_and_jacobian(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
+        # The rotation error and its Jacobian from one R R*ᵀ and one log3.
+        fid = kin.robot.frame_id(self.frame)
+        oMf = kin.frame_placement(fid, copy=False)
+        J = kin.frame_jacobian(fid)
+        e_rot, J_rot = _rotation_error_and_jacobian(oMf.rotation, self.target.rotation, J[3:])
+        return (np.concatenate([oMf.translation - self.target.translation, e_rot]),
+                np.vstack([J[:3], J_rot]))
 
     def asked_step(self, error: np.ndarray) -> np.ndarray:
         step = -self.gain * error
