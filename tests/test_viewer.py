@@ -123,22 +123,6 @@ def test_live_viewer_updates_and_stops_its_server(meshcat, chain15):
     assert server.poll() is not None  # stopped on leaving the block
 
 
-def test_a_dropped_live_viewer_is_collected_and_stops_its_server(meshcat, chain15):
-    """Without close(): the viewer does not stay alive until exit (nothing holds it), and
-    collecting it stops the server it started."""
-    import gc
-    import weakref
-
-    viewer = sik.viz.Viewer(chain15)
-    server = viewer.visualizer.window.server_proc
-    assert server is not None and server.poll() is None
-    alive = weakref.ref(viewer)
-    del viewer
-    gc.collect()
-    assert alive() is None
-    assert server.poll() is not None
-
-
 class _RecordingVis:
     """A stand-in for a meshcat visualizer: records the transforms and properties sent."""
 

@@ -23,10 +23,10 @@ inside a smooth zone, red inside an obstacle (deeper than
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import os
 import sys
-import weakref
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -104,19 +104,14 @@ class Viewer:
         # Index of the frame the live scene was drawn from: later frames move relative to it
         # (after a replay, the replayed frames come before it).
         self._live_base = 0
-        self._closer: weakref.finalize | None = None
         if live:
             import meshcat
 
-            from smoothik.viz import close_viewer
-
             with _stdout_to_stderr():
                 self._vis = meshcat.Visualizer(zmq_url=zmq_url)
-            # A loop that ends without close() (an exception, sys.exit), or a viewer dropped
-            # without it, must not leave the server it started holding its ports: closed when
-            # the viewer is collected or at exit, whichever comes first (the finalizer holds
-            # the visualizer, not the viewer, which stays collectable).
-            self._closer = weakref.finalize(self, close_viewer, self._vis)
+            # A loop that ends without close() (an exception, sys.exit) must not leave the
+            # server it started holding its ports.
+            atexit.register(self.close)
 
     # -- live ----------------------------------------------------------------------------------
     @property
@@ -237,10 +232,11 @@ class Viewer:
                         fr=fr)
 
     def close(self) -> None:
-        """Close the live connection and stop the ``meshcat-server`` this viewer started
-        (once: later calls do nothing)."""
-        if self._closer is not None:
-            self._closer()
+        """Close the live connection and stop the ``meshcat-server`` this viewer started."""
+        if self._vis is not None:
+            from smoothik.viz import close_viewer
+
+            close_viewer(self._vis)
 
     def __enter__(self) -> Viewer:
         return self
