@@ -128,12 +128,14 @@ class _RecordingVis:
 
     window = None
 
-    def __init__(self, path: str = "", calls: list | None = None) -> None:
+    def __init__(self, path: str = "", calls: list | None = None,
+                 props: list | None = None) -> None:
         self.path = path
         self.calls: list = [] if calls is None else calls
+        self.props: list = [] if props is None else props
 
     def __getitem__(self, key: str) -> _RecordingVis:
-        return _RecordingVis(f"{self.path}/{key}", self.calls)
+        return _RecordingVis(f"{self.path}/{key}", self.calls, self.props)
 
     def set_object(self, *args, **kwargs) -> None:
         pass
@@ -142,7 +144,7 @@ class _RecordingVis:
         self.calls.append((self.path, None if matrix is None else np.array(matrix)))
 
     def set_property(self, *args) -> None:
-        pass
+        self.props.append((self.path, *args))
 
     def set_animation(self, *args, **kwargs) -> None:
         pass
@@ -172,6 +174,31 @@ def test_live_frames_after_a_replay_move_observers_and_obstacles_from_the_live_f
     assert len(moved) == len(observers)
     shifts = [m[:3, 3] for path, m in vis.calls if "/obstacles/" in path]
     assert shifts and all(np.allclose(s, 0.0, atol=1e-12) for s in shifts)
+
+
+def test_targets_may_come_and_go_between_shows(meshcat, chain15):
+    """A later show() with more targets draws the new ones (live and in the saved page), one
+    with fewer hides the rest: nothing beyond the first show's count is dropped."""
+    viewer = sik.viz.Viewer(chain15, live=False)
+    vis = _RecordingVis()
+    viewer._vis = vis
+    viewer.show(chain15.q0)  # drawn live here, without a target
+    point = np.array([0.1, 0.2, 0.3])
+    viewer.show(chain15.q0, targets=[point])
+    placed = [m for path, m in vis.calls if path.endswith("/targets/0")]
+    assert placed and np.allclose(placed[-1][:3, 3], point)
+    shown = [p[1:3] for p in vis.props if p[0].endswith("smoothik/targets/0")]
+    assert shown == [("visible", True)]
+    vis.calls.clear()
+    viewer.show(chain15.q0)  # the target gone: hidden, not moved
+    assert not [path for path, _ in vis.calls if "/targets/" in path]
+    assert vis.props[-1][0].endswith("smoothik/targets/0")
+    assert vis.props[-1][1:3] == ("visible", False)
+    # The saved page draws it too: longer than the page of the same frames without it.
+    plain = sik.viz.Viewer(chain15, live=False)
+    for _ in range(3):
+        plain.show(chain15.q0)
+    assert len(viewer.html()) > len(plain.html())
 
 
 def test_show_colours_self_colliding_observers(meshcat, chain15):

@@ -335,10 +335,12 @@ def target_poses(targets: Iterable[Any]) -> list[tuple[str, np.ndarray]]:
     return out
 
 
-def _draw_targets(root: Any, targets: Sequence[tuple[str, np.ndarray]]) -> None:
+def _draw_targets(root: Any, targets: Sequence[tuple[str, np.ndarray]], start: int = 0) -> None:
+    """Markers of ``targets``, numbered from ``start`` (a frame with more targets than the
+    ones drawn adds its own)."""
     import meshcat.geometry as mg
 
-    for k, (kind, pose) in enumerate(targets):
+    for k, (kind, pose) in enumerate(targets, start):
         node = root[f"targets/{k}"]
         if kind == "frame":
             node["marker"].set_object(mg.Box([0.06, 0.04, 0.01]), _material(TARGET_COLOUR, 0.6))
@@ -434,7 +436,13 @@ def draw_frames(vis: Any, robot: Robot, observers: Sequence[Observer], frames: S
     drawing = draw_scene(root, robot, observers, frames[0], fr)
     frame_ids = [robot.frame_id(o.frame) for o in observers]
     moving = moving_obstacles(frames)
-    targets0 = frames[0].targets
+    # Every target any frame has: drawn with the first frame that has it (its marker's kind
+    # from there), shown in the frames that have it.
+    targets0 = list(frames[0].targets)
+    for f in frames:
+        if len(f.targets) > len(targets0):
+            _draw_targets(root, f.targets[len(targets0):], len(targets0))
+            targets0.extend(f.targets[len(targets0):])
     anim = ma.Animation(default_framerate=fps)
     last = len(frames) - 1
     for t, f in enumerate(frames):
@@ -449,9 +457,13 @@ def draw_frames(vis: Any, robot: Robot, observers: Sequence[Observer], frames: S
                             "visible", "boolean", OBSERVER_STATES[f.states[i]] == state)
             for j in moving:
                 key[f"obstacles/{j}"].set_transform(_translation(obstacle_shift(frames, t, j)))
-            for k, (_, pose) in enumerate(f.targets[: len(targets0)]):
+            for k, (_, pose) in enumerate(f.targets):
                 if t in (0, last) or not np.allclose(pose, targets0[k][1]):
                     key[f"targets/{k}"].set_transform(pose)
+            for k in range(len(targets0)):
+                shown = k < len(f.targets)
+                if t in (0, last) or shown != (k < len(frames[t - 1].targets)):
+                    key[f"targets/{k}"].set_property("visible", "boolean", shown)
     vis.set_animation(anim, play=play, repetitions=1)
 
 

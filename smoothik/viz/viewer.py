@@ -104,6 +104,8 @@ class Viewer:
         # Index of the frame the live scene was drawn from: later frames move relative to it
         # (after a replay, the replayed frames come before it).
         self._live_base = 0
+        # Target markers drawn live so far (a later frame may bring more).
+        self._targets_drawn = 0
         if live:
             import meshcat
 
@@ -137,7 +139,9 @@ class Viewer:
             observers: the observers, coloured by their state at ``q`` (the same ones at
                 every call).
             targets: what to mark: levels or tasks (their position, pose and centre-of-mass
-                targets), ``pinocchio.SE3`` poses or world points [m].
+                targets), ``pinocchio.SE3`` poses or world points [m]; they may move, and a
+                call may mark more or fewer than the one before (a target keeps the marker
+                kind of the first call that had it).
             step: the update that led to ``q``: the observers it promoted are shown violet.
             self_collision: self-collision pairs whose observers (matched by name) are
                 coloured as for obstacles: amber inside a pair's zone, red deeper than
@@ -197,6 +201,7 @@ class Viewer:
 
             _set_view(self._vis, fr)
             self._drawing = draw_scene(self._vis["smoothik"], self.robot, observers, frame, fr)
+            self._targets_drawn = len(frame.targets)
             self._live_base = len(self.frames) - 1
             self._frame_ids = [self.robot.frame_id(o.frame) for o in observers]
             return
@@ -219,8 +224,16 @@ class Viewer:
         t = len(live) - 1
         for j in range(len(frame.obstacles)):
             root[f"obstacles/{j}"].set_transform(_translation(obstacle_shift(live, t, j)))
-        for k, (_, pose) in enumerate(frame.targets[: len(live[0].targets)]):
+        if len(frame.targets) > self._targets_drawn:  # new targets: their markers first
+            from smoothik.viz.scene import _draw_targets
+
+            _draw_targets(root, frame.targets[self._targets_drawn:], self._targets_drawn)
+            self._targets_drawn = len(frame.targets)
+        for k, (_, pose) in enumerate(frame.targets):
             root[f"targets/{k}"].set_transform(pose)
+        for k in range(self._targets_drawn):  # those of this frame shown, the others hidden
+            if (k < len(frame.targets)) != (k < len(before.targets)):
+                root[f"targets/{k}"].set_property("visible", k < len(frame.targets))
 
     def play(self, *, fr: Framing | None = None) -> None:
         """Load the animation of every frame shown so far into the live viewer (it plays at
