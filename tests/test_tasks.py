@@ -120,3 +120,34 @@ def test_unknown_joint(chain15):
 def test_posture_reference_of_wrong_size(chain15):
     with pytest.raises(InvalidInput, match="q_ref"):
         PostureTask(np.zeros(3)).compute_error(chain15.compute_kinematics(chain15.q0))
+
+
+@pytest.mark.parametrize("robot_name", ["talos", "chain15"])
+def test_error_and_jacobian_is_the_error_and_the_jacobian(robot_name, request, rng):
+    """What compute_rows reads (fused for pose and orientation tasks): the same arrays as
+    compute_error and compute_jacobian, bit for bit."""
+    robot = request.getfixturevalue(robot_name)
+    kin = robot.compute_kinematics(robot.random_configuration(rng))
+    for task in _tasks(robot, rng):
+        error, jacobian = task.error_and_jacobian(kin)
+        np.testing.assert_array_equal(error, task.compute_error(kin))
+        np.testing.assert_array_equal(jacobian, task.compute_jacobian(kin))
+
+
+class _HalfPose(FrameTask):
+    """A user's pose task that halves its error (and so its Jacobian)."""
+
+    def compute_error(self, kin):
+        return 0.5 * super().compute_error(kin)
+
+    def compute_jacobian(self, kin):
+        return 0.5 * super().compute_jacobian(kin)
+
+
+def test_a_subclass_overriding_the_error_is_what_its_rows_read(chain15, rng):
+    target = pin.SE3(pin.utils.rpyToMatrix(0.1, 0.2, 0.3), np.array([0.2, 0.1, 0.0]))
+    kin = chain15.compute_kinematics(chain15.random_configuration(rng))
+    half, full = _HalfPose("tip", target), FrameTask("tip", target)
+    rows, ref = half.compute_rows(kin), full.compute_rows(kin)
+    np.testing.assert_allclose(rows.error, 0.5 * ref.error, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(rows.A, 0.5 * ref.A, rtol=0, atol=1e-15)

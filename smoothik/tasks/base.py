@@ -146,9 +146,20 @@ class Task(abc.ABC):
         return -self.gain * error
 
     def error_and_jacobian(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
-        """``(compute_error(kin), compute_jacobian(kin))``; a task whose two share work (an
-        orientation's rotation error, say) overrides it to do that work once."""
+        """``(compute_error(kin), compute_jacobian(kin))``, what :meth:`compute_rows` reads.
+
+        A task whose two share work (an orientation's rotation error, say) overrides it to do
+        that work once; such an override must give way to a subclass that overrides
+        ``compute_error`` or ``compute_jacobian`` (see :meth:`_own_pair`).
+        """
         return self.compute_error(kin), self.compute_jacobian(kin)
+
+    def _own_pair(self, cls: type[Task]) -> bool:
+        """Whether ``compute_error`` and ``compute_jacobian`` are still ``cls``'s own (no
+        subclass replaced either), so that ``cls``'s fused :meth:`error_and_jacobian` holds."""
+        own = type(self)
+        return (own.compute_error is cls.compute_error
+                and own.compute_jacobian is cls.compute_jacobian)
 
     def effector(self, kin: Kinematics) -> Effector | None:
         """The position effector carried by this task, if any (see :class:`Effector`)."""
@@ -207,7 +218,7 @@ class Task(abc.ABC):
             weights.setflags(write=False)
             object.__setattr__(self, "_weights", weights)
         if weights.ndim == 0 or weights.size == 1:
-            # One read-only row of weights per size, made once: the levels copy them.
+            # One row of weights per size, made once; read-only, as a one-task level holds it.
             full = self.__dict__.get("_full_weights")
             if full is None or full.size != rows:
                 full = np.full(rows, float(weights.reshape(-1)[0]))

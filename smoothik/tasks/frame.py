@@ -150,6 +150,8 @@ class OrientationTask(Task):
         return _rotation_error_and_jacobian(R, self.target_rotation, kin.frame_jacobian(fid)[3:])[1]
 
     def error_and_jacobian(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
+        if not self._own_pair(OrientationTask):
+            return super().error_and_jacobian(kin)
         fid = kin.robot.frame_id(self.frame)
         R = kin.frame_placement(fid, copy=False).rotation
         return _rotation_error_and_jacobian(R, self.target_rotation, kin.frame_jacobian(fid)[3:])
@@ -216,6 +218,8 @@ class FrameTask(Task):
 
     def error_and_jacobian(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
         # The rotation error and its Jacobian from one R R*ᵀ and one log3.
+        if not self._own_pair(FrameTask):
+            return super().error_and_jacobian(kin)
         fid = kin.robot.frame_id(self.frame)
         oMf = kin.frame_placement(fid, copy=False)
         J = kin.frame_jacobian(fid)
