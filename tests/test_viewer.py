@@ -123,6 +123,27 @@ def test_live_viewer_updates_and_stops_its_server(meshcat, chain15):
     assert server.poll() is not None  # stopped on leaving the block
 
 
+def test_a_live_viewer_let_go_is_collected(meshcat, chain15):
+    """Nothing but the caller holds a live viewer (the exit hook holds its visualizer only):
+    let go, it is collected with its frames; its server runs until closed."""
+    import gc
+    import weakref
+
+    from smoothik.viz import close_viewer
+
+    viewer = sik.viz.Viewer(chain15)
+    viewer.show(chain15.q0)
+    vis = viewer.visualizer
+    alive = weakref.ref(viewer)
+    del viewer
+    gc.collect()
+    assert alive() is None
+    server = vis.window.server_proc
+    assert server.poll() is None  # still serving the page `vis` shows
+    close_viewer(vis)
+    assert server.poll() is not None
+
+
 class _RecordingVis:
     """A stand-in for a meshcat visualizer: records the transforms and properties sent."""
 

@@ -109,11 +109,15 @@ class Viewer:
         if live:
             import meshcat
 
+            from smoothik.viz import close_viewer
+
             with _stdout_to_stderr():
                 self._vis = meshcat.Visualizer(zmq_url=zmq_url)
             # A loop that ends without close() (an exception, sys.exit) must not leave the
-            # server it started holding its ports.
-            atexit.register(self.close)
+            # server it started holding its ports.  The exit hook holds the visualizer, not
+            # this viewer: a viewer let go is collected with its frames (its server, which
+            # `visualizer` may still be serving, runs until close() or exit).
+            atexit.register(close_viewer, self._vis)
 
     # -- live ----------------------------------------------------------------------------------
     @property
