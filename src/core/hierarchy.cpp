@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <vector>
 
 namespace smoothik {
 namespace {
@@ -63,43 +64,140 @@ struct Limits {
   }
 };
 
-// M = U diag(s) V' with U thin (m x min(m, r)), V full (r x r), s sorted down.  A wide M (the
-// usual level: a few rows, many free directions) goes through the QR of M' first, M' = Q [R; 0]:
-// the SVD of the small R' gives U, s and the first columns of V, and Q's last columns are the
-// rest of V (the null space of M) at the cost of one Householder QR instead of a full r x r SVD.
-void level_svd(const Mat& m_mat, Mat& u, Vec& s, Mat& v) {
-  const Eigen::Index m = m_mat.rows(), r = m_mat.cols();
-  if (m < r) {
-    Eigen::HouseholderQR<Mat> qr(m_mat.transpose());
-    v = qr.householderQ();  // r x r
-    const Mat rt = qr.matrixQR().topRows(m).triangularView<Eigen::Upper>().toDenseMatrix()
-                       .transpose();  // m x m
-    Eigen::JacobiSVD<Mat> small(rt, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    u = small.matrixU();
-    s = small.singularValues();
-    v.leftCols(m) = v.leftCols(m) * small.matrixV();
-  } else {
-    // Tall and well conditioned (a posture level, say): the eigenvectors of M'M are V and
-    // s = sqrt(eig), U = M V / s, several times cheaper than a Jacobi SVD.  Only when every
-    // singular value is above 1e-4 s_max: the squares lose the accuracy of the small ones
-    // (eps s_max^2), so a level whose rank is in question goes to the Jacobi SVD below,
-    // and the rank decision (s > rank_tol max(1, s_max), rank_tol ~1e-9) is the same.
-    Eigen::SelfAdjointEigenSolver<Mat> eig(m_mat.transpose() * m_mat);
-    if (eig.info() == Eigen::Success) {
-      const Vec& lam = eig.eigenvalues();  // ascending
-      const double lam_max = lam[r - 1];
-      if (lam_max > 0.0 && lam[0] > 1e-8 * lam_max) {
-        s = lam.reverse().cwiseSqrt();
-        v = eig.eigenvectors().rowwise().reverse();
-        u = (m_mat * v) * s.cwiseInverse().asDiagonal();
-        return;
+// The SVD of M (rows >= cols), U thin: the eigenvectors of M'M give V nearly, several times
+// cheaper than a Jacobi SVD, and one-sided Jacobi rotations on the columns of M V finish it.
+// The squares alone would lose the small singular values (their error is eps s_max² in s²,
+// about 1e-8 s_max in s, far above the rank tolerance ~1e-9); the columns of M V, nearly
+// orthogonal already, converge in a sweep or two, and their norms are the singular values
+// to eps s_max, as a Jacobi SVD's.  False (the caller's Jacobi SVD) if the eigensolver or the
+// sweeps fail.
+bool small_svd(const Mat& m_mat, Mat& u, Vec& s, Mat& v) {
+  const Eigen::Index rows = m_mat.rows(), r = m_mat.cols();
+  if (r == 0 || rows < r) return false;
+  Eigen::SelfAdjointEigenSolver<Mat> eig(m_mat.transpose() * m_mat);
+  if (eig.info() != Eigen::Success) return false;
+  v = eig.eigenvectors().rowwise().reverse();  // largest first
+  Mat a = m_mat * v;                           // columns a_i = s_i u_i, nearly
+  constexpr double kOrthTol = 1e-15;
+  Vec sq = a.colwise().squaredNorm().transpose();  // kept up to date through the rotations
+  bool converged = false;
+  for (int sweep = 0; sweep < 30 && !converged; ++sweep) {
+    converged = true;
+    for (Eigen::Index i = 0; i + 1 < r; ++i) {
+      for (Eigen::Index j = i + 1; j < r; ++j) {
+        const double gamma = a.col(i).dot(a.col(j));
+        if (!(std::abs(gamma) > kOrthTol * std::sqrt(sq[i] * sq[j]))) continue;
+        converged = false;
+        // The rotation that makes columns i and j orthogonal (Rutishauser's formulas).
+        const double zeta = (sq[j] - sq[i]) / (2.0 * gamma);
+        const double t = std::copysign(1.0, zeta) / (std::abs(zeta) + std::hypot(1.0, zeta));
+        const double c = 1.0 / std::hypot(1.0, t), sn = c * t;
+        for (Mat* x : {&a, &v}) {
+          for (Eigen::Index k = 0; k < x->rows(); ++k) {
+            const double xi = (*x)(k, i), xj = (*x)(k, j);
+            (*x)(k, i) = c * xi - sn * xj;
+            (*x)(k, j) = sn * xi + c * xj;
+          }
+        }
+        sq[i] = a.col(i).squaredNorm();
+        sq[j] = a.col(j).squaredNorm();
       }
     }
+  }
+  if (!converged || !a.allFinite()) return false;
+  // Sorted down, as an SVD's.
+  std::vector<Eigen::Index> order(r);
+  Vec norms = a.colwise().norm().transpose();
+  for (Eigen::Index i = 0; i < r; ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(),
+                   [&norms](Eigen::Index x, Eigen::Index y) { return norms[x] > norms[y]; });
+  Mat v_sorted(r, r);
+  s.resize(r);
+  u.resize(rows, r);
+  for (Eigen::Index i = 0; i < r; ++i) {
+    const Eigen::Index o = order[i];
+    s[i] = norms[o];
+    v_sorted.col(i) = v.col(o);
+    // A zero column's direction is arbitrary: U is read only up to the rank.
+    u.col(i) = norms[o] > 0.0 ? Vec(a.col(o) / norms[o]) : Vec::Zero(rows);
+  }
+  v = std::move(v_sorted);
+  return true;
+}
+
+// M = U diag(s) V' with U thin (m x min(m, r)), V full (r x r), s sorted down; returns
+// zv = Z V (n x r), Z the null-space basis of the levels above (nullptr: Z = I, n = r).
+//
+// A wide M (the usual level: a few rows, many free directions) goes through the QR of M'
+// first, M' = Q [R; 0], so M = R' Q₁' with Q₁ the first m columns of Q: the SVD of the small
+// m x m R' = U S W' gives U, s and V = [Q₁ W, Q₂] (Q₂, the rest of Q, spans the null space of
+// M).  Z V is then Z Q with its first m columns turned by W: the Householder reflectors are
+// applied to Z (n r m operations) instead of forming Q and multiplying (n r² operations).
+//
+// With Z = I, the columns of M that are exactly zero (the joints a level's tasks do not move:
+// the arms and the head for the feet) are null directions as they are: only the other columns
+// are decomposed, and V is theirs with the unit vectors of the zero columns after them.
+void level_decompose(const Mat& m_mat, const Mat* z_basis, Mat& u, Vec& s, Mat& zv) {
+  const Eigen::Index m = m_mat.rows(), r = m_mat.cols();
+  if (z_basis == nullptr && m > 0) {
+    std::vector<Eigen::Index> used, unused;
+    used.reserve(r);
+    for (Eigen::Index j = 0; j < r; ++j) {
+      ((m_mat.col(j).array() == 0.0).all() ? unused : used).push_back(j);
+    }
+    const Eigen::Index n_used = static_cast<Eigen::Index>(used.size());
+    if (n_used > 0 && n_used < r) {
+      Mat m_used(m, n_used);
+      for (Eigen::Index j = 0; j < n_used; ++j) m_used.col(j) = m_mat.col(used[j]);
+      Mat u_used, v_used;
+      Vec s_used;
+      level_decompose(m_used, nullptr, u_used, s_used, v_used);
+      // min(m, r) singular values, as for the whole M: the ones beyond min(m, n_used) are 0.
+      const Eigen::Index k = std::min(m, r), k_used = s_used.size();
+      s = Vec::Zero(k);
+      s.head(k_used) = s_used;
+      u = Mat::Zero(m, k);
+      u.leftCols(k_used) = u_used.leftCols(k_used);
+      zv = Mat::Zero(r, r);
+      for (Eigen::Index j = 0; j < n_used; ++j) {
+        for (Eigen::Index i = 0; i < n_used; ++i) zv(used[i], j) = v_used(i, j);
+      }
+      for (Eigen::Index j = 0; j < r - n_used; ++j) zv(unused[j], n_used + j) = 1.0;
+      return;
+    }
+  }
+  if (m < r) {
+    Eigen::HouseholderQR<Mat> qr(m_mat.transpose());
+    const Mat rt = qr.matrixQR().topRows(m).triangularView<Eigen::Upper>().toDenseMatrix()
+                       .transpose();  // m x m
+    Mat w;
+    if (!small_svd(rt, u, s, w)) {
+      Eigen::JacobiSVD<Mat> svd(rt, Eigen::ComputeFullU | Eigen::ComputeFullV);
+      u = svd.matrixU();
+      s = svd.singularValues();
+      w = svd.matrixV();
+    }
+    if (z_basis == nullptr) {
+      zv = qr.householderQ();  // r x r
+    } else {
+      zv = *z_basis;
+      zv.applyOnTheRight(qr.householderQ());
+    }
+    zv.leftCols(m) = zv.leftCols(m) * w;
+    return;
+  }
+  Mat v;
+  if (!small_svd(m_mat, u, s, v)) {
     // Tall: Jacobi on M (after its own QR preconditioner); r x r V is thin and full alike.
     Eigen::JacobiSVD<Mat> svd(m_mat, Eigen::ComputeThinU | Eigen::ComputeFullV);
     u = svd.matrixU();
     s = svd.singularValues();
     v = svd.matrixV();
+  }
+  if (z_basis == nullptr) {
+    zv = std::move(v);
+  } else {
+    zv.noalias() = *z_basis * v;
   }
 }
 
@@ -150,7 +248,7 @@ HierarchyOutput solve_hierarchy(const HierarchyInput& in, const Fallback& fallba
     for (Eigen::Index j = 0; j < r; ++j) z_basis(free_cols[j], j) = 1.0;
   }
 
-  Mat m_mat, zv, c_mat, u_mat, v_mat;
+  Mat m_mat, zv, c_mat, u_mat;
   Vec c, h, g, y, x_new, l_vec, u_vec, s;
   for (int k = 0; k < n_levels; ++k) {
     const auto t0 = std::chrono::steady_clock::now();
@@ -173,16 +271,11 @@ HierarchyOutput solve_hierarchy(const HierarchyInput& in, const Fallback& fallba
     c = (in.b.segment(i0, mk) - a_k * x).cwiseProduct(sw);
     // z = V y with M = U S V': the level's Hessian becomes diag(s^2 + lambda).  The whole of V
     // is needed (its last columns span the next null space), U only up to the rank.
-    level_svd(m_mat, u_mat, s, v_mat);
+    level_decompose(m_mat, identity ? nullptr : &z_basis, u_mat, s, zv);
     const double s_max = s.size() ? s[0] : 0.0;
     Eigen::Index rank = 0;
     for (Eigen::Index i = 0; i < s.size(); ++i) {
       if (s[i] > in.rank_tol * std::max(1.0, s_max)) ++rank;
-    }
-    if (identity) {
-      zv = v_mat;
-    } else {
-      zv.noalias() = z_basis * v_mat;
     }
     h = Vec::Constant(r, lam);
     h.head(rank) += s.head(rank).cwiseAbs2();
