@@ -169,8 +169,9 @@ def test_compiled_runs_keep_joint_limits_and_clearance(name: str) -> None:
 
 @st.composite
 def stacks(draw: st.DrawFn) -> tuple[Any, ...]:
-    """Rank-deficient bounded stacks: A = B C with rank below the rows, boxes that may bind,
-    fixed and unbounded coordinates, weights, general inequalities feasible at the start."""
+    """Rank-deficient bounded stacks: A = B C with rank below the rows, zero columns, boxes that
+    may bind, fixed and unbounded coordinates, weights, general inequalities feasible at the
+    start."""
     seed = draw(st.integers(0, 2**32 - 1))
     rng = np.random.default_rng(seed)
     n = draw(st.integers(2, 12))
@@ -179,6 +180,10 @@ def stacks(draw: st.DrawFn) -> tuple[Any, ...]:
         m = draw(st.integers(1, 7))
         rank = draw(st.integers(0, min(m, n)))
         a = rng.standard_normal((m, rank)) @ rng.standard_normal((rank, n))
+        if draw(st.booleans()):
+            # Columns a level does not move (a feet level and the arms): the compiled core
+            # splits them off a first level.
+            a[:, rng.random(n) < 0.4] = 0.0
         b = rng.standard_normal(m)
         kind = draw(st.sampled_from(["none", "scalar", "rows"]))
         if kind == "none":

@@ -52,17 +52,26 @@ inline void rotate_columns(Mat& J, Eigen::Index i, Eigen::Index j, const Givens&
 
 QPResult dual_qp(const Vec& h, const Vec& g, const Mat& C, const Vec& l, const Vec& u,
                  int max_iter) {
-  QPResult res;
-  const Eigen::Index r = h.size();
-  const Eigen::Index m = C.rows();
-  res.lam = Vec::Zero(m);
   if (!(h.array() > 0.0).all() || !h.allFinite() || !g.allFinite() || !C.allFinite()) {
+    QPResult res;
+    res.lam = Vec::Zero(C.rows());
     res.status = QPStatus::bad_input;
     return res;
   }
-  Vec y = -g.cwiseQuotient(h);
-  Mat J = Mat::Zero(r, r);
+  Mat J = Mat::Zero(h.size(), h.size());
   J.diagonal() = h.cwiseSqrt().cwiseInverse();
+  return dual_qp_from(std::move(J), -g.cwiseQuotient(h), C, l, u, max_iter);
+}
+
+QPResult dual_qp_from(Mat J, Vec y, const Mat& C, const Vec& l, const Vec& u, int max_iter) {
+  QPResult res;
+  const Eigen::Index r = y.size();
+  const Eigen::Index m = C.rows();
+  res.lam = Vec::Zero(m);
+  if (J.rows() != r || J.cols() != r || !J.allFinite() || !y.allFinite() || !C.allFinite()) {
+    res.status = QPStatus::bad_input;
+    return res;
+  }
   Mat R = Mat::Zero(r, r);
   Eigen::Index q = 0;
   std::vector<Eigen::Index> act;  // active constraints: 2 * row + (1 for the upper side)
@@ -198,7 +207,11 @@ QPResult dual_qp(const Vec& h, const Vec& g, const Mat& C, const Vec& l, const V
 
 bool kkt_ok(const Vec& y, const Vec& lam, const Vec& h, const Vec& g, const Mat& C,
             const Vec& l, const Vec& u, double tol) {
-  const Vec grad = h.cwiseProduct(y) + g;
+  return kkt_ok_grad(h.cwiseProduct(y) + g, y, lam, C, l, u, tol);
+}
+
+bool kkt_ok_grad(const Vec& grad, const Vec& y, const Vec& lam, const Mat& C, const Vec& l,
+                 const Vec& u, double tol) {
   Vec resid = grad;
   double gap_sq = 0.0;
   for (Eigen::Index i = 0; i < C.rows(); ++i) {

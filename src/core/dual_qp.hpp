@@ -31,10 +31,18 @@ struct QPResult {
 QPResult dual_qp(const Vec& h, const Vec& g, const Mat& C, const Vec& l, const Vec& u,
                  int max_iter);
 
+// The same method for a dense Hessian H: J0 is any square matrix with J0 J0' = H^-1 (L^-T for
+// H = L L', say) and y0 = -H^-1 g, the unconstrained optimum.
+QPResult dual_qp_from(Mat J0, Vec y0, const Mat& C, const Vec& l, const Vec& u, int max_iter);
+
 // The optimality conditions smoothik's Python reference checks on an exact solver's answer
 // (hierarchy._kkt_ok): relative stationarity h y + g + C' lam = 0 and every non-zero multiplier
 // on a row at the bound its sign names.  Feasibility is the caller's (on the true bounds).
 bool kkt_ok(const Vec& y, const Vec& lam, const Vec& h, const Vec& g, const Mat& C,
             const Vec& l, const Vec& u, double tol);
+
+// The same conditions given the objective's gradient at y (H y + g for a dense H).
+bool kkt_ok_grad(const Vec& grad, const Vec& y, const Vec& lam, const Mat& C, const Vec& l,
+                 const Vec& u, double tol);
 
 }  // namespace smoothik

@@ -201,6 +201,78 @@ void level_decompose(const Mat& m_mat, const Mat* z_basis, Mat& u, Vec& s, Mat& 
   }
 }
 
+struct TallAnswer {
+  bool done = false;  // false: take the rotated path (SVD) for this level
+  Vec x;
+  double excess = 0.0;
+  int status = kClosedForm;
+  int iterations = 0;
+};
+
+// A tall level (rows >= free directions, the posture say) of full column rank leaves no
+// freedom below, so its Hessian H = M'M + lambda I need not be rotated to a diagonal: a
+// Cholesky factor H = L L' gives the closed form and, for the dual QP, J0 = L^-T, several
+// times cheaper than the eigenvectors of M'M.  The factor certifies the rank the reference's
+// SVD finds: lambda_min(H) >= 1 / |L^-1|_F² and s_max² <= trace(M'M), so when
+// 1 / |L^-1|_F² - lambda > 1e-4 trace(M'M) (s_min / s_max > 1e-2 / sqrt(r): the squared
+// condition costs no accuracy at 1e-9) and > (10 rank_tol max(1, s_max))², every singular value
+// is above the rank tolerance.  Otherwise, or if the QP's answer fails its checks, `done` is
+// false and the level goes the rotated way (whose failures reach the Python chain).
+TallAnswer tall_level(const Mat& m_mat, const Vec& c, const Mat* z_basis, const Vec& x,
+                      double lam, const HierarchyInput& in, const Limits& limits, double excess,
+                      bool force_fallback) {
+  TallAnswer ans;
+  const Eigen::Index r = m_mat.cols();
+  Mat gram = Mat::Zero(r, r);
+  gram.selfadjointView<Eigen::Lower>().rankUpdate(m_mat.transpose());
+  const double trace = gram.trace();
+  Mat hess = gram.selfadjointView<Eigen::Lower>();
+  hess.diagonal().array() += lam;
+  Eigen::LLT<Mat> llt(hess);
+  if (llt.info() != Eigen::Success || !(trace > 0.0)) return ans;
+  Mat l_inv = Mat::Identity(r, r);
+  llt.matrixL().solveInPlace(l_inv);
+  const double bound = 1.0 / l_inv.squaredNorm() - lam;  // <= s_min²
+  const double floor_rank = 10.0 * in.rank_tol * std::max(1.0, std::sqrt(trace));
+  if (!(bound > 1e-4 * trace && bound > floor_rank * floor_rank)) return ans;
+  // g = lambda Z'x - M'c, y = -H^-1 g (the damping pulls x + Z y toward 0).
+  Vec g = -(m_mat.transpose() * c);
+  if (lam > 0.0) g += lam * (z_basis ? Vec(z_basis->transpose() * x) : x);
+  Vec y = -llt.solve(g);
+  auto step = [z_basis](const Vec& yy) -> Vec { return z_basis ? Vec(*z_basis * yy) : yy; };
+  Vec x_new = x + step(y);
+  double new_excess = 0.0;
+  int status = kClosedForm, n_it = 0;
+  if (in.bounded) {
+    new_excess = limits.excess(x_new);
+    if (new_excess > kBoundTol) {
+      if (force_fallback) return ans;
+      const double tol_in = std::max(kBoundTol, excess);
+      Mat c_mat;
+      Vec l_vec, u_vec;
+      limits.level_rows(x, z_basis ? *z_basis : Mat(Mat::Identity(r, r)), 2.0 * in.eps_abs,
+                        c_mat, l_vec, u_vec);
+      QPResult qp = dual_qp_from(l_inv.transpose(), y, c_mat, l_vec, u_vec, in.max_iter);
+      n_it = qp.iterations;
+      if (qp.status != QPStatus::optimal) return ans;
+      const Vec grad = hess * qp.y + g;
+      if (!kkt_ok_grad(grad, qp.y, qp.lam, c_mat, l_vec, u_vec, kKktTol)) return ans;
+      Vec x_try = x + step(qp.y);
+      const double ex = limits.excess(x_try);
+      if (ex > tol_in) return ans;
+      x_new = std::move(x_try);
+      new_excess = ex;
+      status = kSolved;
+    }
+  }
+  ans.done = true;
+  ans.x = std::move(x_new);
+  ans.excess = in.bounded ? new_excess : excess;
+  ans.status = status;
+  ans.iterations = n_it;
+  return ans;
+}
+
 double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
@@ -269,6 +341,21 @@ HierarchyOutput solve_hierarchy(const HierarchyInput& in, const Fallback& fallba
       m_mat.noalias() = sw.asDiagonal() * (a_k * z_basis);
     }
     c = (in.b.segment(i0, mk) - a_k * x).cwiseProduct(sw);
+    if (mk >= r) {
+      TallAnswer ta = tall_level(m_mat, c, identity ? nullptr : &z_basis, x, lam, in, limits,
+                                 excess, force_fallback);
+      if (ta.done) {
+        // The whole of the remaining freedom is used: no null space below.
+        x = std::move(ta.x);
+        excess = ta.excess;
+        r = 0;
+        out.status.push_back(ta.status);
+        out.iterations.push_back(ta.iterations);
+        out.ranks.push_back(static_cast<int>(m_mat.cols()));
+        out.times.push_back(seconds_since(t0));
+        continue;
+      }
+    }
     // z = V y with M = U S V': the level's Hessian becomes diag(s^2 + lambda).  The whole of V
     // is needed (its last columns span the next null space), U only up to the rank.
     level_decompose(m_mat, identity ? nullptr : &z_basis, u_mat, s, zv);
