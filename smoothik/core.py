@@ -1,8 +1,11 @@
 """Which implementation solves the level hierarchy: the compiled core or the Python reference.
 
 ``core="compiled"`` (the default) runs :func:`smoothik._core.solve_hierarchy`, a C++ port of
-:func:`smoothik.hierarchy.nullspace.solve_levels`: the same SVD per level with the same rank
-decision (singular values ``> rank_tol · max(1, σ_max)``), the same closed form when no bound
+:func:`smoothik.hierarchy.nullspace.solve_levels`: the same decomposition per level with the
+same rank decision (singular values ``> rank_tol · max(1, σ_max)``), computed the cheap way that
+is accurate for the level (``docs/design.md`` §17: zero columns split off, reflectors applied
+to the null-space basis, small SVDs by eigenvectors and one-sided Jacobi sweeps, a tall level
+of certified full rank by a Cholesky factor of its Hessian), the same closed form when no bound
 binds, and for a bounded level an exact dual active-set method (Goldfarb–Idnani, written for
 smoothik) whose answer is accepted only when it passes the optimality check of the Python
 reference (:func:`smoothik.hierarchy.qp_solvers.kkt_ok`) and stays within the bounds.  A level
@@ -12,6 +15,9 @@ whose compiled answer fails that check is handed to the Python chain
 chain's own status when that says more than solved).  Arguments that are already what the
 validation would make of them go to the extension without copies (:func:`solve_fast`), the
 levels as tuples or :class:`~smoothik.problem.LevelRows`.
+
+The same switch chooses who builds the frame tasks' rows (:attr:`smoothik.Kinematics.core`,
+set by the IK): :func:`smoothik._core.frame_rows` or the NumPy reference.
 
 ``core="python"`` is the reference implementation, unchanged.
 

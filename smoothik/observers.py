@@ -102,13 +102,9 @@ class ObserverSet:
         oth = np.array([i for i, o in enumerate(obs) if not isinstance(o.shape, Sphere)], dtype=int)
         centres = np.array([obs[i].shape.center for i in sph]).reshape(-1, 3)
         radii = np.array([o.shape.radius if isinstance(o.shape, Sphere) else 0.0 for o in obs])
-        model = robot.model
         support = np.zeros((len(obs), robot.nv))
         for i, fid in enumerate(fids):
-            for jid in model.supports[model.frames[int(fid)].parentJoint]:
-                joint = model.joints[jid]
-                if joint.nv > 0:  # the universe (jid 0) has none
-                    support[i, joint.idx_v:joint.idx_v + joint.nv] = 1.0
+            support[i] = robot.frame_support(int(fid))
         is_sphere = np.zeros(len(obs), dtype=bool)
         is_sphere[sph] = True
         unique, slot = np.unique(fids, return_inverse=True)

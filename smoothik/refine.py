@@ -86,7 +86,7 @@ class Refiner:
         tasks = top.level.tasks
         meant = top.error + top.jacobian @ dq
         kin_next = self.robot.compute_kinematics(q_next, with_com=top.level.needs_com,
-                                               validate=False)
+                                               validate=False, core=self.solver.core)
         # Errors and Jacobians together (a pose task shares its rotation error between them);
         # only a miss below rounding leaves the Jacobians unused.
         rows = [t.error_and_jacobian(kin_next) for t in tasks]

@@ -64,15 +64,19 @@ class Kinematics:
     that stay as they were.
     """
 
-    __slots__ = ("robot", "q", "_data", "_com", "_com_jacobian", "_generation")
+    __slots__ = ("robot", "q", "core", "_data", "_com", "_com_jacobian", "_generation")
 
     def __init__(self, robot: Robot, q: np.ndarray, data: pin.Data, with_com: bool,
-                 generation: int | None = None) -> None:
+                 generation: int | None = None, core: str = "python") -> None:
         model = robot.model
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
         self.robot = robot
         self.q = q
+        #: Which implementation smoothik's frame tasks build their rows with from these
+        #: results: ``"compiled"`` (:func:`smoothik._core.frame_rows`, one call a task) or
+        #: ``"python"`` (the reference, NumPy and Pinocchio's Python API).
+        self.core = core
         self._data = data
         self._generation = generation
         if with_com:
@@ -216,6 +220,8 @@ class Robot:
         self._frame_ids = {name: i for i, name in enumerate(self.frame_names)}
         # Counts the computations on ``data``: a Kinematics of an earlier one is stale.
         self._kinematics_generation = 0
+        # frame index -> (nv,) support mask (frame_support), filled as frames are asked for.
+        self._frame_supports: dict[int, np.ndarray] = {}
         self.q0 = pin.neutral(model) if q0 is None else self.validate_q(q0, "q0").copy()
         self.q0.setflags(write=False)
         self.lower_limits = model.lowerPositionLimit.copy()
@@ -308,18 +314,35 @@ class Robot:
 
     # -- kinematics ------------------------------------------------------------------------------
     def compute_kinematics(self, q: np.ndarray, *, with_com: bool = True,
-                           validate: bool = True) -> Kinematics:
+                           validate: bool = True, core: str = "python") -> Kinematics:
         """Run Pinocchio once for ``q`` and return the :class:`Kinematics` view.
 
         The single place where kinematics is computed (placements, frame Jacobians, centre of
         mass and its Jacobian when ``with_com``).  A :class:`Kinematics` computed earlier
         becomes stale (see there).  ``validate=False`` skips the check of ``q`` for a
         configuration the caller made itself (an :meth:`integrate` of a checked one).
+        ``core`` (a resolved core name, see :mod:`smoothik.core`) is the implementation the
+        frame tasks build their rows with (:attr:`Kinematics.core`); the IK passes its own.
         """
         if validate:
             q = self.validate_q(q)
         self._kinematics_generation += 1
-        return Kinematics(self, q, self.data, with_com, self._kinematics_generation)
+        return Kinematics(self, q, self.data, with_com, self._kinematics_generation, core)
+
+    def frame_support(self, frame_id: int) -> np.ndarray:
+        """(nv,) 1.0 where a velocity coordinate moves the frame (the joints from the root to
+        its parent joint), else 0.0; read-only, computed once per frame of the model."""
+        support = self._frame_supports.get(frame_id)
+        if support is None:
+            model = self.model
+            support = np.zeros(model.nv)
+            for jid in model.supports[model.frames[frame_id].parentJoint]:
+                joint = model.joints[jid]
+                if joint.nv > 0:  # the universe (jid 0) has none
+                    support[joint.idx_v:joint.idx_v + joint.nv] = 1.0
+            support.setflags(write=False)
+            self._frame_supports[frame_id] = support
+        return support
 
     def frame_placements_at(self, q: np.ndarray) -> list[pin.SE3]:
         """Frame placements at ``q`` computed on the look-ahead data (``data`` is untouched).

@@ -437,14 +437,10 @@ class SelfCollision:
         if cached is not None:
             return cached
         obs = self.observers
-        model = robot.model
         fids = np.array([robot.frame_id(o.frame) for o in obs], dtype=int)
         support = np.zeros((len(obs), robot.nv))
         for i, fid in enumerate(fids):
-            for jid in model.supports[model.frames[int(fid)].parentJoint]:
-                joint = model.joints[jid]
-                if joint.nv > 0:
-                    support[i, joint.idx_v:joint.idx_v + joint.nv] = 1.0
+            support[i] = robot.frame_support(int(fid))
         seg_a, seg_b, radius = _segments(obs)
         index = {o.name: i for i, o in enumerate(obs)}
         if isinstance(self.pairs, str):

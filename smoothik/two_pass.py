@@ -336,7 +336,8 @@ class IK:
         motion = validate_obstacle_motion(obstacle_motion, len(batch))
         oset = self._observers(observers)
         kin = self.robot.compute_kinematics(q, validate=False,
-                                            with_com=any(lv.needs_com for lv in levels))
+                                            with_com=any(lv.needs_com for lv in levels),
+                                            core=self.solver.core)
         return UpdateContext.measure(kin, levels, self.limits.bounds(q), batch, oset, motion,
                                      self_collision, self.mode,
                                      tuple(name for name, *_ in outside), self.solver.core)

@@ -253,9 +253,10 @@ def record_floor(setup: SceneSetup, mode: str, steps: int, **ik_overrides: Any) 
 
     original = robot.compute_kinematics
 
-    def recording(q: np.ndarray, *, with_com: bool = True, validate: bool = True) -> Kinematics:
+    def recording(q: np.ndarray, *, with_com: bool = True, validate: bool = True,
+                  core: str = "python") -> Kinematics:
         calls.append((np.array(q, dtype=float), with_com))
-        return original(q, with_com=with_com, validate=validate)
+        return original(q, with_com=with_com, validate=validate, core=core)
 
     kin_per_update: list[tuple[KinematicsCall, ...]] = []
     qps_per_update: list[tuple[LevelQP, ...]] = []

@@ -189,6 +189,11 @@ class Task(abc.ABC):
     def compute_rows(self, kin: Kinematics) -> TaskRows:
         """Rows ``A x ≈ b`` for the level: ``A = J``, ``b = asked_step(e)``, weights ``w``."""
         error, jacobian = self.error_and_jacobian(kin)
+        if type(self).__module__.startswith(_OWN_TASK_MODULES):
+            # smoothik's own tasks give float64 rows of the right shapes, finite at finite
+            # kinematics (q and the targets were validated): nothing to check on every update.
+            return TaskRows(jacobian, self.asked_step(error), self._row_weights(error.size),
+                            self.effector(kin), error)
         error = np.asarray(error, dtype=float)
         A = np.asarray(jacobian, dtype=float)
         nv = kin.robot.nv

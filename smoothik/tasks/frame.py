@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 import pinocchio as pin
 
+from smoothik import core as _core_switch
 from smoothik.errors import InvalidInput
 from smoothik.tasks.base import Effector, Task, as_rotation, as_vector, clamp_norm
 
@@ -37,6 +38,26 @@ def _as_placement(value: object) -> pin.SE3:
     as_vector(value.translation, "target.translation", 3)
     as_rotation(value.rotation, "target.rotation")
     return value.copy()
+
+
+# Kinds of smoothik._core.frame_rows.
+_POSE, _POSITION, _ORIENTATION = 0, 1, 2
+_ORIGIN = np.zeros(3)
+_ORIGIN.setflags(write=False)
+_IDENTITY = np.eye(3)  # the target rotation a position task does not have
+_IDENTITY.setflags(write=False)
+
+
+def _compiled_rows(kin: Kinematics, frame_id: int, kind: int, target_rotation: np.ndarray,
+                   target_position: np.ndarray,
+                   local_point: np.ndarray = _ORIGIN) -> tuple[np.ndarray, np.ndarray]:
+    """(error, Jacobian) of a frame task by the compiled core, from the joint Jacobians and the
+    frame's placement Pinocchio computed for ``kin`` (equal to the NumPy rows to rounding)."""
+    data = kin.data
+    placement = data.oMf[frame_id]
+    return _core_switch.extension().frame_rows(
+        data.J, kin.robot.frame_support(frame_id), placement.rotation, placement.translation,
+        local_point, target_rotation, target_position, kind)
 
 
 def _rotation_error_and_jacobian(
@@ -93,6 +114,12 @@ class PositionTask(Task):
 
     def compute_jacobian(self, kin: Kinematics) -> np.ndarray:
         return kin.point_jacobian(kin.robot.frame_id(self.frame), self.local_point)
+
+    def error_and_jacobian(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
+        if kin.core != "compiled" or not self._own_pair(PositionTask):
+            return super().error_and_jacobian(kin)
+        return _compiled_rows(kin, kin.robot.frame_id(self.frame), _POSITION, _IDENTITY,
+                              self.target, self.local_point)
 
     def asked_step(self, error: np.ndarray) -> np.ndarray:
         return clamp_norm(-self.gain * error, self.max_step)
@@ -153,6 +180,8 @@ class OrientationTask(Task):
         if not self._own_pair(OrientationTask):
             return super().error_and_jacobian(kin)
         fid = kin.robot.frame_id(self.frame)
+        if kin.core == "compiled":
+            return _compiled_rows(kin, fid, _ORIENTATION, self.target_rotation, _ORIGIN)
         R = kin.frame_placement(fid, copy=False).rotation
         return _rotation_error_and_jacobian(R, self.target_rotation, kin.frame_jacobian(fid)[3:])
 
@@ -221,11 +250,12 @@ class FrameTask(Task):
         if not self._own_pair(FrameTask):
             return super().error_and_jacobian(kin)
         fid = kin.robot.frame_id(self.frame)
+        if kin.core == "compiled":
+            return _compiled_rows(kin, fid, _POSE, self.target.rotation, self.target.translation)
         oMf = kin.frame_placement(fid, copy=False)
-        J = kin.frame_jacobian(fid)
-        e_rot, J_rot = _rotation_error_and_jacobian(oMf.rotation, self.target.rotation, J[3:])
-        return (np.concatenate([oMf.translation - self.target.translation, e_rot]),
-                np.vstack([J[:3], J_rot]))
+        J = kin.frame_jacobian(fid)  # a new array: its angular rows are replaced in place
+        e_rot, J[3:] = _rotation_error_and_jacobian(oMf.rotation, self.target.rotation, J[3:])
+        return np.concatenate([oMf.translation - self.target.translation, e_rot]), J
 
     def asked_step(self, error: np.ndarray) -> np.ndarray:
         step = -self.gain * error

@@ -71,6 +71,15 @@ class PostureTask(Task):
         J = pin.dDifference(kin.robot.model, self.q_ref, kin.q, pin.ArgumentPosition.ARG1)
         return J[_actuated_v(kin.robot)]
 
+    def error_and_jacobian(self, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
+        # One check and one index lookup for both.
+        if not self._own_pair(PostureTask):
+            return super().error_and_jacobian(kin)
+        self._check(kin)
+        model, rows = kin.robot.model, _actuated_v(kin.robot)
+        J = pin.dDifference(model, self.q_ref, kin.q, pin.ArgumentPosition.ARG1)
+        return pin.difference(model, self.q_ref, kin.q)[rows], J[rows]
+
     def asked_step(self, error: np.ndarray) -> np.ndarray:
         return np.clip(-self.gain * error, -self.max_step, self.max_step)
 

@@ -16,6 +16,8 @@ using namespace nb::literals;
 
 // selfcollision.cpp
 void bind_self_collision(nb::module_& m);
+// task_rows.cpp
+void bind_task_rows(nb::module_& m);
 using smoothik::Mat;
 using smoothik::RMat;
 using smoothik::Vec;
@@ -212,9 +214,10 @@ nb::tuple dual_qp(VecRef h, VecRef g, RMatRef c, VecRef l, VecRef u, int max_ite
 
 NB_MODULE(_core, m) {
   m.doc() =
-      "smoothik's compiled hot path: the level hierarchy, its exact dual QP solver and the "
-      "self-collision kernels.";
+      "smoothik's compiled hot path: the level hierarchy, its exact dual QP solver, the frame "
+      "tasks' rows and the self-collision kernels.";
   bind_self_collision(m);
+  bind_task_rows(m);
   m.def("solve_hierarchy", &solve_hierarchy, "a"_a, "b"_a, "sqrt_w"_a, "starts"_a, "bounded"_a,
         "lower"_a, "upper"_a, "g_mat"_a, "g_lower"_a, "g_upper"_a, "damping"_a, "rank_tol"_a,
         "eps_abs"_a, "max_iter"_a, "fallback"_a.none(), "force_fallback"_a = false,
