@@ -3,6 +3,7 @@ both observer-motion modes."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -12,7 +13,7 @@ import smoothik as sik
 from smoothik.cli import main
 from smoothik.geometry import ObstacleBatch
 from smoothik.observers import ObserverSet, observe
-from smoothik.scenes import run_scene
+from smoothik.scenes import get_scene, run_scene
 from smoothik.scenes.chain import CHAIN_SPHERE_ZONE_M as ZONE_M
 from smoothik.scenes.chain import chain_observers
 
@@ -42,13 +43,28 @@ def test_chain_sphere_progressive_reaches_with_clearance(chain_sphere_runs):
     assert prog.min_clearance >= 3 * max(hard.min_clearance, 1e-4)
 
 
+# How deep the moving sphere gets into an observer [m].  The sphere comes 3.3 mm closer every
+# update; an observer it has entered may not go deeper (the guard) and is pushed out by its
+# promotion, so how deep it gets depends on when the promotions switch on, which rounding
+# decides in this grazing run: from starts 1e-9 rad apart, measured on both cores, -0.1 to
+# -0.9 mm with the exact observer motion and -0.3 to -1.6 mm with the linear prediction,
+# which lags the sphere.  The bounds hold for every start, not for a lucky one.
+MOVING_SPHERE_DEPTH_M = {"exact": 1e-3, "jacobian": 2e-3}
+
+
 @pytest.mark.parametrize("motion", MOTIONS)
 @pytest.mark.parametrize("mode", ["hard", "progressive"])
 def test_chain_moving_sphere_pushes_the_chain_aside_and_it_comes_back(mode, motion):
-    run = run_scene("chain-moving-sphere", mode=mode, observer_motion=motion)
-    assert run.min_clearance > -1e-3
-    assert run.extra["max_tip_deviation_m"] > 0.01  # the chain was really pushed
-    assert run.final_errors["tip position"] < 5e-3
+    scene = get_scene("chain-moving-sphere")
+    rng = np.random.default_rng(0)
+    for k in range(3):
+        setup = scene.build()
+        if k:  # the same start to rounding
+            setup = dataclasses.replace(setup, q0=setup.q0 + rng.uniform(-1e-9, 1e-9, 15))
+        run = run_scene(scene, mode=mode, observer_motion=motion, setup=setup)
+        assert run.min_clearance > -MOVING_SPHERE_DEPTH_M[motion]
+        assert run.extra["max_tip_deviation_m"] > 0.01  # the chain was really pushed
+        assert run.final_errors["tip position"] < 5e-3
 
 
 def test_chain_moving_sphere_none_penetrates():
