@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from smoothik import core as _core_switch
 from smoothik.errors import (
     FrameNotFound,
     InvalidInput,
@@ -326,6 +327,8 @@ class Robot:
         """
         if validate:
             q = self.validate_q(q)
+        if core != "python":  # an unknown name raises; "compiled" without the extension warns
+            core = _core_switch.resolve(core)
         self._kinematics_generation += 1
         return Kinematics(self, q, self.data, with_com, self._kinematics_generation, core)
 

@@ -121,3 +121,10 @@ def test_frame_rows_rejects_bad_shapes() -> None:
         ext.frame_rows(J, s, R, t, t, R, t, 3)
     e, A = ext.frame_rows(J, s, R, t, t, R, t, 0)
     assert e.shape == (6,) and A.shape == (6, 4) and not A.any()
+
+
+def test_kinematics_take_only_known_core_names() -> None:
+    robot = sik.load_robot("chain15")
+    with pytest.raises(sik.errors.UnknownName):
+        robot.compute_kinematics(robot.q0, core="fast")
+    assert robot.compute_kinematics(robot.q0).core == "python"

@@ -125,6 +125,16 @@ bool small_svd(const Mat& m_mat, Mat& u, Vec& s, Mat& v) {
   return true;
 }
 
+// small_svd, or Eigen's Jacobi SVD (after its own QR preconditioner) where that declines; M has
+// rows >= cols, so U thin and V full (cols x cols).
+void svd_of(const Mat& m_mat, Mat& u, Vec& s, Mat& v) {
+  if (small_svd(m_mat, u, s, v)) return;
+  Eigen::JacobiSVD<Mat> svd(m_mat, Eigen::ComputeThinU | Eigen::ComputeFullV);
+  u = svd.matrixU();
+  s = svd.singularValues();
+  v = svd.matrixV();
+}
+
 // M = U diag(s) V' with U thin (m x min(m, r)), V full (r x r), s sorted down; returns
 // zv = Z V (n x r), Z the null-space basis of the levels above (nullptr: Z = I, n = r).
 //
@@ -171,12 +181,7 @@ void level_decompose(const Mat& m_mat, const Mat* z_basis, Mat& u, Vec& s, Mat& 
     const Mat rt = qr.matrixQR().topRows(m).triangularView<Eigen::Upper>().toDenseMatrix()
                        .transpose();  // m x m
     Mat w;
-    if (!small_svd(rt, u, s, w)) {
-      Eigen::JacobiSVD<Mat> svd(rt, Eigen::ComputeFullU | Eigen::ComputeFullV);
-      u = svd.matrixU();
-      s = svd.singularValues();
-      w = svd.matrixV();
-    }
+    svd_of(rt, u, s, w);
     if (z_basis == nullptr) {
       zv = qr.householderQ();  // r x r
     } else {
@@ -187,13 +192,7 @@ void level_decompose(const Mat& m_mat, const Mat* z_basis, Mat& u, Vec& s, Mat& 
     return;
   }
   Mat v;
-  if (!small_svd(m_mat, u, s, v)) {
-    // Tall: Jacobi on M (after its own QR preconditioner); r x r V is thin and full alike.
-    Eigen::JacobiSVD<Mat> svd(m_mat, Eigen::ComputeThinU | Eigen::ComputeFullV);
-    u = svd.matrixU();
-    s = svd.singularValues();
-    v = svd.matrixV();
-  }
+  svd_of(m_mat, u, s, v);
   if (z_basis == nullptr) {
     zv = std::move(v);
   } else {

@@ -14,6 +14,8 @@
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
+#include "numpy_out.hpp"
+
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
@@ -30,7 +32,7 @@ using RMat3 = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;
 using Vec = Eigen::VectorXd;
 using CArr = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
 using IArr = nb::ndarray<const int64_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using Out = nb::ndarray<nb::numpy, double>;
+using Out = smoothik::NumpyOut;
 
 constexpr double kEps = 1e-18;  // squared length below which a segment is a point [m²]
 
@@ -48,14 +50,7 @@ double dot3(const double* u, const double* v) { return (u[0] * v[0] + u[2] * v[2
 // Euclidean norm as np.add.reduce / np.linalg.norm sum a row of three: in order.
 double norm3(const double* u) { return std::sqrt((u[0] * u[0] + u[1] * u[1]) + u[2] * u[2]); }
 
-// A new (rows, cols[, depth]) float64 NumPy array owning its buffer.
-Out new_array(std::initializer_list<size_t> shape, double*& data) {
-  size_t n = 1;
-  for (size_t s : shape) n *= s;
-  data = new double[n ? n : 1];
-  nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
-  return Out(data, shape.size(), shape.begin(), owner);
-}
+using smoothik::new_array;
 
 class SelfKernel {
  public:

@@ -10,6 +10,8 @@
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/tuple.h>
 
+#include "numpy_out.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
@@ -24,7 +26,7 @@ namespace {
 // Any strides: Pinocchio's arrays come column-major, a user's targets either way.
 using In2 = nb::ndarray<const double, nb::ndim<2>, nb::device::cpu>;
 using In1 = nb::ndarray<const double, nb::ndim<1>, nb::device::cpu>;
-using Out = nb::ndarray<nb::numpy, double>;
+using Out = smoothik::NumpyOut;
 
 enum Kind : int { kPose = 0, kPosition = 1, kOrientation = 2 };
 
@@ -53,14 +55,7 @@ void read3(const In1& x, const char* name, double out[3]) {
   for (int i = 0; i < 3; ++i) out[i] = x.data()[i * s];
 }
 
-// A new float64 NumPy array owning its buffer.
-Out new_array(std::initializer_list<size_t> shape, double*& data) {
-  size_t n = 1;
-  for (size_t s : shape) n *= s;
-  data = new double[n ? n : 1];
-  nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
-  return Out(data, shape.size(), shape.begin(), owner);
-}
+using smoothik::new_array;
 
 // w = log3(R) [rad] and its angle theta = |w|.  atan2 of (sin, cos) is accurate at every angle;
 // near pi, where R - R' vanishes, the axis comes from the symmetric part (1 - cos) a a'.
