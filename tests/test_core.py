@@ -169,9 +169,8 @@ def test_compiled_runs_keep_joint_limits_and_clearance(name: str) -> None:
 
 @st.composite
 def stacks(draw: st.DrawFn) -> tuple[Any, ...]:
-    """Rank-deficient bounded stacks: A = B C with rank below the rows, zero columns, boxes that
-    may bind, fixed and unbounded coordinates, weights, general inequalities feasible at the
-    start."""
+    """Rank-deficient bounded stacks: A = B C with rank below the rows, boxes that may bind,
+    fixed and unbounded coordinates, weights, general inequalities feasible at the start."""
     seed = draw(st.integers(0, 2**32 - 1))
     rng = np.random.default_rng(seed)
     n = draw(st.integers(2, 12))
@@ -180,10 +179,6 @@ def stacks(draw: st.DrawFn) -> tuple[Any, ...]:
         m = draw(st.integers(1, 7))
         rank = draw(st.integers(0, min(m, n)))
         a = rng.standard_normal((m, rank)) @ rng.standard_normal((rank, n))
-        if draw(st.booleans()):
-            # Columns a level does not move (a feet level and the arms): the compiled core
-            # splits them off a first level.
-            a[:, rng.random(n) < 0.4] = 0.0
         b = rng.standard_normal(m)
         kind = draw(st.sampled_from(["none", "scalar", "rows"]))
         if kind == "none":
@@ -221,6 +216,29 @@ def stacks(draw: st.DrawFn) -> tuple[Any, ...]:
 @given(problem=stacks())
 def test_both_cores_agree_on_random_rank_deficient_bounded_stacks(problem: tuple[Any, ...]) -> None:
     _compare(problem, 1e-9, relative=True)
+
+
+@needs_core
+@pytest.mark.parametrize("seed", range(40))
+def test_both_cores_agree_when_a_first_level_leaves_columns_untouched(seed: int) -> None:
+    # A feet level does not move the arms: the compiled core splits the zero columns off a
+    # first level.  Below it a dense level and a posture-like level move every column, so no
+    # direction is left to the damping alone (where the reference's QP tolerance, not the
+    # split, would decide the digits).
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(4, 14))
+    m1 = int(rng.integers(1, n))
+    a1 = rng.standard_normal((m1, n))
+    a1[:, rng.permutation(n)[:int(rng.integers(1, n))]] = 0.0
+    if m1 > 1 and rng.random() < 0.5:
+        a1[-1] = a1[0]  # rank-deficient, as two feet rows can be
+    m2 = int(rng.integers(1, 4))
+    levels = [(a1, rng.standard_normal(m1)), (rng.standard_normal((m2, n)),
+              rng.standard_normal(m2), 2.0), (np.eye(n), rng.standard_normal(n), 0.1)]
+    width = float(rng.choice([0.05, 0.3, 2.0]))
+    lower, upper = -width * rng.uniform(0.2, 1.0, n), width * rng.uniform(0.2, 1.0, n)
+    _compare((levels, lower, upper, float(rng.choice([1e-6, 1e-3])), None, 1e-9), 1e-9,
+             relative=True)
 
 
 @needs_core

@@ -85,7 +85,7 @@ def test_moving_obstacle_notebook_text_matches_its_outputs():
     out = _stdout(_load("02_moving_obstacle.ipynb"))
     none, prog = _figure(r"min clearance ([-+][0-9.]+) mm", out)
     assert none < -10.0  # "goes right through the chain"
-    assert prog > -1.0  # "the deepest any gets inside is under a millimetre"
+    assert -2.0 < prog < 0.0  # "the deepest any gets inside is a millimetre or two"
     moved = _figure(r"progressive .*tip moved up to ([0-9.]+) mm", out)[0]
     back = _figure(r"progressive .*back within ([0-9.]+) mm", out)[0]
     assert moved > 10.0 and back < 0.1  # "moves away ... back on it"

@@ -56,4 +56,7 @@ def test_self_collision_notebook_is_stored_with_outputs_that_match_its_text() ->
     none, prog = (float(v) for v in re.findall(r"closest pair ([-+][0-9.]+) mm", out))
     assert none < -200.0  # "about a quarter of a metre inside"
     assert prog >= -0.1  # "no pair deeper than the guard's 0.1 mm tolerance"
-    assert "('left hand', 'right hand', 'posture')" in out
+    # "the feet stay met ... names the centre of mass with the hands and the posture"
+    assert "('centre of mass', 'left hand', 'right hand', 'posture')" in out
+    feet = re.search(r"progressive .*feet within ([0-9.e+-]+) m", out)
+    assert feet is not None and float(feet.group(1)) < 1e-6

@@ -213,9 +213,9 @@ struct TallAnswer {
 // Cholesky factor H = L L' gives the closed form and, for the dual QP, J0 = L^-T, several
 // times cheaper than the eigenvectors of M'M.  The factor certifies the rank the reference's
 // SVD finds: lambda_min(H) >= 1 / |L^-1|_F² and s_max² <= trace(M'M), so when
-// 1 / |L^-1|_F² - lambda > 1e-4 trace(M'M) (s_min / s_max > 1e-2 / sqrt(r): the squared
-// condition costs no accuracy at 1e-9) and > (10 rank_tol max(1, s_max))², every singular value
-// is above the rank tolerance.  Otherwise, or if the QP's answer fails its checks, `done` is
+// 1 / |L^-1|_F² - lambda > 1e-4 trace(M'M) (then s_min / s_max > 1e-2: the squared condition
+// costs no accuracy at 1e-9) and > (10 rank_tol max(1, s_max))², every singular value is above
+// the rank tolerance.  Otherwise, or if the QP's answer fails its checks, `done` is
 // false and the level goes the rotated way (whose failures reach the Python chain).
 TallAnswer tall_level(const Mat& m_mat, const Vec& c, const Mat* z_basis, const Vec& x,
                       double lam, const HierarchyInput& in, const Limits& limits, double excess,
