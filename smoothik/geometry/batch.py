@@ -18,7 +18,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from smoothik.errors import InvalidInput
 from smoothik.geometry.base import FloatArray, Obstacle, Packed, check_obstacle
@@ -89,11 +89,12 @@ class ObstacleBatch:
         for k, o in enumerate(self.obstacles):
             members.setdefault(type(check_obstacle(o)), []).append(k)
         self.zones = readonly(np.array([o.zone for o in self.obstacles], dtype=np.float64))
-        groups: list[tuple[slice | FloatArray, _Kernel, Packed]] = []
+        groups: list[tuple[slice | NDArray[np.intp], _Kernel, Packed]] = []
         for kind, idx in members.items():
             # A contiguous run of columns is written through a slice (no fancy-index scatter).
-            cols: slice | FloatArray = (
-                slice(idx[0], idx[-1] + 1) if idx[-1] - idx[0] + 1 == len(idx) else np.array(idx)
+            cols: slice | NDArray[np.intp] = (
+                slice(idx[0], idx[-1] + 1) if idx[-1] - idx[0] + 1 == len(idx)
+                else np.array(idx, dtype=np.intp)
             )
             groups.append((cols, kind.kernel, kind.pack([self.obstacles[k] for k in idx])))
         self._groups = tuple(groups)
