@@ -34,6 +34,9 @@ EXACT_FIRST = ("daqp", "proxsuite")
 # two Python orders differ by up to 1.5e-9 there and the compiled core by up to 6.7e-9 [rad].
 SCENE_DQ_TOL = 1e-7
 RES_TOL = 1e-9
+# Scene level problems: every level's objective, where a damping-only direction moves a
+# residual by more than RES_TOL (see _compare).
+SCENE_OBJECTIVE_TOL = 1e-9
 BOUND_TOL = 1e-9
 
 # The tests that need the extension; the installation tests below run without it too.
@@ -56,7 +59,30 @@ def _same_statuses(python: tuple[str, ...], compiled: tuple[str, ...]) -> bool:
     return [norm.get(s, s) for s in python] == [norm.get(s, s) for s in compiled]
 
 
-def _compare(problem: tuple[Any, ...], dq_tol: float, relative: bool) -> None:
+def _level_objectives(levels: Any, damping: float, x: np.ndarray) -> np.ndarray:
+    """Each level's objective ``½‖A_k x − b_k‖²_W + ½ λ‖x‖²`` at ``x``."""
+    out = []
+    for level in levels:
+        A, b = np.asarray(level[0], dtype=float), np.asarray(level[1], dtype=float)
+        w = np.broadcast_to(np.asarray(level[2] if len(level) > 2 else 1.0, dtype=float),
+                            b.shape)
+        r = A @ x - b
+        out.append(0.5 * float(np.sum(w * r * r)) + 0.5 * damping * float(x @ x))
+    return np.array(out)
+
+
+def _compare(problem: tuple[Any, ...], dq_tol: float, relative: bool,
+             objective_tol: float | None = None) -> None:
+    """The compiled answer against the reference's: statuses, ranks, Δq, residuals, bounds.
+
+    ``objective_tol``: where a residual differs by more than RES_TOL, accept it when every
+    level's objective agrees to ``objective_tol`` (relative to max(1, f)).  For the scenes'
+    problems, whose last levels steer directions that the levels above leave damping-only
+    (curvature 1e-6): a 5e-16 difference in a higher level's objective then moves the last
+    level's residual by 1e-9 (g1-obstacles, on one machine of this kind: 1.8e-9 in a residual
+    of 0.26, every level's objective equal to 1.5e-8 relative, the two Python QP orders
+    1.5e-10 apart).
+    """
     levels, lower, upper, damping, ineq, eps_abs = problem
     ref = HierarchySolver(core="python", eps_abs=eps_abs, qp_solver=EXACT_FIRST).solve(
         levels, lower, upper, damping, ineq)
@@ -66,8 +92,13 @@ def _compare(problem: tuple[Any, ...], dq_tol: float, relative: bool) -> None:
     assert ref.ranks == got.ranks
     scale = max(1.0, float(np.abs(ref.x).max())) if relative else 1.0
     assert np.abs(got.x - ref.x).max() <= dq_tol * scale
-    assert np.all(np.abs(got.residuals - ref.residuals)
-                  <= RES_TOL * np.maximum(1.0, ref.residuals))
+    residuals_agree = np.all(np.abs(got.residuals - ref.residuals)
+                             <= RES_TOL * np.maximum(1.0, ref.residuals))
+    if not residuals_agree and objective_tol is not None:
+        f_ref = _level_objectives(levels, damping, ref.x)
+        f_got = _level_objectives(levels, damping, got.x)
+        residuals_agree = np.all(np.abs(f_got - f_ref) <= objective_tol * np.maximum(1.0, f_ref))
+    assert residuals_agree, (got.residuals, ref.residuals)
     if lower is not None:
         assert np.all(got.x >= lower - BOUND_TOL) and np.all(got.x <= upper + BOUND_TOL)
     if ineq is not None:
@@ -124,7 +155,7 @@ def test_both_cores_solve_every_scene_problem_alike(name: str) -> None:
                 for p in _record_scene(name, min(25, scene.default_steps), mode)]
     assert problems
     for problem in problems:
-        _compare(problem, SCENE_DQ_TOL, relative=False)
+        _compare(problem, SCENE_DQ_TOL, relative=False, objective_tol=SCENE_OBJECTIVE_TOL)
 
 
 @needs_core
