@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from smoothik import core as _core_switch
 from smoothik.errors import InvalidInput
 from smoothik.robot import Robot
 
@@ -78,8 +79,15 @@ class JointLimits:
             tuple(names),
         )
 
-    def bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(lower, upper)`` on ``Δq`` at ``q`` (size nv each)."""
+    def bounds(self, q: np.ndarray, core: str = "python") -> tuple[np.ndarray, np.ndarray]:
+        """``(lower, upper)`` on ``Δq`` at ``q`` (size nv each) [rad or m].
+
+        ``core="compiled"`` (a resolved core name, :mod:`smoothik.core`) computes them in one
+        call (:meth:`bounds_and_outside`), the same values bit for bit.
+        """
+        if core == "compiled":
+            lower, upper, _ = self.bounds_and_outside(q, 0.0)
+            return lower, upper
         lower = -self.max_step.copy()
         upper = self.max_step.copy()
         qi = q[self.idx_q]
@@ -91,6 +99,14 @@ class JointLimits:
         lower[self.idx_v] = np.minimum(np.maximum(lo, -cap), cap)
         upper[self.idx_v] = np.maximum(np.minimum(hi, cap), -cap)
         return lower, upper
+
+    def bounds_and_outside(self, q: np.ndarray,
+                           tol: float) -> tuple[np.ndarray, np.ndarray, int]:
+        """:meth:`bounds` by the compiled core (:func:`smoothik._core.joint_bounds`, the same
+        arithmetic) and the number of joints of ``q`` beyond their limits by more than ``tol``
+        [rad or m]: one call where an update used ten NumPy calls."""
+        return _core_switch.extension().joint_bounds(q, self.idx_q, self.idx_v, self.lower_q,
+                                                     self.upper_q, self.max_step, float(tol))
 
     def outside_v(self, q: np.ndarray) -> np.ndarray:
         """Velocity indices of the joints of ``q`` beyond their limits."""

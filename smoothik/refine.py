@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from smoothik import core as _core_switch
 from smoothik.geometry import ObstacleBatch
 from smoothik.guard import approach_limits
 from smoothik.hierarchy import HierarchySolver
@@ -22,7 +23,7 @@ from smoothik.limits import JointLimits
 from smoothik.observers import ObserverSet, observe
 from smoothik.problem import HierarchyProblem, LevelRows
 from smoothik.robot import Robot
-from smoothik.stack import Stack
+from smoothik.stack import Stack, level_items
 from smoothik.tasks.base import Level
 
 __all__ = ["Refiner", "TopLevel"]
@@ -85,21 +86,35 @@ class Refiner:
         """
         tasks = top.level.tasks
         meant = top.error + top.jacobian @ dq
+        core = self.solver.core
         kin_next = self.robot.compute_kinematics(q_next, with_com=top.level.needs_com,
-                                               validate=False, core=self.solver.core)
+                                               validate=False, core=core)
         # Errors and Jacobians together (a pose task shares its rotation error between them);
         # only a miss below rounding leaves the Jacobians unused.
-        rows = [t.error_and_jacobian(kin_next) for t in tasks]
-        miss = meant - np.concatenate([e for e, _ in rows])
-        if float(np.max(np.abs(miss), initial=0.0)) < _MISS_TOL:
-            return q_next
-        A = np.vstack([J for _, J in rows])
-        lower, upper = self.limits.bounds(q_next)
+        if core == "compiled":  # the level's rows and the miss in one call
+            data = kin_next.data
+            rows = _core_switch.extension().refine_rows(
+                level_items(top.level, kin_next), data.J, data.oMf, kin_next._com,
+                kin_next._com_jacobian, q_next, meant, _MISS_TOL)
+            if rows is None:
+                return q_next
+            A, miss = rows
+        else:
+            pairs_of_rows = [t.error_and_jacobian(kin_next) for t in tasks]
+            miss = meant - np.concatenate([e for e, _ in pairs_of_rows])
+            if float(np.max(np.abs(miss), initial=0.0)) < _MISS_TOL:
+                return q_next
+            A = np.vstack([J for _, J in pairs_of_rows])
+        if core == "compiled":
+            lower, upper, n_outside = self.limits.bounds_and_outside(q_next, 0.0)
+        else:
+            lower, upper = self.limits.bounds(q_next)
+            n_outside = 1  # found below
         # A joint still outside its limits at q' is being brought back at the step bound
         # already (Safeguards.outside_limits="recover"): the correction may not move it by
         # another step.
-        outside = self.limits.outside_v(q_next)
-        if outside.size:
+        if n_outside:
+            outside = self.limits.outside_v(q_next)
             lower[outside] = upper[outside] = 0.0
         inequalities = None
         if pairs is not None:  # the correction may not push an observer in either
@@ -109,5 +124,6 @@ class Refiner:
                 inequalities = inequalities.held_at(np.minimum(np.maximum(0.0, lower), upper))
         problem = HierarchyProblem((LevelRows(A, miss),), lower, upper, self.damping,
                                    inequalities)
-        delta = self.solver.solve_problem(problem).x
+        # Trusted: rows of checked tasks, the joint bounds, the IK's damping and guard rows.
+        delta = self.solver.solve_problem(problem, trusted=True).x
         return self.robot.integrate(q_next, delta)

@@ -9,15 +9,18 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from smoothik import core as _core_switch
 from smoothik.correction import OverlapRule, correct
 from smoothik.errors import EmptyStack, InvalidInput
 from smoothik.geometry import MovingObstacle, Obstacle, ObstacleBatch
 from smoothik.problem import LevelRows
 from smoothik.robot import Kinematics
 from smoothik.tasks.base import Level, Task
+from smoothik.tasks.specs import task_spec
 from smoothik.viscosity import ViscosityLaw
 
 
@@ -71,7 +74,85 @@ def validate_obstacles(obstacles: Sequence[Obstacle] | Obstacle) -> tuple[Obstac
 
 
 def build_stack(levels: Sequence[Level], kin: Kinematics) -> Stack:
-    """Rows of every task at the configuration of ``kin``, stacked level by level."""
+    """Rows of every task at the configuration of ``kin``, stacked level by level.
+
+    With ``kin.core == "compiled"`` smoothik's own tasks' rows come from one call into the
+    compiled core (:func:`_compiled_stack`); the reference is :func:`reference_stack`.
+    """
+    if kin.core == "compiled":
+        return _compiled_stack(levels, kin)
+    return reference_stack(levels, kin)
+
+
+def _compiled_stack(levels: Sequence[Level], kin: Kinematics) -> Stack:
+    """:func:`reference_stack` by :func:`smoothik._core.stack_rows`: each own task as its
+    :class:`~smoothik.tasks.specs.task_spec`, any other task's rows from its own methods (and
+    copied in place); equal to the reference to rounding (tests/test_task_rows.py)."""
+    data = kin.data  # checks that kin is current
+    # (task, level, row, point) of every effector in stack order.
+    effectors: list[tuple[Task, int, int, Any]] = []
+    items = [level_items(level, kin, k, effectors) for k, level in enumerate(levels)]
+    rows_of_levels, points = _core_switch.extension().stack_rows(
+        items, data.J, data.oMf, kin._com, kin._com_jacobian, kin.q)
+    refs = []
+    n = 0  # the core's points, one per spec effector
+    for task, k, row, point in effectors:
+        if isinstance(point, _SpecPoint):
+            # A point off the frame's origin as the reference computes it (t + R p: NumPy's
+            # order of the sums), so that pass 1's corrections see the same bits.
+            point = (points[n] if point.local is None
+                     else kin.point_position(point.frame, point.local))
+            n += 1
+        refs.append(EffectorRef(task, k, row, point))
+    return Stack(tuple(LevelRows(A, b, w) for A, b, w, _ in rows_of_levels), tuple(refs),
+                 tuple(e for *_, e in rows_of_levels))
+
+
+@dataclass(frozen=True)
+class _SpecPoint:
+    """Where a TaskSpec's effector point comes from: the core (``local`` None: the frame's
+    origin), or the frame's placement and ``local`` [m]."""
+
+    frame: int
+    local: np.ndarray | None
+
+
+def level_items(level: Level, kin: Kinematics, k: int = 0,
+                effectors: list[tuple[Task, int, int, Any]] | None = None) -> list[Any]:
+    """A level's tasks for :func:`smoothik._core.stack_rows`: each own task's
+    :func:`~smoothik.tasks.specs.task_spec`, any other task's rows ``(A, b, w, e)`` from its
+    own :meth:`~smoothik.tasks.base.Task.compute_rows`.  Appends ``(task, k, row, point)`` to
+    ``effectors`` for every effector (``point`` a :class:`_SpecPoint` for a spec's)."""
+    robot = kin.robot
+    row = 0
+    items: list[Any] = []
+    for task in level.tasks:
+        spec = task_spec(task, robot)
+        if spec is None:
+            rows = task.compute_rows(kin)
+            error = (rows.error if rows.error is not None
+                     else np.asarray(task.compute_error(kin), dtype=float))
+            m = rows.b.size
+            items.append((np.ascontiguousarray(rows.A, dtype=float),
+                          np.ascontiguousarray(rows.b, dtype=float),
+                          np.ascontiguousarray(np.broadcast_to(rows.w, (m,)), dtype=float),
+                          np.ascontiguousarray(error, dtype=float)))
+            if rows.effector is not None and effectors is not None:
+                effectors.append((task, k, row + rows.effector.row, rows.effector.point))
+        else:
+            m = spec.rows
+            items.append(spec)
+            if spec.effector and effectors is not None:
+                local = getattr(task, "local_point", None)
+                effectors.append((task, k, row, _SpecPoint(
+                    spec.frame, local if local is not None and local.any() else None)))
+        row += m
+    return items
+
+
+def reference_stack(levels: Sequence[Level], kin: Kinematics) -> Stack:
+    """Rows of every task at the configuration of ``kin``, stacked level by level, each task's
+    from its own :meth:`~smoothik.tasks.base.Task.compute_rows` (the Python reference)."""
     rows_of_levels = []
     errors = []
     effectors = []

@@ -328,7 +328,12 @@ class IK:
         if self_collision is not None and not isinstance(self_collision, SelfCollision):
             raise InvalidInput("self_collision", self_collision, "a smoothik.SelfCollision")
         q = self.robot.validate_q(q)
-        outside = self.limits.outside(q, LIMIT_TOL)
+        if self.solver.core == "compiled":  # the bounds, and the joints outside counted
+            lower, upper, n_outside = self.limits.bounds_and_outside(q, LIMIT_TOL)
+            outside = self.limits.outside(q, LIMIT_TOL) if n_outside else []
+        else:
+            lower, upper = self.limits.bounds(q)
+            outside = self.limits.outside(q, LIMIT_TOL)
         if outside and self.safeguards.outside_limits == "raise":
             raise OutsideLimits(outside, LIMIT_TOL)
         levels = validate_levels(levels)
@@ -338,7 +343,7 @@ class IK:
         kin = self.robot.compute_kinematics(q, validate=False,
                                             with_com=any(lv.needs_com for lv in levels),
                                             core=self.solver.core)
-        return UpdateContext.measure(kin, levels, self.limits.bounds(q), batch, oset, motion,
+        return UpdateContext.measure(kin, levels, (lower, upper), batch, oset, motion,
                                      self_collision, self.mode,
                                      tuple(name for name, *_ in outside), self.solver.core)
 

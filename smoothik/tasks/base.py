@@ -182,8 +182,16 @@ class Task(abc.ABC):
             return dataclasses.replace(self, **fields)
         new = object.__new__(cls)
         new.__dict__.update(self.__dict__)
+        new.__dict__.pop("_spec", None)  # the compiled core's view of the old target
         new.__dict__.update(fields)  # frozen: set as dataclasses' own __init__ does
         return new
+
+    def __getstate__(self) -> dict[str, Any]:
+        # Without the compiled core's view of the task (smoothik.tasks.specs): it is remade
+        # where the task is used (another process, another robot).
+        state = dict(self.__dict__)
+        state.pop("_spec", None)
+        return state
 
     # -- derived -------------------------------------------------------------------------------
     def compute_rows(self, kin: Kinematics) -> TaskRows:

@@ -1,0 +1,220 @@
+"""A whole stack's rows by the compiled core (smoothik._core.stack_rows) against the reference.
+
+``build_stack`` on kinematics of the compiled core makes one call for every task of smoothik's
+own (:mod:`smoothik.tasks.specs`); :func:`smoothik.stack.reference_stack` asks each task's own
+``compute_rows``.  With the compiled frame rows on both sides the two must agree bit for bit
+(the right-hand sides, clamps, weights, the centre of mass's and the joints' rows repeat the
+reference's arithmetic); against the pure Python kinematics, to rounding.  The joint bounds
+(smoothik._core.joint_bounds) and the refinement's rows (refine_rows) likewise.
+"""
+
+from __future__ import annotations
+
+import pickle
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import smoothik as sik
+from smoothik import core
+from smoothik.errors import FrameNotFound, InvalidInput
+from smoothik.hierarchy import HierarchySolver
+from smoothik.limits import JointLimits
+from smoothik.refine import Refiner, TopLevel
+from smoothik.scenes import get_scene
+from smoothik.stack import build_stack, reference_stack
+from smoothik.tasks.specs import task_spec
+
+needs_core = pytest.mark.skipif(not core.available(), reason="compiled core not built")
+TOL = 1e-11  # [m], [rad]; [m or rad per unit of Δq] for Jacobians
+
+
+@dataclass(frozen=True)
+class _Height(sik.Task):
+    """A task defined outside smoothik: the height of a frame's origin [m]."""
+
+    frame: str = ""
+    height: float = 0.0
+
+    def compute_error(self, kin: sik.Kinematics) -> np.ndarray:
+        fid = kin.robot.frame_id(self.frame)
+        return np.array([kin.frame_placement(fid, copy=False).translation[2] - self.height])
+
+    def compute_jacobian(self, kin: sik.Kinematics) -> np.ndarray:
+        return kin.frame_jacobian(kin.robot.frame_id(self.frame))[2:3]
+
+
+class _ShiftedPosition(sik.PositionTask):
+    """A subclass of an own task that changes its error: its rows must be its own."""
+
+    def compute_error(self, kin: sik.Kinematics) -> np.ndarray:
+        return super().compute_error(kin) + 0.01
+
+
+def _levels(robot: sik.Robot, rng: np.random.Generator, far: bool) -> list[sik.Level]:
+    """Every kind of task on random frames, their targets near (no clamp) or far (clamped)."""
+    frames = [robot.frame_names[int(i)] for i in rng.integers(1, robot.model.nframes, 5)]
+    reach = 2.0 if far else 1e-3
+    here = robot.compute_kinematics(robot.random_configuration(rng), core="python")
+    axis = rng.standard_normal(3)
+    turn = pin.exp3((2.5 if far else 1e-3) * axis / np.linalg.norm(axis))
+
+    def near(frame: str) -> np.ndarray:
+        return here.frame_placement(frame).translation + rng.uniform(-reach, reach, 3)
+
+    joint = str(robot.model.names[robot.model.njoints - 1])  # a revolute one (1 dof)
+    pose = sik.FrameTask(frames[0], pin.SE3(turn, near(frames[0])),
+                         weight=list(rng.uniform(0.5, 2.0, 6)))
+    return [
+        sik.Level([pose, sik.PositionTask(frames[1], near(frames[1]),
+                                          local_point=rng.uniform(-0.1, 0.1, 3))]),
+        sik.Level([sik.CoMTask(here.com + rng.uniform(-reach, reach, 3), axes="xy",
+                               weight=3.0),
+                   sik.OrientationTask(frames[2], turn @ here.frame_placement(
+                       frames[2]).rotation)]),
+        sik.Level([sik.CoMTask(here.com + rng.uniform(-reach, reach, 3), axes="z"),
+                   _Height(frame=frames[3], height=0.5),
+                   _ShiftedPosition(frames[4], near(frames[4])),
+                   sik.JointTask([joint], [float(rng.uniform(-1.0, 1.0))], max_step=0.01)]),
+        sik.Level([]),
+        sik.Level([sik.PostureTask(robot.random_configuration(rng), gain=0.5,
+                                   max_step=0.01 if far else 1.0)]),
+    ]
+
+
+def _assert_same(a: sik.stack.Stack, b: sik.stack.Stack, tol: float) -> None:
+    assert len(a.levels) == len(b.levels)
+    for x, y, ex, ey in zip(a.levels, b.levels, a.errors, b.errors, strict=True):
+        assert x.A.shape == y.A.shape and x.b.shape == y.b.shape
+        if tol == 0.0:
+            assert np.array_equal(x.A, y.A) and np.array_equal(x.b, y.b)
+            assert np.array_equal(ex, ey)
+        else:
+            scale = max(1.0, float(np.abs(y.A).max(initial=0.0)))  # Jlog3 near a half turn
+            assert np.abs(x.A - y.A).max(initial=0.0) <= tol * scale
+            assert np.abs(x.b - y.b).max(initial=0.0) <= tol
+            assert np.abs(ex - ey).max(initial=0.0) <= tol
+        assert np.array_equal(np.broadcast_to(x.w, x.b.shape), np.broadcast_to(y.w, y.b.shape))
+    assert [(e.task, e.level, e.row) for e in a.effectors] == [
+        (e.task, e.level, e.row) for e in b.effectors]
+    for e, f in zip(a.effectors, b.effectors, strict=True):
+        assert np.abs(e.point - f.point).max() <= max(tol, 0.0)
+
+
+@needs_core
+@pytest.mark.parametrize("name", ["talos", "human22", "panda", "chain15"])
+@pytest.mark.parametrize("far", [False, True])
+def test_compiled_stack_equals_the_reference(name: str, far: bool) -> None:
+    robot = sik.load_robot(name)
+    rng = np.random.default_rng(len(name) + 7 * far)
+    for _ in range(5):
+        levels = _levels(robot, rng, far)
+        q = robot.random_configuration(rng)
+        # The same kinematics (compiled frame rows) on both sides: bit for bit.
+        kin = robot.compute_kinematics(q, core="compiled")
+        compiled = build_stack(levels, kin)
+        _assert_same(compiled, reference_stack(levels, kin), 0.0)
+        # Against the pure Python reference: to rounding.
+        python = reference_stack(levels, robot.compute_kinematics(q, core="python"))
+        _assert_same(build_stack(levels, robot.compute_kinematics(q, core="compiled")),
+                     python, TOL)
+    # The clamps were exercised: far targets ask steps at their bounds.
+    if far:
+        pose_b = compiled.levels[0].b[:3]
+        assert np.isclose(np.linalg.norm(pose_b), levels[0].tasks[0].max_step)
+
+
+@needs_core
+def test_which_tasks_get_a_spec() -> None:
+    robot = sik.load_robot("talos")
+    own = sik.PositionTask("gripper_right_joint", [0.3, -0.3, 0.8])
+    assert task_spec(own, robot) is not None
+    assert task_spec(own, robot) is task_spec(own, robot)  # made once
+    assert task_spec(_ShiftedPosition("gripper_right_joint", [0.3, -0.3, 0.8]), robot) is None
+    assert task_spec(_Height(frame="gripper_right_joint"), robot) is None
+    # An unknown frame, a posture of the wrong size: no spec, the reference's error.
+    kin = robot.compute_kinematics(robot.q0, core="compiled")
+    for task, error in ((sik.PositionTask("no such frame", [0, 0, 1]), FrameNotFound),
+                        (sik.PostureTask(np.zeros(robot.nq + 1)), InvalidInput)):
+        assert task_spec(task, robot) is None
+        with pytest.raises(error):
+            build_stack([sik.Level([task])], kin)
+    # A moved target is a new task with its own spec; a pickled task carries none.
+    moved = own.with_target([0.1, 0.2, 0.3])
+    assert "_spec" not in moved.__dict__
+    rows = build_stack([sik.Level([moved])], kin)
+    assert np.allclose(rows.errors[0], kin.frame_placement("gripper_right_joint").translation
+                       - np.array([0.1, 0.2, 0.3]), atol=1e-12)
+    again = pickle.loads(pickle.dumps(own))
+    assert "_spec" not in again.__dict__ and np.array_equal(again.target, own.target)
+    assert task_spec(again, robot) is not None
+
+
+@needs_core
+def test_stack_rows_rejects_bad_rows() -> None:
+    robot = sik.load_robot("chain15")
+    kin = robot.compute_kinematics(robot.q0, core="compiled")
+    data = kin.data
+    ext = core.extension()
+    args = (data.J, data.oMf, kin._com, kin._com_jacobian, kin.q)
+    with pytest.raises(ValueError):  # rows of the wrong width
+        ext.stack_rows([[(np.zeros((1, 3)), np.zeros(1), np.ones(1), np.zeros(1))]], *args)
+    # A spec made for another robot: its frame's support has that robot's size.
+    talos = sik.load_robot("talos")
+    wrong = task_spec(sik.PositionTask("gripper_right_joint", [0, 0, 1]), talos)
+    with pytest.raises(ValueError):
+        ext.stack_rows([[wrong]], *args)
+    with pytest.raises(ValueError):  # joint indices outside the robot
+        ext.stack_rows([[task_spec(sik.JointTask(["arm_right_7_joint"], [0.0]), talos)]],
+                       *args)
+
+
+@needs_core
+@pytest.mark.parametrize("name", ["talos", "panda", "human22"])
+def test_compiled_joint_bounds_equal_the_reference(name: str) -> None:
+    robot = sik.load_robot(name)
+    limits = JointLimits.from_robot(robot, 0.05)
+    rng = np.random.default_rng(3)
+    for trial in range(50):
+        q = robot.random_configuration(rng)
+        if trial % 2:  # some joints beyond their limits, by up to 0.1
+            j = rng.choice(limits.idx_q, size=3)
+            q[j] += rng.choice([-1.0, 1.0], 3) * rng.uniform(0.5, 3.0, 3)
+        lower, upper, n_out = limits.bounds_and_outside(q, 1e-6)
+        ref_lower, ref_upper = limits.bounds(q)
+        assert np.array_equal(lower, ref_lower) and np.array_equal(upper, ref_upper)
+        assert n_out == len(limits.outside(q, 1e-6))
+        assert limits.bounds_and_outside(q, 0.0)[2] == limits.outside_v(q).size
+        assert all(np.array_equal(a, b) for a, b in zip(limits.bounds(q, "compiled"),
+                                                        (ref_lower, ref_upper), strict=True))
+
+
+@needs_core
+def test_compiled_refinement_equals_the_reference() -> None:
+    scene = get_scene("talos-reach")
+    setup = scene.build()
+    robot = setup.robot
+    levels = setup.levels(0, setup.q0)
+    limits = JointLimits.from_robot(robot, 0.05)
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        q = robot.random_configuration(rng)
+        dq = rng.uniform(-0.03, 0.03, robot.nv)
+        q_next = robot.integrate(q, dq)
+        out = {}
+        for name in ("compiled", "python"):
+            solver = HierarchySolver(core=name, qp_solver=("daqp", "proxsuite"))
+            kin = robot.compute_kinematics(q, core=name)
+            top = TopLevel.highest(levels, reference_stack(levels, kin))
+            out[name] = Refiner(robot, limits, solver, 1e-6)(top, q_next, dq)
+        assert np.abs(out["compiled"] - out["python"]).max() <= 1e-9
+        # The feet were drifted by the step's second order, and the refinement removed it.
+        assert not np.array_equal(out["compiled"], q_next)
+    # A step whose miss is rounding leaves q' as it is.
+    kin = robot.compute_kinematics(setup.q0, core="compiled")
+    top = TopLevel.highest(levels, build_stack(levels, kin))
+    solver = HierarchySolver(core="compiled")
+    same = Refiner(robot, limits, solver, 1e-6)(top, setup.q0, np.zeros(robot.nv))
+    assert same is setup.q0
