@@ -46,19 +46,22 @@ execute_process(
 find_package(Eigen3 3.4 CONFIG REQUIRED)
 
 # NOMINSIZE: nanobind would compile the module with -Os, which makes Eigen several times slower.
-nanobind_add_module(_core NB_STATIC NOMINSIZE
+nanobind_add_module(_core NB_STATIC NOMINSIZE NOSTRIP
   src/core/module.cpp
   src/core/hierarchy.cpp
   src/core/dual_qp.cpp
   src/core/selfcollision.cpp
   src/core/task_rows.cpp
-  src/core/limits.cpp)
+  src/core/limits.cpp
+  src/core/obstacles.cpp)
 target_link_libraries(_core PRIVATE Eigen3::Eigen)
 target_include_directories(_core PRIVATE src/core)
 # The same results on every machine of this kind: no -march=native, no fast-math.
 target_compile_options(_core PRIVATE -Wall -Wextra)
-# The self-collision kernels repeat NumPy's arithmetic bit for bit: no multiply-add contraction.
-set_source_files_properties(src/core/selfcollision.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
+# The kernels that repeat NumPy's arithmetic bit for bit (self-collision, obstacles, task rows,
+# joint bounds): no multiply-add contraction the source does not write.
+set_source_files_properties(src/core/selfcollision.cpp src/core/obstacles.cpp src/core/task_rows.cpp src/core/limits.cpp
+                            PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 
 if(SKBUILD_STATE STREQUAL "editable")
   # In place, next to the clone's sources (what the .pth above puts on sys.path).

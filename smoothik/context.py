@@ -77,7 +77,8 @@ class UpdateContext:
         if avoid and obstacle_motion is not None and len(observers):
             # The same placements, against the obstacles where they were.
             before = ObstacleBatch([o.translated(-dx) for o, dx in
-                                    zip(obstacles.obstacles, obstacle_motion, strict=True)])
+                                    zip(obstacles.obstacles, obstacle_motion, strict=True)],
+                                   core=obstacles.core)
             start_distances = observe(observers, kin, before, frames).distances
         self_pass = (SelfPass(self_collision, kin, core=core) if self_collision is not None
                      else None)

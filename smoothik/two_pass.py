@@ -391,7 +391,7 @@ class IK:
         if (cached is not None and isinstance(obstacles, tuple | list)
                 and _same_objects(cached.obstacles, obstacles)):
             return cached  # the very objects validated when they were packed
-        cached = ObstacleBatch(validate_obstacles(obstacles))
+        cached = ObstacleBatch(validate_obstacles(obstacles), core=self.solver.core)
         self._obstacle_batch = cached
         return cached
 

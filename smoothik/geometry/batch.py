@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -71,6 +72,10 @@ class ObstacleBatch:
 
     Args:
         obstacles: the world-frame obstacles, any mix of kinds.
+        core: ``"compiled"`` evaluates them in one call into the compiled core
+            (:class:`smoothik._core.ObstacleKernel`, the same closed forms; equal to the
+            NumPy kernels to rounding), ``"python"`` (the default) with the NumPy kernels;
+            a resolved core name (:mod:`smoothik.core`).
 
     Attributes:
         obstacles: the obstacles, as a tuple.
@@ -81,9 +86,9 @@ class ObstacleBatch:
             :class:`~smoothik.geometry.MovingObstacle` must be resolved with ``.at(t)``).
     """
 
-    __slots__ = ("obstacles", "zones", "_groups", "_single")
+    __slots__ = ("obstacles", "zones", "_groups", "_single", "_native")
 
-    def __init__(self, obstacles: Sequence[Obstacle]) -> None:
+    def __init__(self, obstacles: Sequence[Obstacle], core: str = "python") -> None:
         self.obstacles = tuple(obstacles)
         members: dict[type[Obstacle], list[int]] = {}
         for k, o in enumerate(self.obstacles):
@@ -100,6 +105,12 @@ class ObstacleBatch:
         self._groups = tuple(groups)
         # One kind only: the kernel's own arrays are the result (no copy into a fresh one).
         self._single = (groups[0][1], groups[0][2]) if len(groups) == 1 else None
+        self._native = _native_kernel(self.obstacles) if core == "compiled" else None
+
+    @property
+    def core(self) -> str:
+        """Which kernels :meth:`sphere_distances` runs: ``"compiled"`` or ``"python"``."""
+        return "python" if self._native is None else "compiled"
 
     def __len__(self) -> int:
         return len(self.obstacles)
@@ -118,6 +129,8 @@ class ObstacleBatch:
         Returns:
             ``distance`` (N, K) [m] and ``normal`` (N, K, 3), both fresh writable arrays.
         """
+        if self._native is not None:
+            return self._native.distances(centres, radii)  # type: ignore[no-any-return]
         if self._single is not None:
             kernel, packed = self._single
             dist, normal = kernel(centres, packed)
@@ -148,6 +161,36 @@ class ObstacleBatch:
         r = np.asarray(radii, dtype=np.float64).reshape(-1, 1, 1) if np.ndim(radii) else radii
         on_sphere = centres[:, None, :] - r * normal
         return SphereProximities(dist, normal, on_sphere - dist[..., None] * normal, on_sphere)
+
+
+def _native_kernel(obstacles: tuple[Obstacle, ...]) -> Any:
+    """The compiled core's kernel of ``obstacles`` (their packed values, as each kind's
+    ``pack``; layout in src/core/obstacles.cpp), or None without the extension or for a kind
+    defined elsewhere.  Its results equal the NumPy kernels' (bit for bit on this kind of
+    machine: the products are summed in the order NumPy's einsum sums them)."""
+    from smoothik import core as _core_switch
+    from smoothik.geometry.shapes import Capsule, Cylinder, HalfSpace, Sphere
+
+    ext = _core_switch.extension()
+    if ext is None:
+        return None
+    kinds = np.zeros(len(obstacles), dtype=np.int64)
+    params = np.zeros((len(obstacles), 11))
+    for k, o in enumerate(obstacles):
+        packed = [np.asarray(v, dtype=np.float64) for v in type(o).pack([o])]
+        if isinstance(o, Sphere):
+            kinds[k], order = 0, (0, 1, 2)  # centre, radius, fallback normal
+        elif isinstance(o, Capsule):
+            kinds[k], order = 1, (0, 1, 2, 3, 4)  # a, axis, 1/|axis|², radius, perp
+        elif isinstance(o, Cylinder):
+            kinds[k], order = 2, (0, 1, 2, 3, 4)  # centre, axis, radius, half length, perp
+        elif isinstance(o, HalfSpace):
+            kinds[k], order = 3, (0, 1)  # normal, offset
+        else:  # a kind defined elsewhere: the NumPy kernels
+            return None
+        params[k, :sum(packed[i][0].size for i in order)] = np.concatenate(
+            [packed[i][0].reshape(-1) for i in order])
+    return ext.ObstacleKernel(kinds, params)
 
 
 def point_distances(obstacle: Obstacle, points: ArrayLike) -> PointProximity:

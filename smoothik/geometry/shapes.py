@@ -334,9 +334,14 @@ class HalfSpace(Obstacle):
 
     @staticmethod
     def kernel(points: FloatArray, packed: Packed) -> tuple[FloatArray, FloatArray]:
-        """``n·p − offset`` and ``n`` (a broadcast view); see :meth:`Obstacle.kernel`."""
+        """``n·p − offset`` and ``n`` (a broadcast view); see :meth:`Obstacle.kernel`.
+
+        The dot products by einsum, as the other kinds' (a matrix product would sum them
+        in whatever order the BLAS kernel picks for the sizes, which the compiled core's
+        kernel, src/core/obstacles.cpp, could not repeat bit for bit).
+        """
         normal, offset = packed
-        return (points @ normal.T - offset,
+        return (np.einsum("ni,ki->nk", points, normal) - offset,
                 np.broadcast_to(normal[None], (points.shape[0],) + normal.shape))
 
     def translated(self, offset: ArrayLike) -> Self:

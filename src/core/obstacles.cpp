@@ -1,0 +1,162 @@
+// The obstacles' signed distances to balls in C++: the closed forms of smoothik.geometry.shapes
+// (each kind's `kernel`), for N balls and K obstacles of any mix of kinds in one call.
+//
+// smoothik.geometry.ObstacleBatch holds one ObstacleKernel when it runs on the compiled core; the
+// NumPy kernels stay the reference (tests/test_obstacle_kernels.py compares the two, degenerate
+// points included: a ball at a sphere's centre, on a capsule's or a cylinder's axis, on a
+// cylinder's rim).
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/vector.h>
+
+#include "numpy_out.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+namespace nb = nanobind;
+using namespace nb::literals;
+
+namespace {
+
+using In1 = nb::ndarray<const double, nb::ndim<1>, nb::device::cpu>;
+using In2 = nb::ndarray<const double, nb::ndim<2>, nb::device::cpu>;
+using Kinds = nb::ndarray<const int64_t, nb::ndim<1>, nb::device::cpu>;
+using Out = smoothik::NumpyOut;
+
+enum Kind : int { kSphere = 0, kCapsule = 1, kCylinder = 2, kHalfSpace = 3 };
+
+// The parameters of one obstacle, as its kind's `pack` gives them:
+//   sphere    centre (0-2), radius (3), fallback normal (4-6)
+//   capsule   a (0-2), axis b - a (3-5), 1/|b - a|² (6; 0 for a point), radius (7), perp (8-10)
+//   cylinder  centre (0-2), unit axis (3-5), radius (6), half length (7), perp (8-10)
+//   halfspace unit normal (0-2), offset (3)
+constexpr size_t kParams = 11;
+using Params = std::array<double, kParams>;
+
+// a . b summed as NumPy's einsum sums three products here, (a0 b0 + a2 b2) + a1 b1: the NumPy
+// kernels' own bits (they contract with einsum).
+inline double dot3(const double* a, const double* b) {
+  return (a[0] * b[0] + a[2] * b[2]) + a[1] * b[1];
+}
+
+
+// |v| and v / |v|, or the fallback direction where v is exactly zero (geometry.base.unit_last).
+inline double unit(const double v[3], const double* fallback, double n[3]) {
+  const double r = std::sqrt(dot3(v, v));
+  for (int i = 0; i < 3; ++i) n[i] = r > 0.0 ? v[i] / r : fallback[i];
+  return r;
+}
+
+// Signed distance of the point p to the obstacle and the unit normal from it toward p.
+double distance(int kind, const Params& q, const double p[3], double n[3]) {
+  switch (kind) {
+    case kSphere: {
+      const double v[3] = {p[0] - q[0], p[1] - q[1], p[2] - q[2]};
+      return unit(v, &q[4], n) - q[3];
+    }
+    case kCapsule: {
+      double w[3] = {p[0] - q[0], p[1] - q[1], p[2] - q[2]};
+      const double t = std::min(std::max(dot3(w, &q[3]) * q[6], 0.0), 1.0);
+      for (int i = 0; i < 3; ++i) w[i] -= t * q[3 + i];  // p minus its projection
+      return unit(w, &q[8], n) - q[7];
+    }
+    case kCylinder: {
+      const double w[3] = {p[0] - q[0], p[1] - q[1], p[2] - q[2]};
+      const double* axis = &q[3];
+      const double z = dot3(w, axis);
+      const double radial[3] = {w[0] - z * axis[0], w[1] - z * axis[1], w[2] - z * axis[2]};
+      double ur[3];
+      const double rho = unit(radial, &q[8], ur);
+      const double e_r = rho - q[6];
+      const double e_z = std::abs(z) - q[7];
+      const double sign = z >= 0.0 ? 1.0 : -1.0;  // the nearer cap
+      const double cap[3] = {sign * axis[0], sign * axis[1], sign * axis[2]};
+      if (std::min(e_r, e_z) > 0.0) {  // outside the side and the cap planes: the rim
+        const double d = std::hypot(e_r, e_z);
+        for (int i = 0; i < 3; ++i) n[i] = (e_r * ur[i] + e_z * cap[i]) / d;
+        return d;
+      }
+      const bool side = e_r >= e_z;  // the side wins ties (as coal does)
+      for (int i = 0; i < 3; ++i) n[i] = side ? ur[i] : cap[i];
+      return std::max(e_r, e_z);
+    }
+    default: {  // half-space {x : normal . x <= offset}
+      for (int i = 0; i < 3; ++i) n[i] = q[i];
+      return dot3(p, &q[0]) - q[3];
+    }
+  }
+}
+
+class ObstacleKernel {
+ public:
+  ObstacleKernel(const Kinds& kinds, const In2& params) {
+    const size_t k = kinds.shape(0);
+    if (params.shape(0) != k || params.shape(1) != kParams) {
+      throw nb::value_error("params must be (K, 11), one row an obstacle");
+    }
+    kinds_.resize(k);
+    params_.resize(k);
+    for (size_t j = 0; j < k; ++j) {
+      const int64_t kind = kinds.data()[j * kinds.stride(0)];
+      if (kind < kSphere || kind > kHalfSpace) {
+        throw nb::value_error("kinds are 0 sphere, 1 capsule, 2 cylinder or 3 half-space");
+      }
+      kinds_[j] = static_cast<int>(kind);
+      for (size_t i = 0; i < kParams; ++i) {
+        params_[j][i] = params.data()[j * params.stride(0) + i * params.stride(1)];
+      }
+    }
+  }
+
+  size_t size() const { return kinds_.size(); }
+
+  // (distance (N, K) [m], normal (N, K, 3)) of N balls (centres (N, 3) [m], radii a float or
+  // (N,) [m]) to the K obstacles: ObstacleBatch.sphere_distances.
+  nb::tuple distances(const In2& centres, nb::handle radii) const {
+    const size_t n = centres.shape(0), k = kinds_.size();
+    if (centres.shape(1) != 3) throw nb::value_error("centres must be (N, 3)");
+    std::vector<double> r(n, 0.0);
+    if (PyFloat_Check(radii.ptr()) || PyLong_Check(radii.ptr())) {
+      std::fill(r.begin(), r.end(), nb::cast<double>(radii));
+    } else {
+      In1 arr = nb::cast<In1>(radii);
+      if (arr.shape(0) != n) throw nb::value_error("radii must be a float or (N,)");
+      for (size_t i = 0; i < n; ++i) r[i] = arr.data()[i * arr.stride(0)];
+    }
+    double *d, *nrm;
+    Out d_out = smoothik::new_array({n, k}, d);
+    Out n_out = smoothik::new_array({n, k, 3}, nrm);
+    const int64_t s0 = centres.stride(0), s1 = centres.stride(1);
+    for (size_t i = 0; i < n; ++i) {
+      const double p[3] = {centres.data()[i * s0], centres.data()[i * s0 + s1],
+                           centres.data()[i * s0 + 2 * s1]};
+      for (size_t j = 0; j < k; ++j) {
+        d[i * k + j] = distance(kinds_[j], params_[j], p, nrm + 3 * (i * k + j)) - r[i];
+      }
+    }
+    return nb::make_tuple(d_out, n_out);
+  }
+
+ private:
+  std::vector<int> kinds_;
+  std::vector<Params> params_;
+};
+
+}  // namespace
+
+void bind_obstacles(nb::module_& m) {
+  nb::class_<ObstacleKernel>(m, "ObstacleKernel",
+                             "K obstacles' closed-form distances to balls "
+                             "(smoothik.geometry.ObstacleBatch on the compiled core).")
+      .def(nb::init<const Kinds&, const In2&>(), "kinds"_a, "params"_a,
+           "kinds (K,): 0 sphere, 1 capsule, 2 cylinder, 3 half-space; params (K, 11): each "
+           "kind's packed values (see obstacles.cpp).")
+      .def("__len__", &ObstacleKernel::size)
+      .def("distances", &ObstacleKernel::distances, "centres"_a, "radii"_a,
+           "(distance (N, K) [m], normal (N, K, 3)) of the balls to the obstacles.");
+}

@@ -1,0 +1,86 @@
+"""The obstacles' distances by the compiled core (smoothik._core.ObstacleKernel) against NumPy.
+
+``ObstacleBatch(obstacles, core="compiled")`` evaluates every kind's closed form in one call;
+the NumPy kernels of smoothik.geometry.shapes stay the reference.  Both sum their dot products
+in the same order, so on this kind of machine they agree bit for bit; the tests allow a few
+units in the last place (another CPU may vectorise NumPy's einsum otherwise), and they check
+the degenerate points where a normal comes from a fallback direction.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from smoothik import core
+from smoothik.errors import InvalidInput
+from smoothik.geometry import Capsule, Cylinder, HalfSpace, ObstacleBatch, Sphere
+
+needs_core = pytest.mark.skipif(not core.available(), reason="compiled core not built")
+ULP_TOL = 4e-16  # [m] for distances of points within a few metres; unit normals likewise
+
+
+def _obstacles() -> list:
+    return [Sphere([0.1, 0.2, 0.3], 0.2), HalfSpace([0.2, 0.3, 1.0], 0.3),
+            Capsule([0.0, 0.0, 0.0], [0.3, 0.1, 0.2], 0.1),
+            Capsule([0.5, 0.5, 0.5], [0.5, 0.5, 0.5], 0.1),  # a point: a sphere
+            Capsule([0.1, 0.0, 0.0], [0.4, 0.0, 0.0], 0.0),  # a bare segment
+            Cylinder([0.2, -0.1, 0.4], [0.0, 0.0, 1.0], 0.3, 0.2),
+            Cylinder([0.0, 0.0, 0.0], [1.0, 2.0, 3.0], 0.1, 0.5),
+            HalfSpace([0.0, 0.0, 1.0], 0.0), Sphere([0.0, 0.0, 0.0], 0.0)]
+
+
+def _degenerate_points() -> np.ndarray:
+    """Points where a direction is undefined or a closed form switches region."""
+    return np.array([
+        [0.1, 0.2, 0.3],    # the first sphere's centre
+        [0.0, 0.0, 0.0],    # a capsule's end, a cylinder's centre, the point sphere
+        [0.15, 0.05, 0.1],  # on the first capsule's axis
+        [0.5, 0.5, 0.5],    # the point capsule itself
+        [0.25, 0.0, 0.0],   # on the bare segment
+        [0.2, -0.1, 0.6],   # on the first cylinder's axis, on its top cap
+        [0.5, -0.1, 0.6],   # on its rim
+        [0.5, -0.1, 0.5],   # on its side, inside the cap planes
+        [0.2, -0.1, 0.4],   # its centre
+        [1.0, 1.0, 0.0],    # on the floor plane
+    ])
+
+
+@needs_core
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_compiled_kernels_equal_numpy(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    obstacles = _obstacles()
+    for subset in (obstacles, obstacles[:1], obstacles[1:2], [obstacles[5], obstacles[1]],
+                   [obstacles[k] for k in rng.permutation(len(obstacles))]):
+        reference = ObstacleBatch(subset)
+        compiled = ObstacleBatch(subset, core="compiled")
+        assert reference.core == "python" and compiled.core == "compiled"
+        points = np.vstack([rng.uniform(-1.5, 1.5, (300, 3)), _degenerate_points()])
+        for radii in (rng.uniform(0.0, 0.2, len(points)), 0.05, 0.0, 1):
+            d_ref, n_ref = reference.sphere_distances(points, radii)
+            d, n = compiled.sphere_distances(points, radii)
+            assert d.shape == d_ref.shape and n.shape == n_ref.shape
+            assert np.abs(d - d_ref).max() <= ULP_TOL
+            assert np.abs(n - n_ref).max() <= ULP_TOL
+            assert np.allclose(np.linalg.norm(n, axis=-1), 1.0, atol=1e-12)
+            assert d.flags.writeable and n.flags.writeable
+
+
+@needs_core
+def test_compiled_kernel_rejects_bad_shapes() -> None:
+    compiled = ObstacleBatch([Sphere([0.0, 0.0, 0.0], 0.1)], core="compiled")
+    with pytest.raises(ValueError):
+        compiled.sphere_distances(np.zeros((2, 2)), 0.0)
+    with pytest.raises(ValueError):
+        compiled.sphere_distances(np.zeros((2, 3)), np.zeros(3))
+    ext = core.extension()
+    with pytest.raises(ValueError):
+        ext.ObstacleKernel(np.array([4], dtype=np.int64), np.zeros((1, 11)))
+    with pytest.raises(ValueError):
+        ext.ObstacleKernel(np.array([0], dtype=np.int64), np.zeros((1, 10)))
+
+
+def test_an_unknown_core_still_validates_the_obstacles() -> None:
+    with pytest.raises(InvalidInput):
+        ObstacleBatch(["not an obstacle"], core="compiled")  # type: ignore[list-item]
