@@ -130,7 +130,7 @@ class ObstacleBatch:
             ``distance`` (N, K) [m] and ``normal`` (N, K, 3), both fresh writable arrays.
         """
         if self._native is not None:
-            return self._native.distances(centres, radii)  # type: ignore[no-any-return]
+            return self._native.distances(centres, radii)
         if self._single is not None:
             kernel, packed = self._single
             dist, normal = kernel(centres, packed)
@@ -176,6 +176,7 @@ def _native_kernel(obstacles: tuple[Obstacle, ...]) -> Any:
         return None
     kinds = np.zeros(len(obstacles), dtype=np.int64)
     params = np.zeros((len(obstacles), 11))
+    order: tuple[int, ...]
     for k, o in enumerate(obstacles):
         packed = [np.asarray(v, dtype=np.float64) for v in type(o).pack([o])]
         if isinstance(o, Sphere):
