@@ -71,7 +71,8 @@ class UpdateContext:
         """Measure every pair at the configuration of ``kin`` (inputs already validated);
         ``core`` (resolved) chooses the self-collision kernels' implementation."""
         avoid = mode != "none"
-        frames = placements(observers, kin)
+        # The compiled core reads the placements itself; the reference reads them once here.
+        frames = placements(observers, kin) if obstacles.native_kernel is None else None
         state = observe(observers, kin, obstacles, frames)
         start_distances = None
         if avoid and obstacle_motion is not None and len(observers):

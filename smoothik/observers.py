@@ -148,16 +148,18 @@ def _placements(oset: ObserverSet, oMf: Sequence) -> tuple[np.ndarray, np.ndarra
 
 
 def _measure(
-    oset: ObserverSet, obstacles: ObstacleBatch, R: np.ndarray, p: np.ndarray
+    oset: ObserverSet, obstacles: ObstacleBatch, R: np.ndarray, p: np.ndarray,
+    spheres: bool = True,
 ) -> ObserverState:
-    """Distances of every pair for frame rotations ``R`` (N,3,3) and positions ``p`` (N,3)."""
+    """Distances of every pair for frame rotations ``R`` (N,3,3) and positions ``p`` (N,3)
+    (``spheres=False``: the sphere observers' entries are left for the caller to fill)."""
     n, k = len(oset), len(obstacles)
     anchors = np.empty((n, k, 3))
     local = np.empty((n, k, 3))
     dist = np.empty((n, k))
     normals = np.empty((n, k, 3))
     s = oset.sphere_index
-    if s.size:
+    if s.size and spheres:
         centres = p[s] + np.einsum("nij,nj->ni", R[s], oset.sphere_centres_local)
         d, nrm = obstacles.sphere_distances(centres, oset.radii[s])
         dist[s] = d
@@ -167,12 +169,31 @@ def _measure(
     for i in oset.other_index:
         shape = oset.observers[i].shape
         for j, obstacle in enumerate(obstacles.obstacles):
-            prox = oset.query.shape_distance(obstacle, shape, R[i], p[i])
+            # Trusted: the placements come from Pinocchio, the shapes were checked.
+            prox = oset.query.placed_distance(obstacle, shape, R[i], p[i])
             dist[i, j] = prox.distance
             normals[i, j] = prox.normal
             anchors[i, j] = prox.point_other
             local[i, j] = R[i].T @ (prox.point_other - p[i])
     return ObserverState(anchors, local, dist, normals)
+
+
+def _measure_native(oset: ObserverSet, obstacles: ObstacleBatch, oMf: Sequence) -> ObserverState:
+    """:func:`_measure` of the frames' placements in ``oMf`` by the compiled core: the sphere
+    observers in one call (:meth:`smoothik._core.ObstacleKernel.observe_spheres`, NumPy's
+    arithmetic), the other shapes as :func:`_measure` does."""
+    s = oset.sphere_index
+    native = obstacles.native_kernel
+    anchors, local, dist, normals = native.observe_spheres(
+        oMf, oset.frame_ids[s], oset.sphere_centres_local, oset.radii[s])
+    if not oset.other_index.size:
+        return ObserverState(anchors, local, dist, normals)
+    # Spheres and other shapes: the others through coal, as the reference measures them.
+    R, p = _placements(oset, oMf)
+    state = _measure(oset, obstacles, R, p, spheres=False)
+    state.anchors[s], state.local_anchors[s] = anchors, local
+    state.distances[s], state.normals[s] = dist, normals
+    return state
 
 
 def placements(oset: ObserverSet, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
@@ -184,6 +205,8 @@ def observe(oset: ObserverSet, kin: Kinematics, obstacles: ObstacleBatch,
             at: tuple[np.ndarray, np.ndarray] | None = None) -> ObserverState:
     """Every observer–obstacle pair at the configuration of ``kin`` (``at``: the frames'
     :func:`placements` there, when already read)."""
+    if at is None and obstacles.native_kernel is not None and len(oset) and len(obstacles):
+        return _measure_native(oset, obstacles, kin.data.oMf)
     R, p = _placements(oset, kin.data.oMf) if at is None else at
     return _measure(oset, obstacles, R, p)
 
@@ -192,7 +215,10 @@ def observe_at(oset: ObserverSet, robot: Robot, q: np.ndarray,
                obstacles: ObstacleBatch) -> ObserverState:
     """Every observer–obstacle pair at ``q``, from forward kinematics on the robot's look-ahead
     data (no Jacobians; the update's own kinematics are untouched)."""
-    R, p = _placements(oset, robot.frame_placements_at(q))
+    oMf = robot.frame_placements_at(q)
+    if obstacles.native_kernel is not None and len(oset) and len(obstacles):
+        return _measure_native(oset, obstacles, oMf)
+    R, p = _placements(oset, oMf)
     return _measure(oset, obstacles, R, p)
 
 

@@ -84,3 +84,44 @@ def test_compiled_kernel_rejects_bad_shapes() -> None:
 def test_an_unknown_core_still_validates_the_obstacles() -> None:
     with pytest.raises(InvalidInput):
         ObstacleBatch(["not an obstacle"], core="compiled")  # type: ignore[list-item]
+
+
+@needs_core
+@pytest.mark.parametrize("name", ["talos", "chain15"])
+def test_compiled_observation_equals_the_reference(name: str) -> None:
+    """Every observer–obstacle pair measured with the compiled core's kernels (the sphere
+    observers in one call, the others through coal as the reference does) equals the
+    reference's measure: anchors, local anchors, distances and normals."""
+    import smoothik as sik
+    from smoothik.observers import Observer, ObserverSet, observe, observe_at
+
+    robot = sik.load_robot(name)
+    rng = np.random.default_rng(11)
+    frames = [robot.frame_names[int(i)] for i in rng.integers(1, robot.model.nframes, 5)]
+    observers = [Observer(frames[0], Sphere([0.0, 0.0, 0.0], 0.05)),
+                 Observer(frames[1], Sphere([0.02, -0.01, 0.03], 0.04)),
+                 Observer(frames[1], Sphere([0.0, 0.05, 0.0], 0.0)),
+                 Observer(frames[2], Capsule([0.0, 0.0, -0.05], [0.0, 0.0, 0.05], 0.03)),
+                 Observer(frames[3], Sphere([0.01, 0.0, 0.0], 0.02))]
+    oset = ObserverSet.from_observers(robot, observers)
+    spheres_only = ObserverSet.from_observers(robot, [o for o in observers
+                                                      if isinstance(o.shape, Sphere)])
+    for _ in range(5):
+        q = robot.random_configuration(rng)
+        kin = robot.compute_kinematics(q)
+        hand = kin.frame_placement(frames[0]).translation
+        obstacles = [Sphere(hand + rng.uniform(-0.2, 0.2, 3), 0.1),
+                     Cylinder(hand + rng.uniform(-0.2, 0.2, 3), rng.normal(size=3), 0.1, 0.2),
+                     HalfSpace(rng.normal(size=3), float(rng.uniform(-0.5, 0.5))),
+                     Capsule(hand, hand + rng.uniform(-0.2, 0.2, 3), 0.05)]
+        reference = ObstacleBatch(obstacles)
+        compiled = ObstacleBatch(obstacles, core="compiled")
+        for observer_set in (oset, spheres_only):
+            pairs = [(observe(observer_set, kin, reference), observe(observer_set, kin, compiled)),
+                     (observe_at(observer_set, robot, q, reference),
+                      observe_at(observer_set, robot, q, compiled))]
+            for ref, got in pairs:
+                for field in ("anchors", "local_anchors", "distances", "normals"):
+                    a, b = getattr(got, field), getattr(ref, field)
+                    assert a.shape == b.shape
+                    assert np.abs(a - b).max() <= ULP_TOL * 10, field

@@ -108,6 +108,12 @@ class ObstacleBatch:
         self._native = _native_kernel(self.obstacles) if core == "compiled" else None
 
     @property
+    def native_kernel(self) -> Any:
+        """The compiled core's :class:`smoothik._core.ObstacleKernel` of these obstacles, or
+        None (the NumPy kernels run)."""
+        return self._native
+
+    @property
     def core(self) -> str:
         """Which kernels :meth:`sphere_distances` runs: ``"compiled"`` or ``"python"``."""
         return "python" if self._native is None else "compiled"

@@ -130,8 +130,15 @@ class DistanceQuery:
             raise InvalidInput("obstacle", obstacle, "a Sphere, Capsule, Cylinder or HalfSpace")
         if not isinstance(shape, ObserverShape):
             raise InvalidInput("shape", shape, "a Sphere, Capsule or Cylinder")
-        R = rotation3(rotation, "rotation")
-        t = vector3(translation, "translation")
+        return self.placed_distance(obstacle, shape, rotation3(rotation, "rotation"),
+                                    vector3(translation, "translation"))
+
+    def placed_distance(self, obstacle: Obstacle, shape: ObserverShape, R: FloatArray,
+                        t: FloatArray) -> Proximity:
+        """:meth:`shape_distance` without its validation, for the hot path: ``R`` a (3, 3)
+        rotation and ``t`` a (3,) translation [m] already float64 (a frame's placement
+        read from Pinocchio), ``obstacle`` and ``shape`` already checked.  The same answer.
+        """
         g_obs, tf_obs = obstacle.to_coal()
         g_shape, tf_local = shape.to_coal()
         tf_shape = coal.Transform3s(R @ tf_local.getRotation(), R @ tf_local.getTranslation() + t)
