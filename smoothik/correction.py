@@ -194,9 +194,32 @@ def correct(
         sum(dlt.tolist() + d0.tolist() + d1.tolist() + nrm.ravel().tolist() + dz.tolist())
     ):
         _raise_non_finite(dlt, d0, d1, nrm, dz)
-    dn = nrm.dot(dlt)  # normal parts Δn
     if dz[dz.argmin()] <= 0.0:
         raise _bad("zone", zone, "zone thicknesses > 0 [m]")
+    return correct_checked(dlt, d0, d1, nrm, dz, law, hard_only=hard_only, overlap=overlap)
+
+
+def correct_checked(
+    dlt: FloatArray,
+    d0: FloatArray,
+    d1: FloatArray,
+    nrm: FloatArray,
+    dz: FloatArray,
+    law: ViscosityLaw = viscosity.linear,
+    *,
+    hard_only: bool = False,
+    overlap: OverlapRule = "bounded",
+) -> Correction:
+    """:func:`correct` on inputs it would accept as they are, for the update's hot path.
+
+    ``dlt`` (3,) [m], ``d0`` and ``d1`` (K,) [m], ``nrm`` (K, 3) and ``dz`` (K,) [m]: float64
+    arrays of these shapes, finite, ``dz > 0``, ``K >= 1``, ``overlap`` one of
+    :data:`OVERLAP_RULES` (the IK's effectors and observers against an
+    :class:`~smoothik.geometry.ObstacleBatch`: its kernels' distances and normals, its
+    validated zones).  The same answer as :func:`correct`, without checking again.
+    """
+    n_obs = d1.shape[0]
+    dn = nrm.dot(dlt)  # normal parts Δn
 
     # margin_k < 0 exactly when obstacle k acts: d' < 0 (hard), or d' < D while approaching.
     margin = d1 if hard_only else d1 - dz * np.less(dn, 0.0)
@@ -393,5 +416,6 @@ __all__ = [
     "Correction",
     "CorrectionState",
     "correct",
+    "correct_checked",
     "correct_displacement",
 ]

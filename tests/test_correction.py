@@ -531,3 +531,33 @@ def test_invalid_inputs_raise_invalid_input(make, name: str) -> None:
         make()
     assert info.value.name == name
     assert name in str(info.value)
+
+
+@pytest.mark.parametrize("hard_only", [False, True])
+@pytest.mark.parametrize("overlap", ["bounded", "paper"])
+@pytest.mark.parametrize("law", [viscosity.linear, lambda d, z: np.clip(1.0 - d / z, 0.0, 1.0)])
+def test_the_hot_path_correction_is_the_checked_one(hard_only: bool, overlap: str,
+                                                     law: object) -> None:
+    """correct_checked (the IK's effectors and observers) answers as correct does, bit for bit,
+    on inputs correct accepts: the free, zone and hard cases, one obstacle or several."""
+    from smoothik.correction import correct_checked
+
+    rng = np.random.default_rng(7)
+    states = set()
+    for _ in range(300):
+        k = int(rng.integers(1, 4))
+        delta = rng.uniform(-0.05, 0.05, 3)
+        d0 = rng.uniform(-0.01, 0.12, k)
+        d1 = d0 + rng.uniform(-0.06, 0.03, k)
+        normals = rng.normal(size=(k, 3))
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        zones = rng.uniform(0.02, 0.08, k)
+        a = correct(delta, d0, d1, normals, zones, law, hard_only=hard_only,  # type: ignore[arg-type]
+                    overlap=overlap)  # type: ignore[arg-type]
+        b = correct_checked(delta, d0, d1, normals, zones, law,  # type: ignore[arg-type]
+                            hard_only=hard_only, overlap=overlap)  # type: ignore[arg-type]
+        assert np.array_equal(a.delta, b.delta) and np.array_equal(a.eta, b.eta)
+        assert (a.state, a.closest, a.pushes) == (b.state, b.closest, b.pushes)
+        assert np.array_equal(a.end_distance, b.end_distance)
+        states.add(a.state)
+    assert states == ({"free", "hard"} if hard_only else {"free", "zone", "hard"})
