@@ -16,6 +16,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 namespace nb = nanobind;
@@ -115,6 +116,57 @@ class ObstacleKernel {
 
   size_t size() const { return kinds_.size(); }
 
+  // Every sphere observer against the K obstacles (smoothik.observers._measure): its frame's
+  // placement read from placements[frame] (data.oMf, .homogeneous), its centre p + R c [m]
+  // (R c summed as NumPy's einsum sums it), its radius [m].  Returns (anchors (N, K, 3) [m],
+  // local anchors (N, K, 3) [m], distance (N, K) [m], normal (N, K, 3)).
+  nb::tuple observe_spheres(nb::handle placements, const Kinds& frames, const In2& centres_local,
+                            const In1& radii) const {
+    const size_t n = frames.shape(0), k = kinds_.size();
+    if (centres_local.shape(0) != n || centres_local.shape(1) != 3 || radii.shape(0) != n) {
+      throw nb::value_error("frames, centres_local (N, 3) and radii must have one row each");
+    }
+    double *anchors, *local, *d, *nrm;
+    Out anchors_out = smoothik::new_array({n, k, 3}, anchors);
+    Out local_out = smoothik::new_array({n, k, 3}, local);
+    Out d_out = smoothik::new_array({n, k}, d);
+    Out n_out = smoothik::new_array({n, k, 3}, nrm);
+    // One placement read per distinct frame (observers often share a link).
+    std::vector<std::pair<int64_t, std::array<double, 12>>> seen;
+    for (size_t i = 0; i < n; ++i) {
+      const int64_t fid = frames.data()[i * frames.stride(0)];
+      const std::array<double, 12>* rt = nullptr;
+      for (const auto& entry : seen) {
+        if (entry.first == fid) rt = &entry.second;
+      }
+      if (rt == nullptr) {
+        In2 h = nb::cast<In2>(placements[fid].attr("homogeneous"));
+        if (h.shape(0) != 4 || h.shape(1) != 4) throw nb::value_error("placements must be SE3");
+        std::array<double, 12> m{};
+        for (int r = 0; r < 3; ++r) {
+          for (int c = 0; c < 4; ++c) m[4 * r + c] = h.data()[r * h.stride(0) + c * h.stride(1)];
+        }
+        seen.emplace_back(fid, m);
+        rt = &seen.back().second;
+      }
+      const double* R = rt->data();  // rows of [R | p]
+      double c[3], centre[3];
+      for (int j = 0; j < 3; ++j) c[j] = centres_local.data()[i * centres_local.stride(0) +
+                                                             j * centres_local.stride(1)];
+      for (int r = 0; r < 3; ++r) centre[r] = R[4 * r + 3] + dot3(&R[4 * r], c);
+      const double radius = radii.data()[i * radii.stride(0)];
+      for (size_t j = 0; j < k; ++j) {
+        const size_t at = i * k + j;
+        d[at] = distance(kinds_[j], params_[j], centre, nrm + 3 * at) - radius;
+        for (int x = 0; x < 3; ++x) {
+          anchors[3 * at + x] = centre[x];
+          local[3 * at + x] = c[x];
+        }
+      }
+    }
+    return nb::make_tuple(anchors_out, local_out, d_out, n_out);
+  }
+
   // (distance (N, K) [m], normal (N, K, 3)) of N balls (centres (N, 3) [m], radii a float or
   // (N,) [m]) to the K obstacles: ObstacleBatch.sphere_distances.
   nb::tuple distances(const In2& centres, nb::handle radii) const {
@@ -157,6 +209,10 @@ void bind_obstacles(nb::module_& m) {
            "kinds (K,): 0 sphere, 1 capsule, 2 cylinder, 3 half-space; params (K, 11): each "
            "kind's packed values (see obstacles.cpp).")
       .def("__len__", &ObstacleKernel::size)
+      .def("observe_spheres", &ObstacleKernel::observe_spheres, "placements"_a, "frames"_a,
+           "centres_local"_a, "radii"_a,
+           "(anchors, local anchors, distance, normal) of sphere observers on the frames of "
+           "placements (smoothik.observers._measure).")
       .def("distances", &ObstacleKernel::distances, "centres"_a, "radii"_a,
            "(distance (N, K) [m], normal (N, K, 3)) of the balls to the obstacles.");
 }
