@@ -46,7 +46,7 @@ execute_process(
 find_package(Eigen3 3.4 CONFIG REQUIRED)
 
 # NOMINSIZE: nanobind would compile the module with -Os, which makes Eigen several times slower.
-nanobind_add_module(_core NB_STATIC NOMINSIZE NOSTRIP
+nanobind_add_module(_core NB_STATIC NOMINSIZE
   src/core/module.cpp
   src/core/hierarchy.cpp
   src/core/dual_qp.cpp
