@@ -15,7 +15,7 @@ import numpy as np
 
 from smoothik import core as _core_switch
 from smoothik.correction import OverlapRule, correct_checked
-from smoothik.errors import EmptyStack, InvalidInput
+from smoothik.errors import EmptyStack, InvalidInput, ShapeMismatch
 from smoothik.geometry import MovingObstacle, Obstacle, ObstacleBatch
 from smoothik.problem import LevelRows
 from smoothik.robot import Kinematics
@@ -87,7 +87,8 @@ def build_stack(levels: Sequence[Level], kin: Kinematics) -> Stack:
 def _compiled_stack(levels: Sequence[Level], kin: Kinematics) -> Stack:
     """:func:`reference_stack` by :func:`smoothik._core.stack_rows`: each own task as its
     :class:`~smoothik.tasks.specs.task_spec`, any other task's rows from its own methods (and
-    copied in place); equal to the reference to rounding (tests/test_task_rows.py)."""
+    copied in place); equal to the reference bit for bit on the same kinematics
+    (tests/test_stack_rows.py)."""
     data = kin.data  # checks that kin is current
     # (task, level, row, point) of every effector in stack order.
     effectors: list[tuple[Task, int, int, Any]] = []
@@ -133,8 +134,13 @@ def level_items(level: Level, kin: Kinematics, k: int = 0,
             error = (rows.error if rows.error is not None
                      else np.asarray(task.compute_error(kin), dtype=float))
             m = rows.b.size
-            items.append((np.ascontiguousarray(rows.A, dtype=float),
-                          np.ascontiguousarray(rows.b, dtype=float),
+            A = np.ascontiguousarray(rows.A, dtype=float)
+            if A.shape != (m, robot.nv) or np.shape(error) != (m,):
+                # A compute_rows of the task's own: named here, as the solver would name it.
+                raise ShapeMismatch(f"rows of task {task.name!r}",
+                                    {"A": A.shape, "b": rows.b.shape, "error": np.shape(error)},
+                                    f"A (m, nv={robot.nv}), b and its error (m,)")
+            items.append((A, np.ascontiguousarray(rows.b, dtype=float),
                           np.ascontiguousarray(np.broadcast_to(rows.w, (m,)), dtype=float),
                           np.ascontiguousarray(error, dtype=float)))
             if rows.effector is not None and effectors is not None:
@@ -216,8 +222,8 @@ def correct_effectors(
     b_new = [level.b.copy() for level in stack.levels]
     records = []
     for i, eff in enumerate(stack.effectors):
-        result = correct_checked(asked[i], d0[i], d1[i], n1[i], zones, law, hard_only=hard_only,
-                         overlap=overlap)
+        result = correct_checked(asked[i], d0[i], d1[i], n1[i], zones, law,
+                                 hard_only=hard_only, overlap=overlap)
         if result.state != "free":
             b_new[eff.level][eff.row : eff.row + 3] = result.delta
             records.append(EffectorCorrection(eff.task.name, result.state, asked[i], result.delta))

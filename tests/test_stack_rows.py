@@ -218,3 +218,21 @@ def test_compiled_refinement_equals_the_reference() -> None:
     solver = HierarchySolver(core="compiled")
     same = Refiner(robot, limits, solver, 1e-6)(top, setup.q0, np.zeros(robot.nv))
     assert same is setup.q0
+
+
+@needs_core
+def test_a_task_with_rows_of_its_own_is_checked() -> None:
+    """A task overriding compute_rows gets its shapes checked, with the reference's error."""
+    from smoothik.errors import ShapeMismatch
+    from smoothik.tasks.base import TaskRows
+
+    @dataclass(frozen=True)
+    class _Wide(_Height):
+        def compute_rows(self, kin: sik.Kinematics) -> TaskRows:
+            return TaskRows(np.zeros((1, kin.robot.nv + 1)), np.zeros(1), np.ones(1),
+                            error=np.zeros(1))
+
+    robot = sik.load_robot("chain15")
+    kin = robot.compute_kinematics(robot.q0, core="compiled")
+    with pytest.raises(ShapeMismatch):
+        build_stack([sik.Level([_Wide(frame=robot.frame_names[-1])])], kin)
