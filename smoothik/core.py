@@ -16,8 +16,10 @@ chain's own status when that says more than solved).  Arguments that are already
 validation would make of them go to the extension without copies (:func:`solve_fast`), the
 levels as tuples or :class:`~smoothik.problem.LevelRows`.
 
-The same switch chooses who builds the frame tasks' rows (:attr:`smoothik.Kinematics.core`,
-set by the IK): :func:`smoothik._core.frame_rows` or the NumPy reference.
+The same switch chooses who builds the tasks' rows (:attr:`smoothik.Kinematics.core`, set by
+the IK: a whole stack by :func:`smoothik._core.stack_rows`, or the NumPy reference), the joint
+bounds (:meth:`smoothik.limits.JointLimits.bounds_and_outside`) and the obstacles' kernels
+(:class:`smoothik.geometry.ObstacleBatch`'s ``core``).
 
 ``core="python"`` is the reference implementation, unchanged.
 

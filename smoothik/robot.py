@@ -74,9 +74,10 @@ class Kinematics:
         pin.updateFramePlacements(model, data)
         self.robot = robot
         self.q = q
-        #: Which implementation smoothik's frame tasks build their rows with from these
-        #: results: ``"compiled"`` (:func:`smoothik._core.frame_rows`, one call a task) or
-        #: ``"python"`` (the reference, NumPy and Pinocchio's Python API).
+        #: Which implementation smoothik's tasks build their rows with from these results:
+        #: ``"compiled"`` (a whole stack in one call, :func:`smoothik.stack.build_stack`; a
+        #: frame task alone by :func:`smoothik._core.frame_rows`) or ``"python"`` (the
+        #: reference, NumPy and Pinocchio's Python API).
         self.core = core
         self._data = data
         self._generation = generation

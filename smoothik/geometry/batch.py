@@ -73,9 +73,10 @@ class ObstacleBatch:
     Args:
         obstacles: the world-frame obstacles, any mix of kinds.
         core: ``"compiled"`` evaluates them in one call into the compiled core
-            (:class:`smoothik._core.ObstacleKernel`, the same closed forms; equal to the
-            NumPy kernels to rounding), ``"python"`` (the default) with the NumPy kernels;
-            a resolved core name (:mod:`smoothik.core`).
+            (:class:`smoothik._core.ObstacleKernel`: the same closed forms, their sums in
+            the same order, so the NumPy kernels' values, bit for bit on this kind of
+            machine), ``"python"`` (the default) with the NumPy kernels; a resolved core name
+            (:mod:`smoothik.core`).
 
     Attributes:
         obstacles: the obstacles, as a tuple.
