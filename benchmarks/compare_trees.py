@@ -32,8 +32,9 @@ def _bench(tree: Path, cases: list[str]) -> dict[str, float]:
     start = re.search(r"^\[", out, re.MULTILINE)  # the JSON list (after the table, if any)
     if start is None:
         raise RuntimeError(f"no JSON in the output of the bench of {tree}:\n{out}")
-    return {f"{row['case']} {row['mode']}": float(row["update_us"]["median"])
-            for row in json.loads(out[start.start():])}
+    # The core too, where a case measures several (``cores``): one row each.
+    return {" ".join([row["case"], row["mode"]] + ([row["core"]] if "core" in row else [])):
+            float(row["update_us"]["median"]) for row in json.loads(out[start.start():])}
 
 
 def main() -> None:
