@@ -4,7 +4,8 @@
 own (:mod:`smoothik.tasks.specs`); :func:`smoothik.stack.reference_stack` asks each task's own
 ``compute_rows``.  With the compiled frame rows on both sides the two must agree bit for bit
 (the right-hand sides, clamps, weights, the centre of mass's and the joints' rows repeat the
-reference's arithmetic); against the pure Python kinematics, to rounding.  The joint bounds
+reference's arithmetic; a clamp's norm to the last bit of a BLAS dot product); against the
+pure Python kinematics, to rounding.  The joint bounds
 (smoothik._core.joint_bounds) and the refinement's rows (refine_rows) likewise.
 """
 
@@ -89,8 +90,10 @@ def _assert_same(a: sik.stack.Stack, b: sik.stack.Stack, tol: float) -> None:
     for x, y, ex, ey in zip(a.levels, b.levels, a.errors, b.errors, strict=True):
         assert x.A.shape == y.A.shape and x.b.shape == y.b.shape
         if tol == 0.0:
-            assert np.array_equal(x.A, y.A) and np.array_equal(x.b, y.b)
-            assert np.array_equal(ex, ey)
+            assert np.array_equal(x.A, y.A) and np.array_equal(ex, ey)
+            # A clamped step's norm: NumPy's dot of three values, which a CPU's BLAS kernel
+            # may sum with a fused multiply-add (here it sums them in order, as the core).
+            assert np.abs(x.b - y.b).max(initial=0.0) <= 4e-16
         else:
             scale = max(1.0, float(np.abs(y.A).max(initial=0.0)))  # Jlog3 near a half turn
             assert np.abs(x.A - y.A).max(initial=0.0) <= tol * scale
