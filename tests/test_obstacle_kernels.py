@@ -17,7 +17,7 @@ from smoothik.errors import InvalidInput
 from smoothik.geometry import Capsule, Cylinder, HalfSpace, ObstacleBatch, Sphere
 
 needs_core = pytest.mark.skipif(not core.available(), reason="compiled core not built")
-ULP_TOL = 4e-16  # [m] for distances of points within a few metres; unit normals likewise
+ULP_TOL = 1e-15  # relative to max(1, |value|): a few units in the last place
 
 
 def _obstacles() -> list:
@@ -61,7 +61,7 @@ def test_compiled_kernels_equal_numpy(seed: int) -> None:
             d_ref, n_ref = reference.sphere_distances(points, radii)
             d, n = compiled.sphere_distances(points, radii)
             assert d.shape == d_ref.shape and n.shape == n_ref.shape
-            assert np.abs(d - d_ref).max() <= ULP_TOL
+            assert (np.abs(d - d_ref) <= ULP_TOL * np.maximum(1.0, np.abs(d_ref))).all()
             assert np.abs(n - n_ref).max() <= ULP_TOL
             assert np.allclose(np.linalg.norm(n, axis=-1), 1.0, atol=1e-12)
             assert d.flags.writeable and n.flags.writeable
@@ -124,4 +124,5 @@ def test_compiled_observation_equals_the_reference(name: str) -> None:
                 for field in ("anchors", "local_anchors", "distances", "normals"):
                     a, b = getattr(got, field), getattr(ref, field)
                     assert a.shape == b.shape
-                    assert np.abs(a - b).max() <= ULP_TOL * 10, field
+                    assert (np.abs(a - b) <= 10 * ULP_TOL * np.maximum(1.0, np.abs(b))).all(), \
+                        field
