@@ -84,7 +84,8 @@ def test_a_broken_distance_is_counted_not_hidden(monkeypatch: pytest.MonkeyPatch
                         (sik.Level([sik.PostureTask(np.zeros(15))]),), (cylinder,),
                         (sik.Observer("link_1", capsule),), {"max_joint_step": 0.05})
     assert run_scene_checks(scene, "none", 2) == []  # a sound query: nothing to report
-    monkeypatch.setattr(geometry.DistanceQuery, "shape_distance", broken)
+    # The hot path's query (shape_distance validates, then asks it).
+    monkeypatch.setattr(geometry.DistanceQuery, "placed_distance", broken)
     incidents = run_scene_checks(scene, "none", 2)
     assert [i.kind for i in incidents] == ["distance", "distance"]
 

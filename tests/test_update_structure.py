@@ -82,19 +82,28 @@ def test_promotions_report_the_motion_they_corrected(chain15):
     assert checked > 0
 
 
-def test_each_configuration_is_measured_once_per_update(chain15, monkeypatch):
+@pytest.mark.parametrize("core", ["compiled", "python"])
+def test_each_configuration_is_measured_once_per_update(chain15, monkeypatch, core):
     """The observer–obstacle pairs are measured at ``q`` once (the context) and at each landing
-    once; never twice at the same placements within an update."""
+    once; never twice at the same placements within an update (either core)."""
     levels, obstacles, observers = _chain_case()
-    ik = sik.IK(chain15, max_joint_step=0.1)
+    ik = sik.IK(chain15, max_joint_step=0.1, solver=sik.SolverOptions(core=core))
     seen: list[bytes] = []
     real = observers_module._measure
+    real_native = observers_module._measure_native
 
-    def measure(oset, batch, R, p):
+    def measure(oset, batch, R, p, spheres=True):
+        if spheres:  # spheres=False: the compiled measure's other shapes, counted there
+            seen.append(np.concatenate([R.ravel(), p.ravel()]).tobytes())
+        return real(oset, batch, R, p, spheres)
+
+    def measure_native(oset, batch, oMf):  # the compiled core's measure (default core)
+        R, p = observers_module._placements(oset, oMf)
         seen.append(np.concatenate([R.ravel(), p.ravel()]).tobytes())
-        return real(oset, batch, R, p)
+        return real_native(oset, batch, oMf)
 
     monkeypatch.setattr(observers_module, "_measure", measure)
+    monkeypatch.setattr(observers_module, "_measure_native", measure_native)
     q = chain15.q0.copy()
     for _ in range(40):
         seen.clear()
