@@ -188,9 +188,13 @@ def _measure_native(oset: ObserverSet, obstacles: ObstacleBatch, oMf: Sequence) 
         oMf, oset.frame_ids[s], oset.sphere_centres_local, oset.radii[s])
     if not oset.other_index.size:
         return ObserverState(anchors, local, dist, normals)
-    # Spheres and other shapes: the others through coal, as the reference measures them.
-    R, p = _placements(oset, oMf)
-    state = _measure(oset, obstacles, R, p, spheres=False)
+    # Spheres and other shapes: the others through coal, as the reference measures them, on
+    # their own frames' placements only (the core has read the spheres').
+    homogeneous = np.zeros((len(oset), 4, 4))
+    for i in oset.other_index:
+        homogeneous[i] = oMf[int(oset.frame_ids[i])].homogeneous
+    state = _measure(oset, obstacles, homogeneous[:, :3, :3], homogeneous[:, :3, 3],
+                     spheres=False)
     state.anchors[s], state.local_anchors[s] = anchors, local
     state.distances[s], state.normals[s] = dist, normals
     return state

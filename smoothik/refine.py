@@ -99,15 +99,13 @@ class Refiner:
             if rows is None:
                 return q_next
             A, miss = rows
+            lower, upper, n_outside = self.limits.bounds_and_outside(q_next, 0.0)
         else:
             pairs_of_rows = [t.error_and_jacobian(kin_next) for t in tasks]
             miss = meant - np.concatenate([e for e, _ in pairs_of_rows])
             if float(np.max(np.abs(miss), initial=0.0)) < _MISS_TOL:
                 return q_next
             A = np.vstack([J for _, J in pairs_of_rows])
-        if core == "compiled":
-            lower, upper, n_outside = self.limits.bounds_and_outside(q_next, 0.0)
-        else:
             lower, upper = self.limits.bounds(q_next)
             n_outside = 1  # found below
         # A joint still outside its limits at q' is being brought back at the step bound
