@@ -21,6 +21,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from smoothik import core as _core_switch
 from smoothik.context import UpdateContext
 from smoothik.errors import SolverError
 from smoothik.geometry import ObstacleBatch
@@ -90,6 +91,14 @@ def approach_rows(oset: ObserverSet, kin: Kinematics, state: ObserverState,
     """
     if not len(oset) or not len(obstacles):
         return None
+    if kin.core == "compiled":  # the same rows in one call (to rounding: BLAS sums them here)
+        found = _core_switch.extension().approach_rows(
+            kin.data.J, oset.support, state.distances, state.normals, state.anchors,
+            obstacles.zones, reach)
+        if found is None:
+            return None
+        i_obs, k_obs, rows, lower = found
+        return ApproachRows(LinearInequalities.unchecked(rows, lower), i_obs, k_obs)
     i_obs, k_obs = close_pairs(state, obstacles, reach)
     if not i_obs.size:
         return None

@@ -273,6 +273,31 @@ def test_both_cores_agree_when_a_first_level_leaves_columns_untouched(seed: int)
 
 
 @needs_core
+@pytest.mark.parametrize("damping", [0.0, 1e-6, 1e-3])
+@pytest.mark.parametrize("seed", range(25))
+def test_both_cores_agree_on_wide_levels_of_full_row_rank(seed: int, damping: float) -> None:
+    # The usual level (a few well-conditioned rows, many free directions): the compiled core
+    # solves it on a Cholesky factor of R R' (M' = Q R) instead of an SVD, and its dual QP on
+    # that factor when a bound binds (the SVD route when the damping is 0).  Narrow boxes make
+    # bounds bind on most seeds; a feet-like first level leaves some columns untouched.
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(6, 30))
+    a1 = rng.standard_normal((int(rng.integers(1, n // 2 + 1)), n))
+    a1[:, rng.permutation(n)[:int(rng.integers(0, n - a1.shape[0]))]] = 0.0
+    m2, m3 = int(rng.integers(1, 4)), int(rng.integers(1, 4))
+    levels = [(a1, 2.0 * rng.standard_normal(a1.shape[0])),
+              (rng.standard_normal((m2, n)), rng.standard_normal(m2), 3.0),
+              (rng.standard_normal((m3, n)), rng.standard_normal(m3), rng.uniform(0.5, 2, m3))]
+    width = float(rng.choice([0.02, 0.3, 5.0]))
+    lower, upper = -width * rng.uniform(0.2, 1.0, n), width * rng.uniform(0.2, 1.0, n)
+    ineq = None
+    if seed % 3 == 0:
+        g = rng.standard_normal((2, n))
+        ineq = LinearInequalities(g, np.full(2, -0.05), np.full(2, 0.05))
+    _compare((levels, lower, upper, damping, ineq, 1e-9), 1e-9, relative=True)
+
+
+@needs_core
 @settings(max_examples=100, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), r=st.integers(1, 30), m=st.integers(1, 40))
 def test_dual_qp_matches_daqp(seed: int, r: int, m: int) -> None:

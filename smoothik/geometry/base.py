@@ -113,6 +113,22 @@ class Obstacle(abc.ABC):
             object.__setattr__(self, "_coal_cache", built)  # the shapes are frozen
             return built
 
+    def coal_frame(self) -> tuple[FloatArray, FloatArray]:
+        """The rotation (3, 3) and translation (3,) [m] of :meth:`to_coal`'s placement as
+        read-only arrays, built on first use and cached (the hot path places an observer's
+        shape with them at every query)."""
+        try:
+            cached: tuple[FloatArray, FloatArray] = self.__dict__["_coal_frame_cache"]
+            return cached
+        except KeyError:
+            tf = self.to_coal()[1]
+            rotation = np.array(tf.getRotation(), dtype=np.float64)
+            translation = np.array(tf.getTranslation(), dtype=np.float64)
+            rotation.setflags(write=False)
+            translation.setflags(write=False)
+            object.__setattr__(self, "_coal_frame_cache", (rotation, translation))
+            return rotation, translation
+
     def packed(self) -> Packed:
         """``pack([self])``, built on first use and cached: this obstacle as a batch of one."""
         try:

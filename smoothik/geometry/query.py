@@ -140,33 +140,33 @@ class DistanceQuery:
         read from Pinocchio), ``obstacle`` and ``shape`` already checked.  The same answer.
         """
         g_obs, tf_obs = obstacle.to_coal()
-        g_shape, tf_local = shape.to_coal()
-        tf_shape = coal.Transform3s(R @ tf_local.getRotation(), R @ tf_local.getTranslation() + t)
+        g_shape = shape.to_coal()[0]
+        rotation_local, translation_local = shape.coal_frame()
+        tf_shape = coal.Transform3s(R @ rotation_local, R @ translation_local + t)
         res = self.result
         tried: list[float] = []
         for request in (self.request, *self._retries):
             res.clear()
             d = float(coal.distance(g_obs, tf_obs, g_shape, tf_shape, request, res))
-            p1 = np.array(res.getNearestPoint1(), dtype=np.float64)
+            p1 = res.getNearestPoint1()  # a new float64 array (eigenpy copies the point)
             tried.append(request.epa_tolerance)
             # A failed EPA gives -DBL_MAX and witness points ~1e307 (their sum overflows), or
             # NaN: retry looser.
-            if d > ABSURD_DISTANCE and math.isfinite(d + float(p1.sum())):
+            if d > ABSURD_DISTANCE and math.isfinite(d + p1[0] + p1[1] + p1[2]):
                 break
         else:
             raise GeometryError(
                 f"coal returned a distance of {d!r} m between {obstacle!r} and {shape!r} "
                 f"(EPA tolerances tried: {', '.join(f'{t:g}' for t in tried)})"
             )
-        normal = np.array(res.normal, dtype=np.float64)
-        norm = float(np.linalg.norm(normal))
+        normal = np.array(res.normal)  # a copy: res.normal is a view of the result's own
+        norm = math.sqrt(normal.dot(normal))  # np.linalg.norm's arithmetic, without its checks
         if norm < 0.5:  # degenerate placement: coal gives no direction
             centre = R @ shape.center + t
             normal = np.array(point_distances(obstacle, centre).normal[0])
         elif norm != 1.0:
             normal /= norm
-        p2 = np.array(res.getNearestPoint2(), dtype=np.float64)
-        return Proximity(d, readonly(normal), readonly(p1), readonly(p2))
+        return Proximity(d, readonly(normal), readonly(p1), readonly(res.getNearestPoint2()))
 
 
 def shape_distance(

@@ -272,6 +272,127 @@ TallAnswer tall_level(const Mat& m_mat, const Vec& c, const Mat* z_basis, const 
   return ans;
 }
 
+// M' = Q [R; 0] for a wide M (m < r rows): rt = R' (m x m, lower triangular) and zq = Z Q
+// (n x r; with Z = I, Q itself).  Q's first m columns span M's rows, the others its null
+// space, so M Q = [R' 0].  With Z = I, the columns of M that are exactly zero are null
+// directions as they are: only the others are factored (as level_decompose does), and their
+// unit vectors follow Q's null columns.  False when fewer columns are used than M has rows
+// (M is then rank-deficient: the SVD decides).
+bool wide_qr(const Mat& m_mat, const Mat* z_basis, Mat& rt, Mat& zq) {
+  const Eigen::Index m = m_mat.rows(), r = m_mat.cols();
+  if (m == 0 || m >= r) return false;
+  auto lower_of = [m](const Mat& qr) -> Mat {
+    return qr.topRows(m).triangularView<Eigen::Upper>().toDenseMatrix().transpose();
+  };
+  if (z_basis == nullptr) {
+    std::vector<Eigen::Index> used, unused;
+    used.reserve(r);
+    for (Eigen::Index j = 0; j < r; ++j) {
+      ((m_mat.col(j).array() == 0.0).all() ? unused : used).push_back(j);
+    }
+    const Eigen::Index n_used = static_cast<Eigen::Index>(used.size());
+    if (n_used < m) return false;
+    if (n_used < r) {
+      Mat m_used_t(n_used, m);
+      for (Eigen::Index j = 0; j < n_used; ++j) m_used_t.row(j) = m_mat.col(used[j]).transpose();
+      Eigen::HouseholderQR<Mat> qr(m_used_t);
+      rt = lower_of(qr.matrixQR());
+      const Mat q_used = qr.householderQ();  // n_used x n_used
+      zq = Mat::Zero(r, r);
+      for (Eigen::Index j = 0; j < n_used; ++j) {
+        for (Eigen::Index i = 0; i < n_used; ++i) zq(used[i], j) = q_used(i, j);
+      }
+      for (Eigen::Index j = 0; j < r - n_used; ++j) zq(unused[j], n_used + j) = 1.0;
+      return true;
+    }
+  }
+  Eigen::HouseholderQR<Mat> qr(m_mat.transpose());
+  rt = lower_of(qr.matrixQR());
+  if (z_basis == nullptr) {
+    zq = qr.householderQ();
+  } else {
+    zq = *z_basis;
+    zq.applyOnTheRight(qr.householderQ());
+  }
+  return true;
+}
+
+// A wide level of certified full row rank, on the QR of wide_qr: in t (the step Z Q t) its
+// Hessian is blockdiag(R R' + lambda I, lambda I) and its gradient g = lambda (ZQ)'x - [R c; 0],
+// so a Cholesky factor of the small m x m block, L L' = R R' + lambda I, gives the closed form
+// and, for the dual QP, J0 = blockdiag(L^-T, lambda^-1/2 I), where the reference rotates R'
+// by its SVD.  The rank is certified as in tall_level (R has M's singular values): then every
+// one is above the rank tolerance, the level consumes m directions, and the next null space is
+// Z Q's last r - m columns, the very columns the SVD route keeps.  `done` is false (the SVD
+// route decides) when the factor does not certify the rank, or when a bound binds with
+// lambda = 0 (no curvature in the null directions) or the QP's answer fails its checks.
+TallAnswer wide_level(const Mat& rt, const Mat& zq, const Vec& c, const Vec& x, double lam,
+                      const HierarchyInput& in, const Limits& limits, double excess,
+                      bool force_fallback) {
+  TallAnswer ans;
+  const Eigen::Index m = rt.rows(), r = zq.cols();
+  const double trace = rt.squaredNorm();  // |M|_F² >= s_max²
+  const double floor_rank = 10.0 * in.rank_tol * std::max(1.0, std::sqrt(trace));
+  // s_min <= min |R_ii|: a level that cannot pass the certificate below (a rank-deficient
+  // one, the stretched legs' feet) is told without the factor.
+  const double r_min_sq = rt.diagonal().cwiseAbs2().minCoeff();
+  if (!(r_min_sq > 1e-4 * trace && r_min_sq > floor_rank * floor_rank)) return ans;
+  Mat h1 = Mat::Zero(m, m);
+  h1.selfadjointView<Eigen::Lower>().rankUpdate(rt.transpose());  // R R' = rt' rt
+  h1.diagonal().array() += lam;
+  Eigen::LLT<Mat> llt(h1);
+  if (llt.info() != Eigen::Success || !(trace > 0.0)) return ans;
+  Mat l_inv = Mat::Identity(m, m);
+  llt.matrixL().solveInPlace(l_inv);
+  const double bound = 1.0 / l_inv.squaredNorm() - lam;  // <= s_min²
+  if (!(bound > 1e-4 * trace && bound > floor_rank * floor_rank)) return ans;
+  Vec g = Vec::Zero(r);
+  if (lam > 0.0) g.noalias() = lam * (zq.transpose() * x);
+  g.head(m).noalias() -= rt.transpose() * c;
+  Vec t(r);
+  t.head(m) = -llt.solve(g.head(m));
+  if (lam > 0.0) {
+    t.tail(r - m) = -g.tail(r - m) / lam;
+  } else {
+    t.tail(r - m).setZero();
+  }
+  Vec x_new = x + zq * t;
+  double new_excess = 0.0;
+  int status = kClosedForm, n_it = 0;
+  if (in.bounded) {
+    new_excess = limits.excess(x_new);
+    if (new_excess > kBoundTol) {
+      if (force_fallback || !(lam > 0.0)) return ans;
+      const double tol_in = std::max(kBoundTol, excess);
+      Mat c_mat;
+      Vec l_vec, u_vec;
+      limits.level_rows(x, zq, 2.0 * in.eps_abs, c_mat, l_vec, u_vec);
+      Mat j0 = Mat::Zero(r, r);
+      j0.topLeftCorner(m, m) = l_inv.transpose();
+      j0.diagonal().tail(r - m).setConstant(1.0 / std::sqrt(lam));
+      QPResult qp = dual_qp_from(std::move(j0), t, c_mat, l_vec, u_vec, in.max_iter);
+      n_it = qp.iterations;
+      if (qp.status != QPStatus::optimal) return ans;
+      Vec grad = g;
+      grad.head(m).noalias() += h1.selfadjointView<Eigen::Lower>() * qp.y.head(m);
+      grad.tail(r - m) += lam * qp.y.tail(r - m);
+      if (!kkt_ok_grad(grad, qp.y, qp.lam, c_mat, l_vec, u_vec, kKktTol)) return ans;
+      Vec x_try = x + zq * qp.y;
+      const double ex = limits.excess(x_try);
+      if (ex > tol_in) return ans;
+      x_new = std::move(x_try);
+      new_excess = ex;
+      status = kSolved;
+    }
+  }
+  ans.done = true;
+  ans.x = std::move(x_new);
+  ans.excess = in.bounded ? new_excess : excess;
+  ans.status = status;
+  ans.iterations = n_it;
+  return ans;
+}
+
 double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
@@ -319,7 +440,7 @@ HierarchyOutput solve_hierarchy(const HierarchyInput& in, const Fallback& fallba
     for (Eigen::Index j = 0; j < r; ++j) z_basis(free_cols[j], j) = 1.0;
   }
 
-  Mat m_mat, zv, c_mat, u_mat;
+  Mat m_mat, zv, c_mat, u_mat, rt_mat, zq, w_mat;
   Vec c, h, g, y, x_new, l_vec, u_vec, s;
   for (int k = 0; k < n_levels; ++k) {
     const auto t0 = std::chrono::steady_clock::now();
@@ -337,7 +458,16 @@ HierarchyOutput solve_hierarchy(const HierarchyInput& in, const Fallback& fallba
     if (identity) {
       m_mat = sw.asDiagonal() * a_k;
     } else {
-      m_mat.noalias() = sw.asDiagonal() * (a_k * z_basis);
+      // sqrt(W) A Z by the rows' non-zeros: a task's row moves only its frame's support (a
+      // posture row a single joint), so most of A is zero.
+      m_mat = Mat::Zero(mk, r);
+      for (Eigen::Index i = 0; i < mk; ++i) {
+        for (Eigen::Index j = 0; j < n; ++j) {
+          const double a_ij = a_k(i, j);
+          if (a_ij != 0.0) m_mat.row(i) += a_ij * z_basis.row(j);
+        }
+        m_mat.row(i) *= sw[i];
+      }
     }
     c = (in.b.segment(i0, mk) - a_k * x).cwiseProduct(sw);
     if (mk >= r) {
@@ -355,9 +485,32 @@ HierarchyOutput solve_hierarchy(const HierarchyInput& in, const Fallback& fallba
         continue;
       }
     }
+    const bool have_qr = mk < r && wide_qr(m_mat, identity ? nullptr : &z_basis, rt_mat, zq);
+    if (have_qr) {
+      TallAnswer wa = wide_level(rt_mat, zq, c, x, lam, in, limits, excess, force_fallback);
+      if (wa.done) {
+        // Full row rank: the level consumes its m directions, Z Q's last r - m columns remain.
+        x = std::move(wa.x);
+        excess = wa.excess;
+        z_basis = zq.rightCols(r - mk);
+        identity = false;
+        r -= mk;
+        out.status.push_back(wa.status);
+        out.iterations.push_back(wa.iterations);
+        out.ranks.push_back(static_cast<int>(mk));
+        out.times.push_back(seconds_since(t0));
+        continue;
+      }
+    }
     // z = V y with M = U S V': the level's Hessian becomes diag(s^2 + lambda).  The whole of V
     // is needed (its last columns span the next null space), U only up to the rank.
-    level_decompose(m_mat, identity ? nullptr : &z_basis, u_mat, s, zv);
+    if (have_qr) {  // the SVD of the small R' on the QR already made (as level_decompose)
+      svd_of(rt_mat, u_mat, s, w_mat);
+      zv = std::move(zq);
+      zv.leftCols(mk) = zv.leftCols(mk) * w_mat;
+    } else {
+      level_decompose(m_mat, identity ? nullptr : &z_basis, u_mat, s, zv);
+    }
     const double s_max = s.size() ? s[0] : 0.0;
     Eigen::Index rank = 0;
     for (Eigen::Index i = 0; i < s.size(); ++i) {

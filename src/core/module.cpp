@@ -22,6 +22,8 @@ void bind_task_rows(nb::module_& m);
 void bind_limits(nb::module_& m);
 // obstacles.cpp
 void bind_obstacles(nb::module_& m);
+// guard.cpp
+void bind_guard(nb::module_& m);
 using smoothik::Mat;
 using smoothik::RMat;
 using smoothik::Vec;
@@ -224,6 +226,7 @@ NB_MODULE(_core, m) {
   bind_task_rows(m);
   bind_limits(m);
   bind_obstacles(m);
+  bind_guard(m);
   m.def("solve_hierarchy", &solve_hierarchy, "a"_a, "b"_a, "sqrt_w"_a, "starts"_a, "bounded"_a,
         "lower"_a, "upper"_a, "g_mat"_a, "g_lower"_a, "g_upper"_a, "damping"_a, "rank_tol"_a,
         "eps_abs"_a, "max_iter"_a, "fallback"_a.none(), "force_fallback"_a = false,
