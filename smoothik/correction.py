@@ -273,6 +273,39 @@ def correct_checked(
     )
 
 
+_LAW_CODES = {viscosity.linear: 0, viscosity.smoothstep: 1}  # src/core/correction.cpp's
+_STATES: tuple[CorrectionState, ...] = ("free", "zone", "hard")
+
+
+def correct_on(
+    core: str,
+    dlt: FloatArray,
+    d0: FloatArray,
+    d1: FloatArray,
+    nrm: FloatArray,
+    dz: FloatArray,
+    law: ViscosityLaw = viscosity.linear,
+    *,
+    hard_only: bool = False,
+    overlap: OverlapRule = "bounded",
+) -> Correction:
+    """:func:`correct_checked` (same inputs) by ``core``: ``"compiled"`` corrects the point in
+    one call into the compiled core (:func:`smoothik._core.correct_point`) for the built-in
+    laws, to rounding of the reference's answer; a custom law, or an average that needs the
+    bounded rule's projection, goes to :func:`correct_checked`."""
+    code = 0 if hard_only else _LAW_CODES.get(law)
+    if core == "compiled" and code is not None:
+        from smoothik import core as _core_switch
+
+        out = _core_switch.extension().correct_point(dlt, d0, d1, nrm, dz, code, hard_only,
+                                                     overlap == "paper")
+        if out is not None:
+            state, delta, eta, closest = out
+            return Correction(readonly(delta), _STATES[state], readonly(eta), closest,
+                              readonly(d1.copy()))
+    return correct_checked(dlt, d0, d1, nrm, dz, law, hard_only=hard_only, overlap=overlap)
+
+
 def _project(shift: FloatArray, nrm: FloatArray, bound: FloatArray
              ) -> tuple[FloatArray, int] | None:
     """The shift closest to ``shift`` with ``nrm @ s ≥ bound`` (exact: daqp on a 3-variable
@@ -418,4 +451,5 @@ __all__ = [
     "correct",
     "correct_checked",
     "correct_displacement",
+    "correct_on",
 ]

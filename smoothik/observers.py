@@ -148,18 +148,16 @@ def _placements(oset: ObserverSet, oMf: Sequence) -> tuple[np.ndarray, np.ndarra
 
 
 def _measure(
-    oset: ObserverSet, obstacles: ObstacleBatch, R: np.ndarray, p: np.ndarray,
-    spheres: bool = True,
+    oset: ObserverSet, obstacles: ObstacleBatch, R: np.ndarray, p: np.ndarray
 ) -> ObserverState:
-    """Distances of every pair for frame rotations ``R`` (N,3,3) and positions ``p`` (N,3)
-    (``spheres=False``: the sphere observers' entries are left for the caller to fill)."""
+    """Distances of every pair for frame rotations ``R`` (N,3,3) and positions ``p`` (N,3)."""
     n, k = len(oset), len(obstacles)
     anchors = np.empty((n, k, 3))
     local = np.empty((n, k, 3))
     dist = np.empty((n, k))
     normals = np.empty((n, k, 3))
     s = oset.sphere_index
-    if s.size and spheres:
+    if s.size:
         centres = p[s] + np.einsum("nij,nj->ni", R[s], oset.sphere_centres_local)
         d, nrm = obstacles.sphere_distances(centres, oset.radii[s])
         dist[s] = d
@@ -167,15 +165,23 @@ def _measure(
         anchors[s] = centres[:, None, :]
         local[s] = oset.sphere_centres_local[:, None, :]
     for i in oset.other_index:
-        shape = oset.observers[i].shape
-        for j, obstacle in enumerate(obstacles.obstacles):
-            # Trusted: the placements come from Pinocchio, the shapes were checked.
-            prox = oset.query.placed_distance(obstacle, shape, R[i], p[i])
-            dist[i, j] = prox.distance
-            normals[i, j] = prox.normal
-            anchors[i, j] = prox.point_other
-            local[i, j] = R[i].T @ (prox.point_other - p[i])
+        _measure_shape(oset, obstacles, int(i), R[i], p[i], anchors, local, dist, normals)
     return ObserverState(anchors, local, dist, normals)
+
+
+def _measure_shape(oset: ObserverSet, obstacles: ObstacleBatch, i: int, R: np.ndarray,
+                   p: np.ndarray, anchors: np.ndarray, local: np.ndarray, dist: np.ndarray,
+                   normals: np.ndarray) -> None:
+    """Row ``i`` of the pairs' arrays: observer ``i`` (not a sphere) placed by ``R``, ``p``
+    against every obstacle, through coal."""
+    shape = oset.observers[i].shape
+    for j, obstacle in enumerate(obstacles.obstacles):
+        # Trusted: the placements come from Pinocchio, the shapes were checked.
+        prox = oset.query.placed_distance(obstacle, shape, R, p)
+        dist[i, j] = prox.distance
+        normals[i, j] = prox.normal
+        anchors[i, j] = prox.point_other
+        local[i, j] = R.T @ (prox.point_other - p)
 
 
 def _measure_native(oset: ObserverSet, obstacles: ObstacleBatch, oMf: Sequence) -> ObserverState:
@@ -184,20 +190,19 @@ def _measure_native(oset: ObserverSet, obstacles: ObstacleBatch, oMf: Sequence) 
     arithmetic), the other shapes as :func:`_measure` does."""
     s = oset.sphere_index
     native = obstacles.native_kernel
-    anchors, local, dist, normals = native.observe_spheres(
-        oMf, oset.frame_ids[s], oset.sphere_centres_local, oset.radii[s])
     if not oset.other_index.size:
-        return ObserverState(anchors, local, dist, normals)
-    # Spheres and other shapes: the others through coal, as the reference measures them, on
-    # their own frames' placements only (the core has read the spheres').
-    homogeneous = np.zeros((len(oset), 4, 4))
+        return ObserverState(*native.observe_spheres(
+            oMf, oset.frame_ids[s], oset.sphere_centres_local, oset.radii[s]))
+    # Spheres and other shapes: the spheres in their rows of the whole set's arrays, the
+    # others through coal, as the reference measures them, on their own frames' placements
+    # (sliced as _placements slices them: the same arithmetic).
+    anchors, local, dist, normals = native.observe_spheres(
+        oMf, oset.frame_ids[s], oset.sphere_centres_local, oset.radii[s], s, len(oset))
     for i in oset.other_index:
-        homogeneous[i] = oMf[int(oset.frame_ids[i])].homogeneous
-    state = _measure(oset, obstacles, homogeneous[:, :3, :3], homogeneous[:, :3, 3],
-                     spheres=False)
-    state.anchors[s], state.local_anchors[s] = anchors, local
-    state.distances[s], state.normals[s] = dist, normals
-    return state
+        h = oMf[int(oset.frame_ids[i])].homogeneous
+        _measure_shape(oset, obstacles, int(i), h[:3, :3], h[:3, 3], anchors, local, dist,
+                       normals)
+    return ObserverState(anchors, local, dist, normals)
 
 
 def placements(oset: ObserverSet, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from smoothik.context import UpdateContext
-from smoothik.correction import OverlapRule, correct_checked
+from smoothik.correction import OverlapRule, correct_on
 from smoothik.errors import InvalidInput, UnknownName
 from smoothik.geometry import ObstacleBatch
 from smoothik.observers import (
@@ -190,7 +190,8 @@ def find_promotions(
             start_i, end_i, normals_i = _anchor_distances(
                 state, motion, obstacles, int(i), k, d_start[i],
                 obstacle_motion if moved else None)
-        result = correct_checked(
+        result = correct_on(
+            obstacles.core,
             rel[i, k],
             start_i,
             end_i,

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from smoothik import core as _core_switch
-from smoothik.correction import OverlapRule, correct_checked
+from smoothik.correction import OverlapRule, correct_on
 from smoothik.errors import EmptyStack, InvalidInput, ShapeMismatch
 from smoothik.geometry import MovingObstacle, Obstacle, ObstacleBatch
 from smoothik.problem import LevelRows
@@ -222,8 +222,8 @@ def correct_effectors(
     b_new = [level.b.copy() for level in stack.levels]
     records = []
     for i, eff in enumerate(stack.effectors):
-        result = correct_checked(asked[i], d0[i], d1[i], n1[i], zones, law,
-                                 hard_only=hard_only, overlap=overlap)
+        result = correct_on(obstacles.core, asked[i], d0[i], d1[i], n1[i], zones, law,
+                            hard_only=hard_only, overlap=overlap)
         if result.state != "free":
             b_new[eff.level][eff.row : eff.row + 3] = result.delta
             records.append(EffectorCorrection(eff.task.name, result.state, asked[i], result.delta))

@@ -14,6 +14,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from smoothik import viscosity
+from smoothik.core import available as core_available
 from smoothik.correction import MAX_SAFETY_PUSHES, Correction, correct, correct_displacement
 from smoothik.errors import InvalidInput, UnknownName
 from smoothik.geometry import (
@@ -561,3 +562,54 @@ def test_the_hot_path_correction_is_the_checked_one(hard_only: bool, overlap: st
         assert np.array_equal(a.end_distance, b.end_distance)
         states.add(a.state)
     assert states == ({"free", "hard"} if hard_only else {"free", "zone", "hard"})
+
+
+@pytest.mark.skipif(not core_available(), reason="compiled core not built")
+@pytest.mark.parametrize("hard_only", [False, True])
+@pytest.mark.parametrize("overlap", ["bounded", "paper"])
+@pytest.mark.parametrize("law", [viscosity.linear, viscosity.smoothstep])
+def test_the_compiled_correction_is_the_reference_to_rounding(hard_only: bool, overlap: str,
+                                                              law: object) -> None:
+    """correct_on("compiled") (smoothik._core.correct_point for the built-in laws) answers as
+    correct_checked does: the same states, closest obstacles and end distances, viscosities
+    and corrected displacements to rounding (the compiled sums need not follow BLAS's order),
+    the bounded rule's projections included (handed to the reference)."""
+    from smoothik.correction import correct_checked, correct_on
+
+    rng = np.random.default_rng(11)
+    states, pushed = set(), 0
+    for _ in range(600):
+        k = int(rng.integers(1, 5))
+        delta = rng.uniform(-0.05, 0.05, 3)
+        d0 = rng.uniform(-0.01, 0.12, k)
+        d1 = d0 + rng.uniform(-0.06, 0.03, k)
+        normals = rng.normal(size=(k, 3))
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        zones = rng.uniform(0.02, 0.08, k)
+        ref = correct_checked(delta, d0, d1, normals, zones, law,  # type: ignore[arg-type]
+                              hard_only=hard_only, overlap=overlap)  # type: ignore[arg-type]
+        got = correct_on("compiled", delta, d0, d1, normals, zones, law,  # type: ignore[arg-type]
+                         hard_only=hard_only, overlap=overlap)  # type: ignore[arg-type]
+        assert (got.state, got.closest, got.pushes) == (ref.state, ref.closest, ref.pushes)
+        np.testing.assert_allclose(got.delta, ref.delta, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(got.eta, ref.eta, rtol=0, atol=1e-15)
+        assert np.array_equal(got.end_distance, ref.end_distance)
+        assert not got.delta.flags.writeable and not got.eta.flags.writeable
+        states.add(ref.state)
+        pushed += ref.pushes > 0
+    assert states == ({"free", "hard"} if hard_only else {"free", "zone", "hard"})
+    if overlap == "bounded":
+        assert pushed > 0  # some averages needed the projection
+
+
+def test_the_compiled_correction_hands_a_custom_law_to_the_reference() -> None:
+    from smoothik.correction import correct_checked, correct_on
+
+    def law(d: np.ndarray, z: np.ndarray) -> np.ndarray:
+        return np.clip(1.0 - d / z, 0.0, 1.0) ** 2
+
+    args = (np.array([-0.02, 0.0, 0.0]), np.array([0.04]), np.array([0.02]),
+            np.array([[1.0, 0.0, 0.0]]), np.array([0.05]))
+    got, ref = correct_on("compiled", *args, law), correct_checked(*args, law)
+    assert got.state == ref.state == "zone"
+    assert np.array_equal(got.delta, ref.delta) and np.array_equal(got.eta, ref.eta)

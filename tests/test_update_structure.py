@@ -92,10 +92,9 @@ def test_each_configuration_is_measured_once_per_update(chain15, monkeypatch, co
     real = observers_module._measure
     real_native = observers_module._measure_native
 
-    def measure(oset, batch, R, p, spheres=True):
-        if spheres:  # spheres=False: the compiled measure's other shapes, counted there
-            seen.append(np.concatenate([R.ravel(), p.ravel()]).tobytes())
-        return real(oset, batch, R, p, spheres)
+    def measure(oset, batch, R, p):  # the reference's measure
+        seen.append(np.concatenate([R.ravel(), p.ravel()]).tobytes())
+        return real(oset, batch, R, p)
 
     def measure_native(oset, batch, oMf):  # the compiled core's measure (default core)
         R, p = observers_module._placements(oset, oMf)

@@ -24,6 +24,8 @@ void bind_limits(nb::module_& m);
 void bind_obstacles(nb::module_& m);
 // guard.cpp
 void bind_guard(nb::module_& m);
+// correction.cpp
+void bind_correction(nb::module_& m);
 using smoothik::Mat;
 using smoothik::RMat;
 using smoothik::Vec;
@@ -227,6 +229,7 @@ NB_MODULE(_core, m) {
   bind_limits(m);
   bind_obstacles(m);
   bind_guard(m);
+  bind_correction(m);
   m.def("solve_hierarchy", &solve_hierarchy, "a"_a, "b"_a, "sqrt_w"_a, "starts"_a, "bounded"_a,
         "lower"_a, "upper"_a, "g_mat"_a, "g_lower"_a, "g_upper"_a, "damping"_a, "rank_tol"_a,
         "eps_abs"_a, "max_iter"_a, "fallback"_a.none(), "force_fallback"_a = false,

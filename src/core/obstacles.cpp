@@ -119,18 +119,41 @@ class ObstacleKernel {
   // Every sphere observer against the K obstacles (smoothik.observers._measure): its frame's
   // placement read from placements[frame] (data.oMf, .homogeneous), its centre p + R c [m]
   // (R c summed as NumPy's einsum sums it), its radius [m].  Returns (anchors (N, K, 3) [m],
-  // local anchors (N, K, 3) [m], distance (N, K) [m], normal (N, K, 3)).
+  // local anchors (N, K, 3) [m], distance (N, K) [m], normal (N, K, 3)).  With `rows` (N,)
+  // and n_rows, the arrays have n_rows rows and sphere i goes to row rows[i]: the other rows
+  // (observers of other shapes, which the caller measures) are zero.
   nb::tuple observe_spheres(nb::handle placements, const Kinds& frames, const In2& centres_local,
-                            const In1& radii) const {
+                            const In1& radii, nb::handle rows, size_t n_rows) const {
     const size_t n = frames.shape(0), k = kinds_.size();
     if (centres_local.shape(0) != n || centres_local.shape(1) != 3 || radii.shape(0) != n) {
       throw nb::value_error("frames, centres_local (N, 3) and radii must have one row each");
     }
+    std::vector<size_t> row_of(n);
+    if (rows.is_none()) {
+      for (size_t i = 0; i < n; ++i) row_of[i] = i;
+      n_rows = n;
+    } else {
+      Kinds r = nb::cast<Kinds>(rows);
+      if (r.shape(0) != n) throw nb::value_error("rows must have one entry a sphere");
+      for (size_t i = 0; i < n; ++i) {
+        const int64_t at = r.data()[i * r.stride(0)];
+        if (at < 0 || static_cast<size_t>(at) >= n_rows) {
+          throw nb::value_error("a row is outside the n_rows rows");
+        }
+        row_of[i] = static_cast<size_t>(at);
+      }
+    }
     double *anchors, *local, *d, *nrm;
-    Out anchors_out = smoothik::new_array({n, k, 3}, anchors);
-    Out local_out = smoothik::new_array({n, k, 3}, local);
-    Out d_out = smoothik::new_array({n, k}, d);
-    Out n_out = smoothik::new_array({n, k, 3}, nrm);
+    Out anchors_out = smoothik::new_array({n_rows, k, 3}, anchors);
+    Out local_out = smoothik::new_array({n_rows, k, 3}, local);
+    Out d_out = smoothik::new_array({n_rows, k}, d);
+    Out n_out = smoothik::new_array({n_rows, k, 3}, nrm);
+    if (n_rows != n) {
+      std::fill(anchors, anchors + n_rows * k * 3, 0.0);
+      std::fill(local, local + n_rows * k * 3, 0.0);
+      std::fill(d, d + n_rows * k, 0.0);
+      std::fill(nrm, nrm + n_rows * k * 3, 0.0);
+    }
     // One placement read per distinct frame (observers often share a link).
     std::vector<std::pair<int64_t, std::array<double, 12>>> seen;
     for (size_t i = 0; i < n; ++i) {
@@ -156,7 +179,7 @@ class ObstacleKernel {
       for (int r = 0; r < 3; ++r) centre[r] = R[4 * r + 3] + dot3(&R[4 * r], c);
       const double radius = radii.data()[i * radii.stride(0)];
       for (size_t j = 0; j < k; ++j) {
-        const size_t at = i * k + j;
+        const size_t at = row_of[i] * k + j;
         d[at] = distance(kinds_[j], params_[j], centre, nrm + 3 * at) - radius;
         for (int x = 0; x < 3; ++x) {
           anchors[3 * at + x] = centre[x];
@@ -210,9 +233,10 @@ void bind_obstacles(nb::module_& m) {
            "kind's packed values (see obstacles.cpp).")
       .def("__len__", &ObstacleKernel::size)
       .def("observe_spheres", &ObstacleKernel::observe_spheres, "placements"_a, "frames"_a,
-           "centres_local"_a, "radii"_a,
+           "centres_local"_a, "radii"_a, "rows"_a.none() = nb::none(), "n_rows"_a = 0,
            "(anchors, local anchors, distance, normal) of sphere observers on the frames of "
-           "placements (smoothik.observers._measure).")
+           "placements (smoothik.observers._measure); with rows and n_rows, in rows of "
+           "n_rows-row arrays whose other rows are zero.")
       .def("distances", &ObstacleKernel::distances, "centres"_a, "radii"_a,
            "(distance (N, K) [m], normal (N, K, 3)) of the balls to the obstacles.");
 }

@@ -1,0 +1,117 @@
+// One point's displacement corrected against K obstacles (smoothik.correction.correct_checked)
+// in C++, for the built-in viscosity laws: the per-obstacle rules of docs/design.md §3, the
+// viscosity-weighted average, and the safety check of the "bounded" overlap rule.  Where that
+// check fails (the average would push into an obstacle or toward a zone's obstacle: a QP
+// projection, rare) it returns None and the Python reference corrects the point.  The NumPy
+// function stays the reference (tests/test_correction.py compares the two).
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+
+#include "numpy_out.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <limits>
+#include <vector>
+
+namespace nb = nanobind;
+using namespace nb::literals;
+
+namespace {
+
+using In1 = nb::ndarray<const double, nb::ndim<1>, nb::device::cpu>;
+using In2 = nb::ndarray<const double, nb::ndim<2>, nb::device::cpu>;
+
+constexpr double kSafetyTolerance = 1e-12;  // smoothik.correction.SAFETY_TOLERANCE [m]
+enum Law : int { kLinear = 0, kSmoothstep = 1 };
+enum State : int { kFree = 0, kZone = 1, kHard = 2 };
+
+// (state, corrected delta (3,), eta (K,), closest) or None (the safety projection is needed).
+nb::object correct_point(const In1& delta, const In1& start_distance, const In1& end_distance,
+                         const In2& end_normal, const In1& zone, int law, bool hard_only,
+                         bool paper) {
+  const size_t k = end_distance.shape(0);
+  if (delta.shape(0) != 3 || start_distance.shape(0) != k || end_normal.shape(0) != k ||
+      end_normal.shape(1) != 3 || zone.shape(0) != k || k == 0) {
+    throw nb::value_error("correct_point: delta (3,), distances and zone (K,), normals (K, 3), "
+                          "K >= 1");
+  }
+  if (law != kLinear && law != kSmoothstep) throw nb::value_error("law: 0 linear, 1 smoothstep");
+  const double dlt[3] = {delta.data()[0], delta.data()[delta.stride(0)],
+                         delta.data()[2 * delta.stride(0)]};
+  auto d0 = [&](size_t i) { return start_distance.data()[i * start_distance.stride(0)]; };
+  auto d1 = [&](size_t i) { return end_distance.data()[i * end_distance.stride(0)]; };
+  auto dz = [&](size_t i) { return zone.data()[i * zone.stride(0)]; };
+  auto nrm = [&](size_t i, size_t j) {
+    return end_normal.data()[i * end_normal.stride(0) + j * end_normal.stride(1)];
+  };
+  double *out, *eta;
+  smoothik::NumpyOut out_arr = smoothik::new_array({3}, out);
+  smoothik::NumpyOut eta_arr = smoothik::new_array({k}, eta);
+  std::vector<double> dn(k), pull(k);
+  std::vector<char> acting_of(k);
+  bool any_acting = false, any_hard = false;
+  for (size_t i = 0; i < k; ++i) {
+    dn[i] = (nrm(i, 0) * dlt[0] + nrm(i, 1) * dlt[1]) + nrm(i, 2) * dlt[2];  // normal part
+    // margin < 0 exactly when obstacle i acts: d' < 0 (hard), or d' < D while approaching.
+    const double margin = hard_only ? d1(i) : d1(i) - dz(i) * (dn[i] < 0.0 ? 1.0 : 0.0);
+    const bool acting = margin < 0.0, hard = d1(i) < 0.0;
+    acting_of[i] = acting;
+    any_acting = any_acting || acting;
+    any_hard = any_hard || hard;
+    if (hard_only) {
+      eta[i] = hard ? 1.0 : 0.0;
+      pull[i] = d1(i) * eta[i];
+      continue;
+    }
+    double s = std::min(std::max(1.0 - d1(i) / dz(i), 0.0), 1.0);
+    if (law == kSmoothstep) s = s * s * (3.0 - 2.0 * s);
+    eta[i] = acting ? s : 0.0;  // a built-in law is 1 where d' <= 0
+    // The part of the normal motion inside the zone: all of it when the point started inside.
+    const double dn_in = std::min(std::max(d0(i) - dz(i), 0.0) + dn[i], 0.0);
+    pull[i] = hard ? d1(i) : (eta[i] * eta[i]) * dn_in;
+  }
+  double weight = 0.0;
+  for (size_t i = 0; i < k; ++i) weight += eta[i];
+  if (!any_acting || !(weight > 0.0)) {
+    std::copy(dlt, dlt + 3, out);
+    std::fill(eta, eta + k, 0.0);
+    return nb::make_tuple(static_cast<int>(kFree), out_arr, eta_arr, -1);
+  }
+  double shift[3] = {0.0, 0.0, 0.0};
+  for (size_t j = 0; j < 3; ++j) {
+    for (size_t i = 0; i < k; ++i) shift[j] += pull[i] * nrm(i, j);
+    shift[j] *= -1.0 / weight;
+  }
+  int closest = -1;
+  double closest_d = std::numeric_limits<double>::infinity();
+  for (size_t i = 0; i < k; ++i) {
+    if (acting_of[i] && d1(i) < closest_d) {
+      closest_d = d1(i);
+      closest = static_cast<int>(i);
+    }
+  }
+  if (!paper) {
+    // Every obstacle: out of it (linearly predicted); a zone holding the end point: no more
+    // approach toward it than asked.
+    for (size_t i = 0; i < k; ++i) {
+      double bound = -d1(i);
+      if (!hard_only && d1(i) < dz(i)) bound = std::max(bound, std::min(-dn[i], 0.0));
+      const double along = (nrm(i, 0) * shift[0] + nrm(i, 1) * shift[1]) + nrm(i, 2) * shift[2];
+      if (along - bound < -kSafetyTolerance) return nb::none();
+    }
+  }
+  for (size_t j = 0; j < 3; ++j) out[j] = dlt[j] + shift[j];
+  return nb::make_tuple(static_cast<int>(any_hard ? kHard : kZone), out_arr, eta_arr, closest);
+}
+
+}  // namespace
+
+void bind_correction(nb::module_& m) {
+  m.def("correct_point", &correct_point, "delta"_a, "start_distance"_a, "end_distance"_a,
+        "end_normal"_a, "zone"_a, "law"_a, "hard_only"_a, "paper"_a,
+        "(state 0 free / 1 zone / 2 hard, corrected delta (3,) [m], eta (K,), closest) of "
+        "smoothik.correction.correct_checked for law 0 linear or 1 smoothstep; None where the "
+        "bounded rule's safety projection is needed.");
+}
