@@ -273,7 +273,7 @@ def correct_checked(
     )
 
 
-_LAW_CODES = {viscosity.linear: 0, viscosity.smoothstep: 1}  # src/core/correction.cpp's
+_LAW_CODES: dict[object, int] = {viscosity.linear: 0, viscosity.smoothstep: 1}  # correction.cpp
 _STATES: tuple[CorrectionState, ...] = ("free", "zone", "hard")
 
 
