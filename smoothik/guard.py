@@ -47,8 +47,10 @@ __all__ = [
 #: shortened [m] (an observer already deeper, e.g. pushed by a moving obstacle, may not go
 #: deeper still).
 PENETRATION_TOL_M = 1e-4
-# Rounding of a distance through a step that leaves it unchanged at first order [m].
-_ROUNDING_M = 1e-8
+# Rounding of a distance through a step that leaves it unchanged at first order [m]; no more:
+# a larger allowance (1e-8) let a pair held at the tolerance creep deeper by its second-order
+# motion, update after update, each within the allowance (docs/design.md §8).
+_ROUNDING_M = 1e-12
 #: Halvings of a step tried before giving it up (the configuration is then kept).
 MAX_STEP_HALVINGS = 10
 #: Pairs closer than this many zone thicknesses get a guard row (farther ones cannot be

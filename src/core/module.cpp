@@ -2,6 +2,7 @@
 #include <nanobind/eigen/dense.h>
 #include <nanobind/ndarray.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <nanobind/nanobind.h>
@@ -10,6 +11,7 @@
 
 #include "dual_qp.hpp"
 #include "hierarchy.hpp"
+#include "numpy_out.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -37,6 +39,21 @@ using RMatRef = Eigen::Ref<const RMat>;
 // A Python fallback gets row-major arrays, as numpy makes them.
 using RMatOut = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
+// A new NumPy array holding v: through new_array, several times cheaper than nanobind's Eigen
+// caster (which exports through NumPy's Python-level constructor), on every solve.
+smoothik::NumpyOut to_numpy(const Vec& v) {
+  double* data;
+  smoothik::NumpyOut out = smoothik::new_array({static_cast<size_t>(v.size())}, data);
+  std::copy(v.data(), v.data() + v.size(), data);
+  return out;
+}
+
+// The solve's tuple: (x, residuals, status, iterations, ranks, times, n_fallback).
+nb::tuple solution_tuple(const smoothik::HierarchyOutput& out) {
+  return nb::make_tuple(to_numpy(out.x), to_numpy(out.residuals), out.status, out.iterations,
+                        out.ranks, out.times, out.n_fallback);
+}
+
 nb::tuple solve_hierarchy(RMatRef a, VecRef b, VecRef sqrt_w, const std::vector<int>& starts,
                           bool bounded, VecRef lower, VecRef upper, RMatRef g_mat, VecRef g_lower,
                           VecRef g_upper, double damping, double rank_tol, double eps_abs,
@@ -62,8 +79,7 @@ nb::tuple solve_hierarchy(RMatRef a, VecRef b, VecRef sqrt_w, const std::vector<
     return smoothik::FallbackAnswer{std::get<0>(t), std::get<1>(t), std::get<2>(t)};
   };
   smoothik::HierarchyOutput out = smoothik::solve_hierarchy(in, fb, force_fallback);
-  return nb::make_tuple(out.x, out.residuals, out.status, out.iterations, out.ranks, out.times,
-                        out.n_fallback);
+  return solution_tuple(out);
 }
 
 // The inputs of HierarchySolver.solve read without copies when they are already what the Python
@@ -204,8 +220,7 @@ nb::object solve_levels(nb::handle levels, nb::handle lower, nb::handle upper, d
     return smoothik::FallbackAnswer{std::get<0>(t), std::get<1>(t), std::get<2>(t)};
   };
   smoothik::HierarchyOutput out = smoothik::solve_hierarchy(in, fb, false);
-  return nb::make_tuple(out.x, out.residuals, out.status, out.iterations, out.ranks, out.times,
-                        out.n_fallback);
+  return solution_tuple(out);
 }
 
 nb::tuple dual_qp(VecRef h, VecRef g, RMatRef c, VecRef l, VecRef u, int max_iter) {
