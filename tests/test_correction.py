@@ -534,6 +534,19 @@ def test_invalid_inputs_raise_invalid_input(make, name: str) -> None:
     assert name in str(info.value)
 
 
+def _point_cases(rng: np.random.Generator, n: int, max_obstacles: int):
+    """``n`` random corrections of one point against 1..``max_obstacles`` obstacles:
+    ``(delta, d0, d1, normals, zones)`` [m], free, zone and hard ones among them."""
+    for _ in range(n):
+        k = int(rng.integers(1, max_obstacles + 1))
+        delta = rng.uniform(-0.05, 0.05, 3)
+        d0 = rng.uniform(-0.01, 0.12, k)
+        d1 = d0 + rng.uniform(-0.06, 0.03, k)
+        normals = rng.normal(size=(k, 3))
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        yield delta, d0, d1, normals, rng.uniform(0.02, 0.08, k)
+
+
 @pytest.mark.parametrize("hard_only", [False, True])
 @pytest.mark.parametrize("overlap", ["bounded", "paper"])
 @pytest.mark.parametrize("law", [viscosity.linear, lambda d, z: np.clip(1.0 - d / z, 0.0, 1.0)])
@@ -543,16 +556,8 @@ def test_the_hot_path_correction_is_the_checked_one(hard_only: bool, overlap: st
     on inputs correct accepts: the free, zone and hard cases, one obstacle or several."""
     from smoothik.correction import correct_checked
 
-    rng = np.random.default_rng(7)
     states = set()
-    for _ in range(300):
-        k = int(rng.integers(1, 4))
-        delta = rng.uniform(-0.05, 0.05, 3)
-        d0 = rng.uniform(-0.01, 0.12, k)
-        d1 = d0 + rng.uniform(-0.06, 0.03, k)
-        normals = rng.normal(size=(k, 3))
-        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-        zones = rng.uniform(0.02, 0.08, k)
+    for delta, d0, d1, normals, zones in _point_cases(np.random.default_rng(7), 300, 3):
         a = correct(delta, d0, d1, normals, zones, law, hard_only=hard_only,  # type: ignore[arg-type]
                     overlap=overlap)  # type: ignore[arg-type]
         b = correct_checked(delta, d0, d1, normals, zones, law,  # type: ignore[arg-type]
@@ -576,16 +581,8 @@ def test_the_compiled_correction_is_the_reference_to_rounding(hard_only: bool, o
     the bounded rule's projections included (handed to the reference)."""
     from smoothik.correction import correct_checked, correct_on
 
-    rng = np.random.default_rng(11)
     states, pushed = set(), 0
-    for _ in range(600):
-        k = int(rng.integers(1, 5))
-        delta = rng.uniform(-0.05, 0.05, 3)
-        d0 = rng.uniform(-0.01, 0.12, k)
-        d1 = d0 + rng.uniform(-0.06, 0.03, k)
-        normals = rng.normal(size=(k, 3))
-        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-        zones = rng.uniform(0.02, 0.08, k)
+    for delta, d0, d1, normals, zones in _point_cases(np.random.default_rng(11), 600, 4):
         ref = correct_checked(delta, d0, d1, normals, zones, law,  # type: ignore[arg-type]
                               hard_only=hard_only, overlap=overlap)  # type: ignore[arg-type]
         got = correct_on("compiled", delta, d0, d1, normals, zones, law,  # type: ignore[arg-type]

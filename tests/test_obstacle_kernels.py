@@ -81,6 +81,29 @@ def test_compiled_kernel_rejects_bad_shapes() -> None:
         ext.ObstacleKernel(np.array([0], dtype=np.int64), np.zeros((1, 10)))
 
 
+@needs_core
+def test_sphere_observers_go_to_the_rows_asked() -> None:
+    """observe_spheres with rows and n_rows: each sphere's pairs in its row of the whole set's
+    arrays (what a mixed observer set's measure fills around), the other rows zero; rows
+    outside the arrays are refused."""
+    import smoothik as sik
+
+    robot = sik.load_robot("chain15")
+    oMf = robot.compute_kinematics(robot.q0).data.oMf
+    kernel = ObstacleBatch(_obstacles(), core="compiled").native_kernel
+    frames = np.array([3, 7], dtype=np.int64)
+    centres, radii = np.array([[0.0, 0.0, 0.1], [0.05, 0.0, 0.0]]), np.array([0.02, 0.0])
+    alone = kernel.observe_spheres(oMf, frames, centres, radii)
+    placed = kernel.observe_spheres(oMf, frames, centres, radii, np.array([3, 0]), 4)
+    for got, own in zip(placed, alone, strict=True):
+        assert got.shape == (4, *own.shape[1:])
+        assert np.array_equal(got[[3, 0]], own)
+        assert not got[[1, 2]].any()
+    for rows, n_rows in ((np.array([0, 4]), 4), (np.array([0]), 4), (np.array([-1, 0]), 4)):
+        with pytest.raises(ValueError):
+            kernel.observe_spheres(oMf, frames, centres, radii, rows, n_rows)
+
+
 def test_an_unknown_core_still_validates_the_obstacles() -> None:
     with pytest.raises(InvalidInput):
         ObstacleBatch(["not an obstacle"], core="compiled")  # type: ignore[list-item]

@@ -116,7 +116,9 @@ class ObstacleBatch:
 
     @property
     def core(self) -> str:
-        """Which kernels :meth:`sphere_distances` runs: ``"compiled"`` or ``"python"``."""
+        """Which core the update runs on these obstacles, ``"compiled"`` or ``"python"``: the
+        kernels of :meth:`sphere_distances`, and the corrections against them
+        (:func:`smoothik.correction.correct_on`)."""
         return "python" if self._native is None else "compiled"
 
     def __len__(self) -> int:

@@ -20,8 +20,8 @@ using namespace nb::literals;
 
 namespace {
 
-using In1 = nb::ndarray<const double, nb::ndim<1>, nb::device::cpu>;
-using In2 = nb::ndarray<const double, nb::ndim<2>, nb::device::cpu>;
+using smoothik::In1;
+using smoothik::In2;
 
 constexpr double kSafetyTolerance = 1e-12;  // smoothik.correction.SAFETY_TOLERANCE [m]
 enum Law : int { kLinear = 0, kSmoothstep = 1 };

@@ -20,10 +20,9 @@ using namespace nb::literals;
 
 namespace {
 
-// Any strides: Pinocchio's data.J comes column-major.
-using In1 = nb::ndarray<const double, nb::ndim<1>, nb::device::cpu>;
-using In2 = nb::ndarray<const double, nb::ndim<2>, nb::device::cpu>;
-using In3 = nb::ndarray<const double, nb::ndim<3>, nb::device::cpu>;
+using smoothik::In1;
+using smoothik::In2;
+using smoothik::In3;
 
 // (observer_index, obstacle_index, rows, lower) of the close pairs, in row-major pair order
 // (np.nonzero's), or None when no pair is close.

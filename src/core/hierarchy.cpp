@@ -208,6 +208,49 @@ struct TallAnswer {
   int iterations = 0;
 };
 
+// The rest of a level solved on a factor (tall_level, wide_level), its step x + B t: kept if it
+// stays within the bounds, else the dual QP on the level's rows started from J0 = make_j0()
+// (H^-1 = J0 J0'), whose answer is accepted when it passes the optimality check (gradient
+// grad_of(y) = H y + g) and stays within the bounds; `done` false otherwise (the SVD route then
+// decides).  B is the level's basis (nullptr: the identity).
+template <class MakeJ0, class GradOf>
+TallAnswer finish_factored(const Vec& x, const Mat* basis, const Vec& t, double excess,
+                           const HierarchyInput& in, const Limits& limits, bool qp_allowed,
+                           MakeJ0 make_j0, GradOf grad_of) {
+  TallAnswer ans;
+  auto step = [basis](const Vec& y) -> Vec { return basis ? Vec(*basis * y) : y; };
+  Vec x_new = x + step(t);
+  double new_excess = 0.0;
+  int status = kClosedForm, n_it = 0;
+  if (in.bounded) {
+    new_excess = limits.excess(x_new);
+    if (new_excess > kBoundTol) {
+      if (!qp_allowed) return ans;
+      const double tol_in = std::max(kBoundTol, excess);
+      Mat c_mat;
+      Vec l_vec, u_vec;
+      limits.level_rows(x, basis ? *basis : Mat(Mat::Identity(t.size(), t.size())),
+                        2.0 * in.eps_abs, c_mat, l_vec, u_vec);
+      QPResult qp = dual_qp_from(make_j0(), t, c_mat, l_vec, u_vec, in.max_iter);
+      n_it = qp.iterations;
+      if (qp.status != QPStatus::optimal) return ans;
+      if (!kkt_ok_grad(grad_of(qp.y), qp.y, qp.lam, c_mat, l_vec, u_vec, kKktTol)) return ans;
+      Vec x_try = x + step(qp.y);
+      const double ex = limits.excess(x_try);
+      if (ex > tol_in) return ans;
+      x_new = std::move(x_try);
+      new_excess = ex;
+      status = kSolved;
+    }
+  }
+  ans.done = true;
+  ans.x = std::move(x_new);
+  ans.excess = in.bounded ? new_excess : excess;
+  ans.status = status;
+  ans.iterations = n_it;
+  return ans;
+}
+
 // A tall level (rows >= free directions, the posture say) of full column rank leaves no
 // freedom below, so its Hessian H = M'M + lambda I need not be rotated to a diagonal: a
 // Cholesky factor H = L L' gives the closed form and, for the dual QP, J0 = L^-T, several
@@ -237,39 +280,11 @@ TallAnswer tall_level(const Mat& m_mat, const Vec& c, const Mat* z_basis, const 
   // g = lambda Z'x - M'c, y = -H^-1 g (the damping pulls x + Z y toward 0).
   Vec g = -(m_mat.transpose() * c);
   if (lam > 0.0) g += lam * (z_basis ? Vec(z_basis->transpose() * x) : x);
-  Vec y = -llt.solve(g);
-  auto step = [z_basis](const Vec& yy) -> Vec { return z_basis ? Vec(*z_basis * yy) : yy; };
-  Vec x_new = x + step(y);
-  double new_excess = 0.0;
-  int status = kClosedForm, n_it = 0;
-  if (in.bounded) {
-    new_excess = limits.excess(x_new);
-    if (new_excess > kBoundTol) {
-      if (force_fallback) return ans;
-      const double tol_in = std::max(kBoundTol, excess);
-      Mat c_mat;
-      Vec l_vec, u_vec;
-      limits.level_rows(x, z_basis ? *z_basis : Mat(Mat::Identity(r, r)), 2.0 * in.eps_abs,
-                        c_mat, l_vec, u_vec);
-      QPResult qp = dual_qp_from(l_inv.transpose(), y, c_mat, l_vec, u_vec, in.max_iter);
-      n_it = qp.iterations;
-      if (qp.status != QPStatus::optimal) return ans;
-      const Vec grad = hess * qp.y + g;
-      if (!kkt_ok_grad(grad, qp.y, qp.lam, c_mat, l_vec, u_vec, kKktTol)) return ans;
-      Vec x_try = x + step(qp.y);
-      const double ex = limits.excess(x_try);
-      if (ex > tol_in) return ans;
-      x_new = std::move(x_try);
-      new_excess = ex;
-      status = kSolved;
-    }
-  }
-  ans.done = true;
-  ans.x = std::move(x_new);
-  ans.excess = in.bounded ? new_excess : excess;
-  ans.status = status;
-  ans.iterations = n_it;
-  return ans;
+  const Vec y = -llt.solve(g);
+  return finish_factored(
+      x, z_basis, y, excess, in, limits, !force_fallback,
+      [&l_inv] { return Mat(l_inv.transpose()); },
+      [&hess, &g](const Vec& yy) { return Vec(hess * yy + g); });
 }
 
 // M' = Q [R; 0] for a wide M (m < r rows): rt = R' (m x m, lower triangular) and zq = Z Q
@@ -356,41 +371,21 @@ TallAnswer wide_level(const Mat& rt, const Mat& zq, const Vec& c, const Vec& x, 
   } else {
     t.tail(r - m).setZero();
   }
-  Vec x_new = x + zq * t;
-  double new_excess = 0.0;
-  int status = kClosedForm, n_it = 0;
-  if (in.bounded) {
-    new_excess = limits.excess(x_new);
-    if (new_excess > kBoundTol) {
-      if (force_fallback || !(lam > 0.0)) return ans;
-      const double tol_in = std::max(kBoundTol, excess);
-      Mat c_mat;
-      Vec l_vec, u_vec;
-      limits.level_rows(x, zq, 2.0 * in.eps_abs, c_mat, l_vec, u_vec);
-      Mat j0 = Mat::Zero(r, r);
-      j0.topLeftCorner(m, m) = l_inv.transpose();
-      j0.diagonal().tail(r - m).setConstant(1.0 / std::sqrt(lam));
-      QPResult qp = dual_qp_from(std::move(j0), t, c_mat, l_vec, u_vec, in.max_iter);
-      n_it = qp.iterations;
-      if (qp.status != QPStatus::optimal) return ans;
-      Vec grad = g;
-      grad.head(m).noalias() += h1.selfadjointView<Eigen::Lower>() * qp.y.head(m);
-      grad.tail(r - m) += lam * qp.y.tail(r - m);
-      if (!kkt_ok_grad(grad, qp.y, qp.lam, c_mat, l_vec, u_vec, kKktTol)) return ans;
-      Vec x_try = x + zq * qp.y;
-      const double ex = limits.excess(x_try);
-      if (ex > tol_in) return ans;
-      x_new = std::move(x_try);
-      new_excess = ex;
-      status = kSolved;
-    }
-  }
-  ans.done = true;
-  ans.x = std::move(x_new);
-  ans.excess = in.bounded ? new_excess : excess;
-  ans.status = status;
-  ans.iterations = n_it;
-  return ans;
+  auto make_j0 = [&l_inv, lam, m, r] {
+    Mat j0 = Mat::Zero(r, r);
+    j0.topLeftCorner(m, m) = l_inv.transpose();
+    j0.diagonal().tail(r - m).setConstant(1.0 / std::sqrt(lam));
+    return j0;
+  };
+  auto grad_of = [&h1, &g, lam, m, r](const Vec& y) {
+    Vec grad = g;
+    grad.head(m).noalias() += h1.selfadjointView<Eigen::Lower>() * y.head(m);
+    grad.tail(r - m) += lam * y.tail(r - m);
+    return grad;
+  };
+  // No curvature in the null directions with lambda = 0: no dual QP (the SVD route's is).
+  return finish_factored(x, &zq, t, excess, in, limits, !force_fallback && lam > 0.0, make_j0,
+                         grad_of);
 }
 
 double seconds_since(std::chrono::steady_clock::time_point t0) {

@@ -15,8 +15,8 @@ using namespace nb::literals;
 
 namespace {
 
-using In1 = nb::ndarray<const double, nb::ndim<1>, nb::device::cpu>;
-using Idx = nb::ndarray<const int64_t, nb::ndim<1>, nb::device::cpu>;
+using smoothik::In1;
+using Idx = smoothik::IndexIn;
 
 // (lower, upper, outside): lower = -max_step and upper = max_step, and for each limited joint
 // j (q index idx_q[j], velocity index idx_v[j]) with lo = lower_q - q, hi = upper_q - q and

@@ -88,8 +88,8 @@ nb::tuple solve_hierarchy(RMatRef a, VecRef b, VecRef sqrt_w, const std::vector<
 // tuple or list (A, b) / (A, b, w), or an object with attributes A, b and w (smoothik.problem's
 // LevelRows).  Anything else returns None: the Python validation then runs, and raises the error
 // it names or converts.
-using CArr1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using CArr2 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using smoothik::CArr1;
+using smoothik::CArr2;
 
 bool read_weight(nb::handle w, Eigen::Index m, Vec& sqrt_w, Eigen::Index at) {
   if (w.is_none()) {

@@ -24,9 +24,9 @@ using namespace nb::literals;
 
 namespace {
 
-using In1 = nb::ndarray<const double, nb::ndim<1>, nb::device::cpu>;
-using In2 = nb::ndarray<const double, nb::ndim<2>, nb::device::cpu>;
-using Kinds = nb::ndarray<const int64_t, nb::ndim<1>, nb::device::cpu>;
+using smoothik::In1;
+using smoothik::In2;
+using Kinds = smoothik::IndexIn;
 using Out = smoothik::NumpyOut;
 
 enum Kind : int { kSphere = 0, kCapsule = 1, kCylinder = 2, kHalfSpace = 3 };
@@ -148,7 +148,7 @@ class ObstacleKernel {
     Out local_out = smoothik::new_array({n_rows, k, 3}, local);
     Out d_out = smoothik::new_array({n_rows, k}, d);
     Out n_out = smoothik::new_array({n_rows, k, 3}, nrm);
-    if (n_rows != n) {
+    if (!rows.is_none()) {
       std::fill(anchors, anchors + n_rows * k * 3, 0.0);
       std::fill(local, local + n_rows * k * 3, 0.0);
       std::fill(d, d + n_rows * k, 0.0);

@@ -25,9 +25,8 @@ using namespace nb::literals;
 
 namespace {
 
-// Any strides: Pinocchio's arrays come column-major, a user's targets either way.
-using In2 = nb::ndarray<const double, nb::ndim<2>, nb::device::cpu>;
-using In1 = nb::ndarray<const double, nb::ndim<1>, nb::device::cpu>;
+using smoothik::In1;
+using smoothik::In2;
 using Out = smoothik::NumpyOut;
 
 enum Kind : int { kPose = 0, kPosition = 1, kOrientation = 2 };
@@ -236,7 +235,7 @@ struct TaskSpec {
   std::vector<double> values;   // joints: the target of each row [rad or m]
 };
 
-using IntArr = nb::ndarray<const int64_t, nb::ndim<1>, nb::device::cpu>;
+using IntArr = smoothik::IndexIn;
 
 std::vector<int> read_ints(const IntArr& x) {
   std::vector<int> out(x.shape(0));
@@ -309,8 +308,8 @@ void clamp_norm(double* v, size_t n, double max_norm) {
   }
 }
 
-using CArr1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using CArr2 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using smoothik::CArr1;
+using smoothik::CArr2;
 
 // The rows (A, b, w, e) of every level: a TaskSpec's from the kinematics, any other task's as the
 // Python reference gave them (a tuple of C-contiguous float64 A, b, w, e).  joint_jacobians is
