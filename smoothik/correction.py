@@ -56,6 +56,7 @@ import daqp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from smoothik import core as _core_switch
 from smoothik import viscosity
 from smoothik.errors import InvalidInput, UnknownName
 from smoothik.geometry import MovingObstacle, Obstacle, sphere_distances
@@ -295,8 +296,6 @@ def correct_on(
     bounded rule's projection, goes to :func:`correct_checked`."""
     code = 0 if hard_only else _LAW_CODES.get(law)
     if core == "compiled" and code is not None:
-        from smoothik import core as _core_switch
-
         out = _core_switch.extension().correct_point(dlt, d0, d1, nrm, dz, code, hard_only,
                                                      overlap == "paper")
         if out is not None:
