@@ -55,7 +55,8 @@ nanobind_add_module(_core NB_STATIC NOMINSIZE
   src/core/limits.cpp
   src/core/obstacles.cpp
   src/core/guard.cpp
-  src/core/correction.cpp)
+  src/core/correction.cpp
+  src/core/promotion.cpp)
 target_link_libraries(_core PRIVATE Eigen3::Eigen)
 target_include_directories(_core PRIVATE src/core)
 # The same results on every machine of this kind: no -march=native, no fast-math.

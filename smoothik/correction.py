@@ -274,8 +274,15 @@ def correct_checked(
     )
 
 
-_LAW_CODES: dict[object, int] = {viscosity.linear: 0, viscosity.smoothstep: 1}  # correction.cpp
-_STATES: tuple[CorrectionState, ...] = ("free", "zone", "hard")
+_LAW_CODES: dict[object, int] = {viscosity.linear: 0, viscosity.smoothstep: 1}  # correction.hpp
+#: The compiled core's correction states, by code (0 free, 1 zone, 2 hard; correction.hpp).
+STATES: tuple[CorrectionState, ...] = ("free", "zone", "hard")
+
+
+def law_code(law: ViscosityLaw, hard_only: bool) -> int | None:
+    """The compiled core's code of a built-in viscosity law (0 linear, 1 smoothstep), or None
+    for a custom law (corrected by the reference).  ``hard_only`` corrections use no law."""
+    return 0 if hard_only else _LAW_CODES.get(law)
 
 
 def correct_on(
@@ -294,13 +301,13 @@ def correct_on(
     one call into the compiled core (:func:`smoothik._core.correct_point`) for the built-in
     laws, to rounding of the reference's answer; a custom law, or an average that needs the
     bounded rule's projection, goes to :func:`correct_checked`."""
-    code = 0 if hard_only else _LAW_CODES.get(law)
+    code = law_code(law, hard_only)
     if core == "compiled" and code is not None:
         out = _core_switch.extension().correct_point(dlt, d0, d1, nrm, dz, code, hard_only,
                                                      overlap == "paper")
         if out is not None:
             state, delta, eta, closest = out
-            return Correction(readonly(delta), _STATES[state], readonly(eta), closest,
+            return Correction(readonly(delta), STATES[state], readonly(eta), closest,
                               readonly(d1.copy()))
     return correct_checked(dlt, d0, d1, nrm, dz, law, hard_only=hard_only, overlap=overlap)
 
@@ -451,4 +458,5 @@ __all__ = [
     "correct_checked",
     "correct_displacement",
     "correct_on",
+    "law_code",
 ]

@@ -15,8 +15,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from smoothik import core as _core_switch
 from smoothik.context import UpdateContext
-from smoothik.correction import OverlapRule, correct_on
+from smoothik.correction import STATES, OverlapRule, correct_checked, correct_on, law_code
 from smoothik.errors import InvalidInput, UnknownName
 from smoothik.geometry import ObstacleBatch
 from smoothik.observers import (
@@ -163,11 +164,7 @@ def find_promotions(
     """
     if not len(oset) or not len(obstacles):
         return []
-    moved = obstacle_motion is not None and bool(np.any(obstacle_motion))
-    if moved and start_distances is None:
-        # Without them the start distances would be to the obstacles where they end.
-        raise InvalidInput("start_distances", None, "the (N, K) distances to the obstacles "
-                           "where they were, whenever obstacle_motion is given")
+    moved = _moved(obstacle_motion, start_distances)
     zones = obstacles.zones
     d_end = motion.end_distances
     rel = motion.displacement - obstacle_motion[None, :, :] if moved else motion.displacement  # type: ignore[index]
@@ -219,6 +216,73 @@ def find_promotions(
     return promotions
 
 
+def _moved(obstacle_motion: np.ndarray | None, start_distances: np.ndarray | None) -> bool:
+    """Whether any obstacle moved over the update (then the start distances are needed)."""
+    moved = obstacle_motion is not None and bool(np.any(obstacle_motion))
+    if moved and start_distances is None:
+        # Without them the start distances would be to the obstacles where they end.
+        raise InvalidInput("start_distances", None, "the (N, K) distances to the obstacles "
+                           "where they were, whenever obstacle_motion is given")
+    return moved
+
+
+def find_promotions_compiled(
+    oset: ObserverSet,
+    kin: Kinematics,
+    state: ObserverState,
+    dq: np.ndarray,
+    obstacles: ObstacleBatch,
+    law: ViscosityLaw,
+    hard_only: bool,
+    obstacle_motion: np.ndarray | None = None,
+    start_distances: np.ndarray | None = None,
+    overlap: OverlapRule = "bounded",
+) -> list[Promotion]:
+    """:func:`find_promotions` of :func:`observer_motion` ``"jacobian"`` under ``dq`` in one
+    call into the compiled core (:func:`smoothik._core.observer_promotions`: the anchors'
+    motion, the screen, the corrections and the anchors' Jacobians), to rounding of the
+    reference's answer; a candidate whose average needs the bounded rule's projection is
+    corrected by the reference.
+
+    ``obstacles`` must run on the compiled core (``obstacles.native_kernel``) and ``law`` be
+    a built-in one (:func:`compiled_promotions_apply`).
+    """
+    code = law_code(law, hard_only)
+    if obstacles.native_kernel is None or code is None:
+        raise InvalidInput("obstacles, law", (obstacles.core, law),
+                           "obstacles on the compiled core and a built-in viscosity law")
+    if not len(oset) or not len(obstacles):
+        return []
+    moved = _moved(obstacle_motion, start_distances)
+    out = _core_switch.extension().observer_promotions(
+        obstacles.native_kernel, kin.data.J, oset.support, dq, state.anchors, state.distances,
+        state.normals, oset.is_sphere, oset.radii, obstacles.zones, code, hard_only,
+        overlap == "paper", obstacle_motion if moved else None,
+        start_distances if moved else None)
+    if out is None:
+        return []
+    index, closest, states, delta, rel, start, end, normals, corrected, jacobian = out
+    promotions = []
+    for c, code in enumerate(states.tolist()):
+        if code == 0:  # moving away inside its zone: free
+            continue
+        i, k = int(index[c]), int(closest[c])
+        if code < 0:  # the bounded rule's projection: the reference corrects this one
+            result = correct_checked(rel[c], start[c], end[c], normals[c], obstacles.zones,
+                                     law, hard_only=hard_only, overlap=overlap)
+            if result.state == "free":
+                continue
+            kind, asked = result.state, result.delta
+        else:
+            kind, asked = STATES[code], corrected[c]
+        promotions.append(Promotion(
+            observer=oset.observers[i], obstacle_index=k, distance=float(state.distances[i, k]),
+            end_distance=float(end[c, k]), state=kind, delta=delta[c],
+            corrected=asked + obstacle_motion[k] if moved else asked,  # type: ignore[index]
+            jacobian=jacobian[c], normal=normals[c, k]))
+    return promotions
+
+
 def _anchor_distances(
     state: ObserverState,
     motion: ObserverMotion,
@@ -249,12 +313,25 @@ def _anchor_distances(
     return start_d, end_d, end_n
 
 
+def compiled_promotions_apply(obstacles: ObstacleBatch, avoidance: Avoidance,
+                              hard_only: bool) -> bool:
+    """Whether the compiled core finds the promotions (:func:`find_promotions_compiled`): the
+    obstacles run on it, the anchors move by their Jacobians, the law is a built-in one."""
+    return (obstacles.native_kernel is not None and avoidance.observer_motion == "jacobian"
+            and law_code(avoidance.law, hard_only) is not None)
+
+
 def promotions_after(ctx: UpdateContext, dq: np.ndarray, avoidance: Avoidance
                      ) -> tuple[list[Promotion], list[SelfPromotion]]:
     """The observers (and self-collision pairs) that pass 1's step ``dq`` would take into a
     zone or an obstacle, with their corrected displacements (docs/design.md §4.3–4.4)."""
     promoted: list[Promotion] = []
-    if ctx.avoids_obstacles:
+    if ctx.avoids_obstacles and compiled_promotions_apply(ctx.obstacles, avoidance,
+                                                          ctx.hard_only):
+        promoted = find_promotions_compiled(
+            ctx.observers, ctx.kin, ctx.state, dq, ctx.obstacles, avoidance.law, ctx.hard_only,
+            ctx.obstacle_motion, ctx.start_distances, avoidance.overlap)
+    elif ctx.avoids_obstacles:
         motion = observer_motion(ctx.observers, ctx.kin, ctx.state, ctx.obstacles, dq,
                                  avoidance.observer_motion)
         promoted = find_promotions(ctx.observers, ctx.kin, ctx.state, motion, ctx.obstacles,

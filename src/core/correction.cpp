@@ -7,6 +7,7 @@
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 
+#include "correction.hpp"
 #include "numpy_out.hpp"
 
 #include <algorithm>
@@ -18,14 +19,93 @@
 namespace nb = nanobind;
 using namespace nb::literals;
 
+namespace smoothik {
+
+CorrectionState correct_point_into(const double dlt[3], const double* d0, const double* d1,
+                                   const double* nrm, const double* dz, size_t k, int law,
+                                   bool hard_only, bool paper, double out[3], double* eta,
+                                   int& closest) {
+  constexpr double kSafetyTolerance = 1e-12;  // smoothik.correction.SAFETY_TOLERANCE [m]
+  // K is a handful of obstacles: the scratch lives on the stack up to 16 of them.
+  constexpr size_t kOnStack = 16;
+  double dn_stack[kOnStack], pull_stack[kOnStack];
+  unsigned char acting_stack[kOnStack];
+  std::vector<double> dn_heap, pull_heap;
+  std::vector<unsigned char> acting_heap;
+  double* dn = dn_stack;
+  double* pull = pull_stack;
+  unsigned char* acting_of = acting_stack;
+  if (k > kOnStack) {
+    dn_heap.resize(k);
+    pull_heap.resize(k);
+    acting_heap.resize(k);
+    dn = dn_heap.data();
+    pull = pull_heap.data();
+    acting_of = acting_heap.data();
+  }
+  bool any_acting = false, any_hard = false;
+  for (size_t i = 0; i < k; ++i) {
+    const double* n = nrm + 3 * i;
+    dn[i] = (n[0] * dlt[0] + n[1] * dlt[1]) + n[2] * dlt[2];  // normal part
+    // margin < 0 exactly when obstacle i acts: d' < 0 (hard), or d' < D while approaching.
+    const double margin = hard_only ? d1[i] : d1[i] - dz[i] * (dn[i] < 0.0 ? 1.0 : 0.0);
+    const bool acting = margin < 0.0, hard = d1[i] < 0.0;
+    acting_of[i] = acting;
+    any_acting = any_acting || acting;
+    any_hard = any_hard || hard;
+    if (hard_only) {
+      eta[i] = hard ? 1.0 : 0.0;
+      pull[i] = d1[i] * eta[i];
+      continue;
+    }
+    double s = std::min(std::max(1.0 - d1[i] / dz[i], 0.0), 1.0);
+    if (law == kSmoothstepLaw) s = s * s * (3.0 - 2.0 * s);
+    eta[i] = acting ? s : 0.0;  // a built-in law is 1 where d' <= 0
+    // The part of the normal motion inside the zone: all of it when the point started inside.
+    const double dn_in = std::min(std::max(d0[i] - dz[i], 0.0) + dn[i], 0.0);
+    pull[i] = hard ? d1[i] : (eta[i] * eta[i]) * dn_in;
+  }
+  double weight = 0.0;
+  for (size_t i = 0; i < k; ++i) weight += eta[i];
+  closest = -1;
+  if (!any_acting || !(weight > 0.0)) {
+    std::copy(dlt, dlt + 3, out);
+    std::fill(eta, eta + k, 0.0);
+    return kFree;
+  }
+  double shift[3] = {0.0, 0.0, 0.0};
+  for (size_t j = 0; j < 3; ++j) {
+    for (size_t i = 0; i < k; ++i) shift[j] += pull[i] * nrm[3 * i + j];
+    shift[j] *= -1.0 / weight;
+  }
+  double closest_d = std::numeric_limits<double>::infinity();
+  for (size_t i = 0; i < k; ++i) {
+    if (acting_of[i] && d1[i] < closest_d) {
+      closest_d = d1[i];
+      closest = static_cast<int>(i);
+    }
+  }
+  if (!paper) {
+    // Every obstacle: out of it (linearly predicted); a zone holding the end point: no more
+    // approach toward it than asked.
+    for (size_t i = 0; i < k; ++i) {
+      const double* n = nrm + 3 * i;
+      double bound = -d1[i];
+      if (!hard_only && d1[i] < dz[i]) bound = std::max(bound, std::min(-dn[i], 0.0));
+      const double along = (n[0] * shift[0] + n[1] * shift[1]) + n[2] * shift[2];
+      if (along - bound < -kSafetyTolerance) return kNeedsProjection;
+    }
+  }
+  for (size_t j = 0; j < 3; ++j) out[j] = dlt[j] + shift[j];
+  return any_hard ? kHard : kZone;
+}
+
+}  // namespace smoothik
+
 namespace {
 
 using smoothik::In1;
 using smoothik::In2;
-
-constexpr double kSafetyTolerance = 1e-12;  // smoothik.correction.SAFETY_TOLERANCE [m]
-enum Law : int { kLinear = 0, kSmoothstep = 1 };
-enum State : int { kFree = 0, kZone = 1, kHard = 2 };
 
 // (state, corrected delta (3,), eta (K,), closest) or None (the safety projection is needed).
 nb::object correct_point(const In1& delta, const In1& start_distance, const In1& end_distance,
@@ -37,73 +117,30 @@ nb::object correct_point(const In1& delta, const In1& start_distance, const In1&
     throw nb::value_error("correct_point: delta (3,), distances and zone (K,), normals (K, 3), "
                           "K >= 1");
   }
-  if (law != kLinear && law != kSmoothstep) throw nb::value_error("law: 0 linear, 1 smoothstep");
+  if (law != smoothik::kLinearLaw && law != smoothik::kSmoothstepLaw) {
+    throw nb::value_error("law: 0 linear, 1 smoothstep");
+  }
   const double dlt[3] = {delta.data()[0], delta.data()[delta.stride(0)],
                          delta.data()[2 * delta.stride(0)]};
-  auto d0 = [&](size_t i) { return start_distance.data()[i * start_distance.stride(0)]; };
-  auto d1 = [&](size_t i) { return end_distance.data()[i * end_distance.stride(0)]; };
-  auto dz = [&](size_t i) { return zone.data()[i * zone.stride(0)]; };
-  auto nrm = [&](size_t i, size_t j) {
-    return end_normal.data()[i * end_normal.stride(0) + j * end_normal.stride(1)];
-  };
+  // The inputs gathered contiguous (any strides come in: rows of the callers' arrays).
+  std::vector<double> d0(k), d1(k), dz(k), nrm(3 * k);
+  for (size_t i = 0; i < k; ++i) {
+    d0[i] = start_distance.data()[i * start_distance.stride(0)];
+    d1[i] = end_distance.data()[i * end_distance.stride(0)];
+    dz[i] = zone.data()[i * zone.stride(0)];
+    for (size_t j = 0; j < 3; ++j) {
+      nrm[3 * i + j] = end_normal.data()[i * end_normal.stride(0) + j * end_normal.stride(1)];
+    }
+  }
   double *out, *eta;
   smoothik::NumpyOut out_arr = smoothik::new_array({3}, out);
   smoothik::NumpyOut eta_arr = smoothik::new_array({k}, eta);
-  std::vector<double> dn(k), pull(k);
-  std::vector<char> acting_of(k);
-  bool any_acting = false, any_hard = false;
-  for (size_t i = 0; i < k; ++i) {
-    dn[i] = (nrm(i, 0) * dlt[0] + nrm(i, 1) * dlt[1]) + nrm(i, 2) * dlt[2];  // normal part
-    // margin < 0 exactly when obstacle i acts: d' < 0 (hard), or d' < D while approaching.
-    const double margin = hard_only ? d1(i) : d1(i) - dz(i) * (dn[i] < 0.0 ? 1.0 : 0.0);
-    const bool acting = margin < 0.0, hard = d1(i) < 0.0;
-    acting_of[i] = acting;
-    any_acting = any_acting || acting;
-    any_hard = any_hard || hard;
-    if (hard_only) {
-      eta[i] = hard ? 1.0 : 0.0;
-      pull[i] = d1(i) * eta[i];
-      continue;
-    }
-    double s = std::min(std::max(1.0 - d1(i) / dz(i), 0.0), 1.0);
-    if (law == kSmoothstep) s = s * s * (3.0 - 2.0 * s);
-    eta[i] = acting ? s : 0.0;  // a built-in law is 1 where d' <= 0
-    // The part of the normal motion inside the zone: all of it when the point started inside.
-    const double dn_in = std::min(std::max(d0(i) - dz(i), 0.0) + dn[i], 0.0);
-    pull[i] = hard ? d1(i) : (eta[i] * eta[i]) * dn_in;
-  }
-  double weight = 0.0;
-  for (size_t i = 0; i < k; ++i) weight += eta[i];
-  if (!any_acting || !(weight > 0.0)) {
-    std::copy(dlt, dlt + 3, out);
-    std::fill(eta, eta + k, 0.0);
-    return nb::make_tuple(static_cast<int>(kFree), out_arr, eta_arr, -1);
-  }
-  double shift[3] = {0.0, 0.0, 0.0};
-  for (size_t j = 0; j < 3; ++j) {
-    for (size_t i = 0; i < k; ++i) shift[j] += pull[i] * nrm(i, j);
-    shift[j] *= -1.0 / weight;
-  }
   int closest = -1;
-  double closest_d = std::numeric_limits<double>::infinity();
-  for (size_t i = 0; i < k; ++i) {
-    if (acting_of[i] && d1(i) < closest_d) {
-      closest_d = d1(i);
-      closest = static_cast<int>(i);
-    }
-  }
-  if (!paper) {
-    // Every obstacle: out of it (linearly predicted); a zone holding the end point: no more
-    // approach toward it than asked.
-    for (size_t i = 0; i < k; ++i) {
-      double bound = -d1(i);
-      if (!hard_only && d1(i) < dz(i)) bound = std::max(bound, std::min(-dn[i], 0.0));
-      const double along = (nrm(i, 0) * shift[0] + nrm(i, 1) * shift[1]) + nrm(i, 2) * shift[2];
-      if (along - bound < -kSafetyTolerance) return nb::none();
-    }
-  }
-  for (size_t j = 0; j < 3; ++j) out[j] = dlt[j] + shift[j];
-  return nb::make_tuple(static_cast<int>(any_hard ? kHard : kZone), out_arr, eta_arr, closest);
+  const smoothik::CorrectionState state = smoothik::correct_point_into(
+      dlt, d0.data(), d1.data(), nrm.data(), dz.data(), k, law, hard_only, paper, out, eta,
+      closest);
+  if (state == smoothik::kNeedsProjection) return nb::none();
+  return nb::make_tuple(static_cast<int>(state), out_arr, eta_arr, closest);
 }
 
 }  // namespace

@@ -28,6 +28,8 @@ void bind_obstacles(nb::module_& m);
 void bind_guard(nb::module_& m);
 // correction.cpp
 void bind_correction(nb::module_& m);
+// promotion.cpp
+void bind_promotion(nb::module_& m);
 using smoothik::Mat;
 using smoothik::RMat;
 using smoothik::Vec;
@@ -245,6 +247,7 @@ NB_MODULE(_core, m) {
   bind_obstacles(m);
   bind_guard(m);
   bind_correction(m);
+  bind_promotion(m);
   m.def("solve_hierarchy", &solve_hierarchy, "a"_a, "b"_a, "sqrt_w"_a, "starts"_a, "bounded"_a,
         "lower"_a, "upper"_a, "g_mat"_a, "g_lower"_a, "g_upper"_a, "damping"_a, "rank_tol"_a,
         "eps_abs"_a, "max_iter"_a, "fallback"_a.none(), "force_fallback"_a = false,

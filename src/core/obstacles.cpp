@@ -10,6 +10,7 @@
 #include <nanobind/stl/vector.h>
 
 #include "numpy_out.hpp"
+#include "obstacles.hpp"
 
 #include <algorithm>
 #include <array>
@@ -29,16 +30,6 @@ using smoothik::In2;
 using Kinds = smoothik::IndexIn;
 using Out = smoothik::NumpyOut;
 
-enum Kind : int { kSphere = 0, kCapsule = 1, kCylinder = 2, kHalfSpace = 3 };
-
-// The parameters of one obstacle, as its kind's `pack` gives them:
-//   sphere    centre (0-2), radius (3), fallback normal (4-6)
-//   capsule   a (0-2), axis b - a (3-5), 1/|b - a|² (6; 0 for a point), radius (7), perp (8-10)
-//   cylinder  centre (0-2), unit axis (3-5), radius (6), half length (7), perp (8-10)
-//   halfspace unit normal (0-2), offset (3)
-constexpr size_t kParams = 11;
-using Params = std::array<double, kParams>;
-
 // a . b summed as NumPy's einsum sums three products here, (a0 b0 + a2 b2) + a1 b1: the NumPy
 // kernels' own bits (they contract with einsum).
 inline double dot3(const double* a, const double* b) {
@@ -53,8 +44,12 @@ inline double unit(const double v[3], const double* fallback, double n[3]) {
   return r;
 }
 
+}  // namespace
+
+namespace smoothik {
+
 // Signed distance of the point p to the obstacle and the unit normal from it toward p.
-double distance(int kind, const Params& q, const double p[3], double n[3]) {
+double obstacle_distance(int kind, const ObstacleParams& q, const double p[3], double n[3]) {
   switch (kind) {
     case kSphere: {
       const double v[3] = {p[0] - q[0], p[1] - q[1], p[2] - q[2]};
@@ -93,136 +88,130 @@ double distance(int kind, const Params& q, const double p[3], double n[3]) {
   }
 }
 
-class ObstacleKernel {
- public:
-  ObstacleKernel(const Kinds& kinds, const In2& params) {
-    const size_t k = kinds.shape(0);
-    if (params.shape(0) != k || params.shape(1) != kParams) {
-      throw nb::value_error("params must be (K, 11), one row an obstacle");
+ObstacleKernel::ObstacleKernel(const Kinds& kinds, const In2& params) {
+  const size_t k = kinds.shape(0);
+  if (params.shape(0) != k || params.shape(1) != kObstacleParams) {
+    throw nb::value_error("params must be (K, 11), one row an obstacle");
+  }
+  kinds_.resize(k);
+  params_.resize(k);
+  for (size_t j = 0; j < k; ++j) {
+    const int64_t kind = kinds.data()[j * kinds.stride(0)];
+    if (kind < kSphere || kind > kHalfSpace) {
+      throw nb::value_error("kinds are 0 sphere, 1 capsule, 2 cylinder or 3 half-space");
     }
-    kinds_.resize(k);
-    params_.resize(k);
+    kinds_[j] = static_cast<int>(kind);
+    for (size_t i = 0; i < kObstacleParams; ++i) {
+      params_[j][i] = params.data()[j * params.stride(0) + i * params.stride(1)];
+    }
+  }
+}
+
+// Every sphere observer against the K obstacles (smoothik.observers._measure): its frame's
+// placement read from placements[frame] (data.oMf, .homogeneous), its centre p + R c [m]
+// (R c summed as NumPy's einsum sums it), its radius [m].  Returns (anchors (N, K, 3) [m],
+// local anchors (N, K, 3) [m], distance (N, K) [m], normal (N, K, 3)).  With `rows` (N,)
+// and n_rows, the arrays have n_rows rows and sphere i goes to row rows[i]: the other rows
+// (observers of other shapes, which the caller measures) are zero.
+nb::tuple ObstacleKernel::observe_spheres(nb::handle placements, const Kinds& frames,
+                                          const In2& centres_local, const In1& radii,
+                                          nb::handle rows, size_t n_rows) const {
+  const size_t n = frames.shape(0), k = kinds_.size();
+  if (centres_local.shape(0) != n || centres_local.shape(1) != 3 || radii.shape(0) != n) {
+    throw nb::value_error("frames, centres_local (N, 3) and radii must have one row each");
+  }
+  std::vector<size_t> row_of(n);
+  if (rows.is_none()) {
+    for (size_t i = 0; i < n; ++i) row_of[i] = i;
+    n_rows = n;
+  } else {
+    Kinds r = nb::cast<Kinds>(rows);
+    if (r.shape(0) != n) throw nb::value_error("rows must have one entry a sphere");
+    for (size_t i = 0; i < n; ++i) {
+      const int64_t at = r.data()[i * r.stride(0)];
+      if (at < 0 || static_cast<size_t>(at) >= n_rows) {
+        throw nb::value_error("a row is outside the n_rows rows");
+      }
+      row_of[i] = static_cast<size_t>(at);
+    }
+  }
+  double *anchors, *local, *d, *nrm;
+  Out anchors_out = smoothik::new_array({n_rows, k, 3}, anchors);
+  Out local_out = smoothik::new_array({n_rows, k, 3}, local);
+  Out d_out = smoothik::new_array({n_rows, k}, d);
+  Out n_out = smoothik::new_array({n_rows, k, 3}, nrm);
+  if (!rows.is_none()) {
+    std::fill(anchors, anchors + n_rows * k * 3, 0.0);
+    std::fill(local, local + n_rows * k * 3, 0.0);
+    std::fill(d, d + n_rows * k, 0.0);
+    std::fill(nrm, nrm + n_rows * k * 3, 0.0);
+  }
+  // One placement read per distinct frame (observers often share a link).
+  std::vector<std::pair<int64_t, std::array<double, 12>>> seen;
+  for (size_t i = 0; i < n; ++i) {
+    const int64_t fid = frames.data()[i * frames.stride(0)];
+    const std::array<double, 12>* rt = nullptr;
+    for (const auto& entry : seen) {
+      if (entry.first == fid) rt = &entry.second;
+    }
+    if (rt == nullptr) {
+      In2 h = nb::cast<In2>(placements[fid].attr("homogeneous"));
+      if (h.shape(0) != 4 || h.shape(1) != 4) throw nb::value_error("placements must be SE3");
+      std::array<double, 12> m{};
+      for (int r = 0; r < 3; ++r) {
+        for (int c = 0; c < 4; ++c) m[4 * r + c] = h.data()[r * h.stride(0) + c * h.stride(1)];
+      }
+      seen.emplace_back(fid, m);
+      rt = &seen.back().second;
+    }
+    const double* R = rt->data();  // rows of [R | p]
+    double c[3], centre[3];
+    for (int j = 0; j < 3; ++j) c[j] = centres_local.data()[i * centres_local.stride(0) +
+                                                           j * centres_local.stride(1)];
+    for (int r = 0; r < 3; ++r) centre[r] = R[4 * r + 3] + dot3(&R[4 * r], c);
+    const double radius = radii.data()[i * radii.stride(0)];
     for (size_t j = 0; j < k; ++j) {
-      const int64_t kind = kinds.data()[j * kinds.stride(0)];
-      if (kind < kSphere || kind > kHalfSpace) {
-        throw nb::value_error("kinds are 0 sphere, 1 capsule, 2 cylinder or 3 half-space");
-      }
-      kinds_[j] = static_cast<int>(kind);
-      for (size_t i = 0; i < kParams; ++i) {
-        params_[j][i] = params.data()[j * params.stride(0) + i * params.stride(1)];
+      const size_t at = row_of[i] * k + j;
+      d[at] = obstacle_distance(kinds_[j], params_[j], centre, nrm + 3 * at) - radius;
+      for (int x = 0; x < 3; ++x) {
+        anchors[3 * at + x] = centre[x];
+        local[3 * at + x] = c[x];
       }
     }
   }
+  return nb::make_tuple(anchors_out, local_out, d_out, n_out);
+}
 
-  size_t size() const { return kinds_.size(); }
-
-  // Every sphere observer against the K obstacles (smoothik.observers._measure): its frame's
-  // placement read from placements[frame] (data.oMf, .homogeneous), its centre p + R c [m]
-  // (R c summed as NumPy's einsum sums it), its radius [m].  Returns (anchors (N, K, 3) [m],
-  // local anchors (N, K, 3) [m], distance (N, K) [m], normal (N, K, 3)).  With `rows` (N,)
-  // and n_rows, the arrays have n_rows rows and sphere i goes to row rows[i]: the other rows
-  // (observers of other shapes, which the caller measures) are zero.
-  nb::tuple observe_spheres(nb::handle placements, const Kinds& frames, const In2& centres_local,
-                            const In1& radii, nb::handle rows, size_t n_rows) const {
-    const size_t n = frames.shape(0), k = kinds_.size();
-    if (centres_local.shape(0) != n || centres_local.shape(1) != 3 || radii.shape(0) != n) {
-      throw nb::value_error("frames, centres_local (N, 3) and radii must have one row each");
-    }
-    std::vector<size_t> row_of(n);
-    if (rows.is_none()) {
-      for (size_t i = 0; i < n; ++i) row_of[i] = i;
-      n_rows = n;
-    } else {
-      Kinds r = nb::cast<Kinds>(rows);
-      if (r.shape(0) != n) throw nb::value_error("rows must have one entry a sphere");
-      for (size_t i = 0; i < n; ++i) {
-        const int64_t at = r.data()[i * r.stride(0)];
-        if (at < 0 || static_cast<size_t>(at) >= n_rows) {
-          throw nb::value_error("a row is outside the n_rows rows");
-        }
-        row_of[i] = static_cast<size_t>(at);
-      }
-    }
-    double *anchors, *local, *d, *nrm;
-    Out anchors_out = smoothik::new_array({n_rows, k, 3}, anchors);
-    Out local_out = smoothik::new_array({n_rows, k, 3}, local);
-    Out d_out = smoothik::new_array({n_rows, k}, d);
-    Out n_out = smoothik::new_array({n_rows, k, 3}, nrm);
-    if (!rows.is_none()) {
-      std::fill(anchors, anchors + n_rows * k * 3, 0.0);
-      std::fill(local, local + n_rows * k * 3, 0.0);
-      std::fill(d, d + n_rows * k, 0.0);
-      std::fill(nrm, nrm + n_rows * k * 3, 0.0);
-    }
-    // One placement read per distinct frame (observers often share a link).
-    std::vector<std::pair<int64_t, std::array<double, 12>>> seen;
-    for (size_t i = 0; i < n; ++i) {
-      const int64_t fid = frames.data()[i * frames.stride(0)];
-      const std::array<double, 12>* rt = nullptr;
-      for (const auto& entry : seen) {
-        if (entry.first == fid) rt = &entry.second;
-      }
-      if (rt == nullptr) {
-        In2 h = nb::cast<In2>(placements[fid].attr("homogeneous"));
-        if (h.shape(0) != 4 || h.shape(1) != 4) throw nb::value_error("placements must be SE3");
-        std::array<double, 12> m{};
-        for (int r = 0; r < 3; ++r) {
-          for (int c = 0; c < 4; ++c) m[4 * r + c] = h.data()[r * h.stride(0) + c * h.stride(1)];
-        }
-        seen.emplace_back(fid, m);
-        rt = &seen.back().second;
-      }
-      const double* R = rt->data();  // rows of [R | p]
-      double c[3], centre[3];
-      for (int j = 0; j < 3; ++j) c[j] = centres_local.data()[i * centres_local.stride(0) +
-                                                             j * centres_local.stride(1)];
-      for (int r = 0; r < 3; ++r) centre[r] = R[4 * r + 3] + dot3(&R[4 * r], c);
-      const double radius = radii.data()[i * radii.stride(0)];
-      for (size_t j = 0; j < k; ++j) {
-        const size_t at = row_of[i] * k + j;
-        d[at] = distance(kinds_[j], params_[j], centre, nrm + 3 * at) - radius;
-        for (int x = 0; x < 3; ++x) {
-          anchors[3 * at + x] = centre[x];
-          local[3 * at + x] = c[x];
-        }
-      }
-    }
-    return nb::make_tuple(anchors_out, local_out, d_out, n_out);
+// (distance (N, K) [m], normal (N, K, 3)) of N balls (centres (N, 3) [m], radii a float or
+// (N,) [m]) to the K obstacles: ObstacleBatch.sphere_distances.
+nb::tuple ObstacleKernel::distances(const In2& centres, nb::handle radii) const {
+  const size_t n = centres.shape(0), k = kinds_.size();
+  if (centres.shape(1) != 3) throw nb::value_error("centres must be (N, 3)");
+  std::vector<double> r(n, 0.0);
+  if (PyFloat_Check(radii.ptr()) || PyLong_Check(radii.ptr())) {
+    std::fill(r.begin(), r.end(), nb::cast<double>(radii));
+  } else {
+    In1 arr = nb::cast<In1>(radii);
+    if (arr.shape(0) != n) throw nb::value_error("radii must be a float or (N,)");
+    for (size_t i = 0; i < n; ++i) r[i] = arr.data()[i * arr.stride(0)];
   }
-
-  // (distance (N, K) [m], normal (N, K, 3)) of N balls (centres (N, 3) [m], radii a float or
-  // (N,) [m]) to the K obstacles: ObstacleBatch.sphere_distances.
-  nb::tuple distances(const In2& centres, nb::handle radii) const {
-    const size_t n = centres.shape(0), k = kinds_.size();
-    if (centres.shape(1) != 3) throw nb::value_error("centres must be (N, 3)");
-    std::vector<double> r(n, 0.0);
-    if (PyFloat_Check(radii.ptr()) || PyLong_Check(radii.ptr())) {
-      std::fill(r.begin(), r.end(), nb::cast<double>(radii));
-    } else {
-      In1 arr = nb::cast<In1>(radii);
-      if (arr.shape(0) != n) throw nb::value_error("radii must be a float or (N,)");
-      for (size_t i = 0; i < n; ++i) r[i] = arr.data()[i * arr.stride(0)];
+  double *d, *nrm;
+  Out d_out = smoothik::new_array({n, k}, d);
+  Out n_out = smoothik::new_array({n, k, 3}, nrm);
+  const int64_t s0 = centres.stride(0), s1 = centres.stride(1);
+  for (size_t i = 0; i < n; ++i) {
+    const double p[3] = {centres.data()[i * s0], centres.data()[i * s0 + s1],
+                         centres.data()[i * s0 + 2 * s1]};
+    for (size_t j = 0; j < k; ++j) {
+      d[i * k + j] = obstacle_distance(kinds_[j], params_[j], p, nrm + 3 * (i * k + j)) - r[i];
     }
-    double *d, *nrm;
-    Out d_out = smoothik::new_array({n, k}, d);
-    Out n_out = smoothik::new_array({n, k, 3}, nrm);
-    const int64_t s0 = centres.stride(0), s1 = centres.stride(1);
-    for (size_t i = 0; i < n; ++i) {
-      const double p[3] = {centres.data()[i * s0], centres.data()[i * s0 + s1],
-                           centres.data()[i * s0 + 2 * s1]};
-      for (size_t j = 0; j < k; ++j) {
-        d[i * k + j] = distance(kinds_[j], params_[j], p, nrm + 3 * (i * k + j)) - r[i];
-      }
-    }
-    return nb::make_tuple(d_out, n_out);
   }
+  return nb::make_tuple(d_out, n_out);
+}
 
- private:
-  std::vector<int> kinds_;
-  std::vector<Params> params_;
-};
+}  // namespace smoothik
 
-}  // namespace
+using smoothik::ObstacleKernel;
 
 void bind_obstacles(nb::module_& m) {
   nb::class_<ObstacleKernel>(m, "ObstacleKernel",
