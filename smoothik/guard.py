@@ -145,7 +145,9 @@ def guard_rows(ctx: UpdateContext) -> GuardRows:
     start = ctx.start
     rows = approach_rows(ctx.observers, ctx.kin, ctx.state, ctx.obstacles)
     if rows is not None:
-        rows = replace(rows, limits=rows.limits.held_at(start))
+        held = rows.limits.held_at(start)
+        if held is not rows.limits:  # usually the start is 0: the rows hold as they are
+            rows = replace(rows, limits=held)
     self_rows = ctx.self_pass.guard_rows() if ctx.avoids_itself and ctx.self_pass else None
     inequalities = rows.limits if rows is not None else None
     if self_rows is not None:

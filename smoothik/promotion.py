@@ -263,18 +263,18 @@ def find_promotions_compiled(
         return []
     index, closest, states, delta, rel, start, end, normals, corrected, jacobian = out
     promotions = []
-    for c, code in enumerate(states.tolist()):
-        if code == 0:  # moving away inside its zone: free
+    for c, outcome in enumerate(states.tolist()):
+        if outcome == 0:  # moving away inside its zone: free
             continue
         i, k = int(index[c]), int(closest[c])
-        if code < 0:  # the bounded rule's projection: the reference corrects this one
+        if outcome < 0:  # the bounded rule's projection: the reference corrects this one
             result = correct_checked(rel[c], start[c], end[c], normals[c], obstacles.zones,
                                      law, hard_only=hard_only, overlap=overlap)
             if result.state == "free":
                 continue
             kind, asked = result.state, result.delta
         else:
-            kind, asked = STATES[code], corrected[c]
+            kind, asked = STATES[outcome], corrected[c]
         promotions.append(Promotion(
             observer=oset.observers[i], obstacle_index=k, distance=float(state.distances[i, k]),
             end_distance=float(end[c, k]), state=kind, delta=delta[c],

@@ -14,11 +14,19 @@ from typing import Any
 import numpy as np
 
 from smoothik import core as _core_switch
-from smoothik.correction import OverlapRule, correct_on
+from smoothik.correction import (
+    STATES,
+    Correction,
+    OverlapRule,
+    correct_checked,
+    correct_on,
+    law_code,
+)
 from smoothik.errors import EmptyStack, InvalidInput, ShapeMismatch
 from smoothik.geometry import MovingObstacle, Obstacle, ObstacleBatch
+from smoothik.geometry.checks import readonly
 from smoothik.problem import LevelRows
-from smoothik.robot import Kinematics
+from smoothik.robot import Kinematics, Robot
 from smoothik.tasks.base import Level, Task
 from smoothik.tasks.specs import task_spec
 from smoothik.viscosity import ViscosityLaw
@@ -119,12 +127,21 @@ class _SpecPoint:
 
 
 def level_items(level: Level, kin: Kinematics, k: int = 0,
-                effectors: list[tuple[Task, int, int, Any]] | None = None) -> list[Any]:
+                effectors: list[tuple[Task, int, int, Any]] | None = None) -> Sequence[Any]:
     """A level's tasks for :func:`smoothik._core.stack_rows`: each own task's
     :func:`~smoothik.tasks.specs.task_spec`, any other task's rows ``(A, b, w, e)`` from its
     own :meth:`~smoothik.tasks.base.Task.compute_rows`.  Appends ``(task, k, row, point)`` to
-    ``effectors`` for every effector (``point`` a :class:`_SpecPoint` for a spec's)."""
+    ``effectors`` for every effector (``point`` a :class:`_SpecPoint` for a spec's).
+
+    A level whose tasks all have specs gives the same items at every update: they are made
+    once per level object and robot (:func:`_spec_plan`)."""
     robot = kin.robot
+    plan = _spec_plan(level, robot)
+    if plan is not None:
+        items_of_specs, spec_effectors = plan
+        if effectors is not None:
+            effectors.extend((task, k, row, point) for task, row, point in spec_effectors)
+        return items_of_specs
     row = 0
     items: list[Any] = []
     for task in level.tasks:
@@ -154,6 +171,33 @@ def level_items(level: Level, kin: Kinematics, k: int = 0,
                     spec.frame, local if local is not None and local.any() else None)))
         row += m
     return items
+
+
+_SpecPlan = tuple[tuple[Any, ...], tuple[tuple[Task, int, "_SpecPoint"], ...]]
+
+
+def _spec_plan(level: Level, robot: Robot) -> _SpecPlan | None:
+    """The specs of a level whose tasks all have one, and its effectors ``(task, row,
+    point)``; None when a task gives its own rows.  Made once per level object and robot
+    (kept on the level: frozen, its tasks fixed; a moved target is a new task, so a new
+    level)."""
+    cached = level.__dict__.get("_plan")
+    if cached is not None and cached[0] is robot:
+        return cached[1]
+    specs = [task_spec(task, robot) for task in level.tasks]
+    plan: _SpecPlan | None = None
+    if all(spec is not None for spec in specs):
+        row = 0
+        spec_effectors: list[tuple[Task, int, _SpecPoint]] = []
+        for task, spec in zip(level.tasks, specs, strict=True):
+            if spec.effector:
+                local = getattr(task, "local_point", None)
+                spec_effectors.append((task, row, _SpecPoint(
+                    spec.frame, local if local is not None and local.any() else None)))
+            row += spec.rows
+        plan = (tuple(specs), tuple(spec_effectors))
+    object.__setattr__(level, "_plan", (robot, plan))  # frozen: a derived, constant field
+    return plan
 
 
 def reference_stack(levels: Sequence[Level], kin: Kinematics) -> Stack:
@@ -190,6 +234,10 @@ def reference_stack(levels: Sequence[Level], kin: Kinematics) -> Stack:
     return Stack(tuple(rows_of_levels), tuple(effectors), tuple(errors))
 
 
+def _outcome(result: Correction) -> tuple[str, np.ndarray]:
+    return result.state, result.delta
+
+
 @dataclass(frozen=True)
 class EffectorCorrection:
     """What pass 1 did to one position effector: asked and corrected displacement [m]."""
@@ -216,17 +264,33 @@ def correct_effectors(
         return stack, ()
     points = np.array([e.point for e in stack.effectors])
     asked = np.array([stack.levels[e.level].b[e.row : e.row + 3] for e in stack.effectors])
-    d0, _ = obstacles.sphere_distances(points)
-    d1, n1 = obstacles.sphere_distances(points + asked)
     zones = obstacles.zones
     b_new = [level.b.copy() for level in stack.levels]
     records = []
-    for i, eff in enumerate(stack.effectors):
-        result = correct_on(obstacles.core, asked[i], d0[i], d1[i], n1[i], zones, law,
-                            hard_only=hard_only, overlap=overlap)
-        if result.state != "free":
-            b_new[eff.level][eff.row : eff.row + 3] = result.delta
-            records.append(EffectorCorrection(eff.task.name, result.state, asked[i], result.delta))
+    code = law_code(law, hard_only)
+    if obstacles.native_kernel is not None and code is not None:
+        # Every effector in one call; a point needing the bounded rule's projection (state
+        # -1) is corrected by the reference from the distances the call measured.
+        states, deltas, d0, d1, n1 = _core_switch.extension().correct_points(
+            obstacles.native_kernel, points, asked, zones, code, hard_only, overlap == "paper")
+        outcomes: list[tuple[str, np.ndarray]] = []
+        for i, s in enumerate(states.tolist()):
+            if s >= 0:
+                outcomes.append((STATES[s], readonly(deltas[i])))
+            else:
+                outcomes.append(_outcome(correct_checked(asked[i], d0[i], d1[i], n1[i], zones,
+                                                         law, hard_only=hard_only,
+                                                         overlap=overlap)))
+    else:
+        d0, _ = obstacles.sphere_distances(points)
+        d1, n1 = obstacles.sphere_distances(points + asked)
+        outcomes = [_outcome(correct_on(obstacles.core, asked[i], d0[i], d1[i], n1[i], zones,
+                                        law, hard_only=hard_only, overlap=overlap))
+                    for i in range(len(stack.effectors))]
+    for i, (eff, (state, delta)) in enumerate(zip(stack.effectors, outcomes, strict=True)):
+        if state != "free":
+            b_new[eff.level][eff.row : eff.row + 3] = delta
+            records.append(EffectorCorrection(eff.task.name, state, asked[i], delta))
     if not records:
         return stack, ()
     corrected = tuple(level.with_target(b) for level, b in zip(stack.levels, b_new, strict=True))

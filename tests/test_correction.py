@@ -610,3 +610,92 @@ def test_the_compiled_correction_hands_a_custom_law_to_the_reference() -> None:
     got, ref = correct_on("compiled", *args, law), correct_checked(*args, law)
     assert got.state == ref.state == "zone"
     assert np.array_equal(got.delta, ref.delta) and np.array_equal(got.eta, ref.eta)
+
+
+def _obstacle_batch(rng: np.random.Generator, core: str):
+    from smoothik.geometry import ObstacleBatch
+
+    obstacles = [Sphere(rng.uniform(-0.1, 0.1, 3), 0.05, zone=0.04),
+                 Capsule(rng.uniform(-0.1, 0.1, 3), rng.uniform(-0.1, 0.1, 3), 0.03, zone=0.05),
+                 Cylinder(rng.uniform(-0.1, 0.1, 3), rng.normal(size=3), 0.04, 0.05, zone=0.03),
+                 HalfSpace(rng.normal(size=3), float(rng.uniform(-0.1, 0.1)), zone=0.06)]
+    return ObstacleBatch(obstacles, core=core)
+
+
+@pytest.mark.skipif(not core_available(), reason="compiled core not built")
+@pytest.mark.parametrize("hard_only", [False, True])
+@pytest.mark.parametrize("overlap", ["bounded", "paper"])
+def test_every_effector_in_one_compiled_call(hard_only: bool, overlap: str) -> None:
+    """smoothik._core.correct_points (pass 1's effectors in one call) measures each point as
+    the kernel does and corrects it as correct_point does, bit for bit; -1 exactly where
+    correct_point needs the reference's projection."""
+    from smoothik import core
+    from smoothik.correction import STATES, correct_on
+
+    rng = np.random.default_rng(5)
+    batch = _obstacle_batch(rng, "compiled")
+    points = rng.uniform(-0.2, 0.2, (400, 3))
+    asked = rng.uniform(-0.08, 0.08, (400, 3))
+    code = 1 if not hard_only else 0
+    states, deltas, d0, d1, n1 = core.extension().correct_points(
+        batch.native_kernel, points, asked, batch.zones, code, hard_only, overlap == "paper")
+    ref_d0, _ = batch.sphere_distances(points)
+    ref_d1, ref_n1 = batch.sphere_distances(points + asked)
+    assert np.array_equal(d0, ref_d0) and np.array_equal(d1, ref_d1)
+    assert np.array_equal(n1, ref_n1)
+    seen = set()
+    for i, s in enumerate(states.tolist()):
+        one = core.extension().correct_point(asked[i], d0[i], d1[i], n1[i], batch.zones, code,
+                                             hard_only, overlap == "paper")
+        if s < 0:
+            assert one is None
+            seen.add("projected")
+            continue
+        assert one is not None and one[0] == s and np.array_equal(one[1], deltas[i])
+        ref = correct_on("compiled", asked[i], d0[i], d1[i], n1[i], batch.zones,
+                         viscosity.smoothstep if code else viscosity.linear,
+                         hard_only=hard_only, overlap=overlap)  # type: ignore[arg-type]
+        assert ref.state == STATES[s]
+        seen.add(ref.state)
+    assert {"free", "hard"} <= seen and (hard_only or "zone" in seen)
+    with pytest.raises(ValueError):
+        core.extension().correct_points(batch.native_kernel, points, asked[:-1], batch.zones,
+                                        code, hard_only, False)
+
+
+@pytest.mark.skipif(not core_available(), reason="compiled core not built")
+@pytest.mark.parametrize("law", [viscosity.linear, viscosity.smoothstep,
+                                 lambda d, z: np.clip(1.0 - d / z, 0.0, 1.0) ** 2])
+def test_pass1_effectors_are_corrected_alike_on_both_cores(law: object) -> None:
+    """correct_effectors on obstacles of the compiled core (one call) and of the Python core
+    (the reference, point by point): the same records and right-hand sides to 1e-15, a custom
+    law (the reference on both) bit for bit."""
+    import smoothik as sik
+    from smoothik.problem import LevelRows
+    from smoothik.stack import EffectorRef, Stack, correct_effectors
+
+    rng = np.random.default_rng(9)
+    compared = 0
+    for trial in range(60):
+        seed = int(rng.integers(1 << 30))
+        batches = [_obstacle_batch(np.random.default_rng(seed), c) for c in ("compiled", "python")]
+        n_eff = int(rng.integers(1, 4))
+        tasks = [sik.PositionTask(f"f{i}", np.zeros(3), name=f"effector {i}") for i in range(n_eff)]
+        b = rng.uniform(-0.08, 0.08, 3 * n_eff + 2)
+        levels = (LevelRows(rng.normal(size=(3 * n_eff + 2, 5)), b),)
+        effectors = tuple(EffectorRef(t, 0, 2 + 3 * i, rng.uniform(-0.2, 0.2, 3))
+                          for i, t in enumerate(tasks))
+        stack = Stack(levels, effectors, (np.zeros(3 * n_eff + 2),))
+        hard_only = trial % 4 == 3
+        got, ref = (correct_effectors(stack, batch, law, hard_only)  # type: ignore[arg-type]
+                    for batch in batches)
+        assert [(r.task, r.state) for r in got[1]] == [(r.task, r.state) for r in ref[1]]
+        exact = law not in (viscosity.linear, viscosity.smoothstep) and not hard_only
+        for g, r in zip(got[1], ref[1], strict=True):
+            assert np.array_equal(g.asked, r.asked)
+            if exact:
+                assert np.array_equal(g.corrected, r.corrected)
+            np.testing.assert_allclose(g.corrected, r.corrected, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(got[0].levels[0].b, ref[0].levels[0].b, rtol=0, atol=1e-15)
+        compared += len(ref[1])
+    assert compared > 20

@@ -239,3 +239,37 @@ def test_a_task_with_rows_of_its_own_is_checked() -> None:
     kin = robot.compute_kinematics(robot.q0, core="compiled")
     with pytest.raises(ShapeMismatch):
         build_stack([sik.Level([_Wide(frame=robot.frame_names[-1])])], kin)
+
+
+@needs_core
+def test_a_level_of_specs_is_planned_once_and_reused() -> None:
+    """A level whose tasks all have specs gives its items from a plan made once per level and
+    robot: reused at every configuration, the stack still equals the reference there; a level
+    with a task of its own is not planned; pickling drops the plan."""
+    from smoothik.stack import _spec_plan, level_items
+
+    robot = sik.load_robot("talos")
+    rng = np.random.default_rng(2)
+    levels = _levels(robot, rng, far=False)
+    first = robot.compute_kinematics(robot.random_configuration(rng), core="compiled")
+    items = [level_items(lv, first) for lv in levels]
+    for _ in range(4):  # the same level objects, other configurations
+        kin = robot.compute_kinematics(robot.random_configuration(rng), core="compiled")
+        again = [level_items(lv, kin) for lv in levels]
+        assert all(a is b for a, b in zip(items[:2], again[:2], strict=True))  # planned
+        _assert_same(build_stack(levels, kin), reference_stack(levels, kin), 0.0)
+    assert _spec_plan(levels[0], robot) is not None and _spec_plan(levels[1], robot) is not None
+    assert _spec_plan(levels[2], robot) is None  # _Height, _ShiftedPosition: rows of their own
+    # The effectors of a planned level, at its index in the stack.
+    effectors: list = []
+    level_items(levels[0], first, 3, effectors)
+    assert [(task, k, row) for task, k, row, _ in effectors] == [
+        (levels[0].tasks[0], 3, 0), (levels[0].tasks[1], 3, 6)]  # the pose's rows, then the point's
+    # Pickled: without the plan (the compiled specs do not pickle), remade where used.
+    copy = pickle.loads(pickle.dumps(levels[0]))
+    assert "_plan" not in copy.__dict__ and copy.name == levels[0].name
+    kin = robot.compute_kinematics(robot.random_configuration(rng), core="compiled")
+    _assert_same(build_stack([copy], kin), reference_stack([copy], kin), 0.0)
+    # Another robot: another plan.
+    other = sik.load_robot("talos")
+    assert _spec_plan(levels[0], other) is not _spec_plan(levels[0], robot)

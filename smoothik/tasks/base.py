@@ -269,3 +269,10 @@ class Level:
         object.__setattr__(self, "tasks", items)
         object.__setattr__(self, "name", name or " + ".join(t.name for t in items))
         object.__setattr__(self, "needs_com", any(t.needs_com for t in items))
+
+    def __getstate__(self) -> dict[str, Any]:
+        # Without the compiled core's plan of the level (smoothik.stack._spec_plan): it is
+        # remade where the level is used.
+        state = dict(self.__dict__)
+        state.pop("_plan", None)
+        return state

@@ -9,10 +9,12 @@
 
 #include "correction.hpp"
 #include "numpy_out.hpp"
+#include "obstacles.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
 #include <limits>
 #include <vector>
 
@@ -143,6 +145,52 @@ nb::object correct_point(const In1& delta, const In1& start_distance, const In1&
   return nb::make_tuple(static_cast<int>(state), out_arr, eta_arr, closest);
 }
 
+// Every effector point's asked displacement corrected against the kernel's obstacles
+// (smoothik.stack.correct_effectors): the points (E, 3) [m] and their asked displacements
+// (E, 3) [m] measured (as balls of radius 0) before and after, each corrected as
+// correct_point corrects it.  Returns (state (E,), corrected (E, 3), start distance (E, K),
+// end distance (E, K), end normal (E, K, 3)); state -1 where the bounded rule's projection is
+// needed (the caller corrects that point with the reference, from the distances returned).
+nb::tuple correct_points(const smoothik::ObstacleKernel& kernel, const In2& points,
+                         const In2& asked, const In1& zone, int law, bool hard_only,
+                         bool paper) {
+  const size_t e = points.shape(0), k = kernel.size();
+  if (points.shape(1) != 3 || asked.shape(0) != e || asked.shape(1) != 3 ||
+      zone.shape(0) != k || k == 0) {
+    throw nb::value_error("correct_points: points and asked (E, 3), zone (K,), K >= 1 the "
+                          "kernel's obstacles");
+  }
+  if (law != smoothik::kLinearLaw && law != smoothik::kSmoothstepLaw) {
+    throw nb::value_error("law: 0 linear, 1 smoothstep");
+  }
+  int64_t* state;
+  double *out, *d0, *d1, *n1;
+  smoothik::IndexOut state_out = smoothik::new_index_array({e}, state);
+  smoothik::NumpyOut out_arr = smoothik::new_array({e, 3}, out);
+  smoothik::NumpyOut d0_arr = smoothik::new_array({e, k}, d0);
+  smoothik::NumpyOut d1_arr = smoothik::new_array({e, k}, d1);
+  smoothik::NumpyOut n1_arr = smoothik::new_array({e, k, 3}, n1);
+  std::vector<double> dz(k), eta(k);
+  for (size_t j = 0; j < k; ++j) dz[j] = zone.data()[j * zone.stride(0)];
+  for (size_t i = 0; i < e; ++i) {
+    double p[3], dlt[3], end[3], unused[3];
+    for (size_t c = 0; c < 3; ++c) {
+      p[c] = points.data()[i * points.stride(0) + c * points.stride(1)];
+      dlt[c] = asked.data()[i * asked.stride(0) + c * asked.stride(1)];
+      end[c] = p[c] + dlt[c];
+    }
+    for (size_t j = 0; j < k; ++j) {
+      d0[i * k + j] = kernel.distance_to(j, p, unused);
+      d1[i * k + j] = kernel.distance_to(j, end, n1 + 3 * (i * k + j));
+    }
+    int closest = -1;
+    state[i] = smoothik::correct_point_into(dlt, d0 + i * k, d1 + i * k, n1 + 3 * i * k,
+                                            dz.data(), k, law, hard_only, paper, out + 3 * i,
+                                            eta.data(), closest);
+  }
+  return nb::make_tuple(state_out, out_arr, d0_arr, d1_arr, n1_arr);
+}
+
 }  // namespace
 
 void bind_correction(nb::module_& m) {
@@ -151,4 +199,10 @@ void bind_correction(nb::module_& m) {
         "(state 0 free / 1 zone / 2 hard, corrected delta (3,) [m], eta (K,), closest) of "
         "smoothik.correction.correct_checked for law 0 linear or 1 smoothstep; None where the "
         "bounded rule's safety projection is needed.");
+  m.def("correct_points", &correct_points, "kernel"_a, "points"_a, "asked"_a, "zone"_a, "law"_a,
+        "hard_only"_a, "paper"_a,
+        "(state (E,), corrected (E, 3) [m], start distance (E, K), end distance (E, K), end "
+        "normal (E, K, 3)) of E effector points and their asked displacements against the "
+        "kernel's obstacles (smoothik.stack.correct_effectors); state as correct_point's, -1 "
+        "where the bounded rule's projection is needed.");
 }
