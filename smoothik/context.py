@@ -72,7 +72,9 @@ class UpdateContext:
         ``core`` (resolved) chooses the self-collision kernels' implementation."""
         avoid = mode != "none"
         # The compiled core reads the placements itself; the reference reads them once here.
-        frames = placements(observers, kin) if obstacles.native_kernel is None else None
+        pairs = bool(len(observers)) and bool(len(obstacles))
+        frames = (placements(observers, kin) if pairs and obstacles.native_kernel is None
+                  else None)
         state = observe(observers, kin, obstacles, frames)
         start_distances = None
         if avoid and obstacle_motion is not None and len(observers):

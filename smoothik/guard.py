@@ -142,13 +142,15 @@ def guard_rows(ctx: UpdateContext) -> GuardRows:
     ``Δq₀`` violates, where the bounds force a joint back within its limits, is relaxed to
     what ``Δq₀`` makes it, so that it may not get worse.
     """
-    start = ctx.start
     rows = approach_rows(ctx.observers, ctx.kin, ctx.state, ctx.obstacles)
+    self_rows = ctx.self_pass.guard_rows() if ctx.avoids_itself and ctx.self_pass else None
+    if rows is None and self_rows is None:
+        return GuardRows()
+    start = ctx.start
     if rows is not None:
         held = rows.limits.held_at(start)
         if held is not rows.limits:  # usually the start is 0: the rows hold as they are
             rows = replace(rows, limits=held)
-    self_rows = ctx.self_pass.guard_rows() if ctx.avoids_itself and ctx.self_pass else None
     inequalities = rows.limits if rows is not None else None
     if self_rows is not None:
         held = self_rows.held_at(start)

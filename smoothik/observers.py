@@ -214,10 +214,18 @@ def observe(oset: ObserverSet, kin: Kinematics, obstacles: ObstacleBatch,
             at: tuple[np.ndarray, np.ndarray] | None = None) -> ObserverState:
     """Every observer–obstacle pair at the configuration of ``kin`` (``at``: the frames'
     :func:`placements` there, when already read)."""
-    if at is None and obstacles.native_kernel is not None and len(oset) and len(obstacles):
+    if not len(oset) or not len(obstacles):
+        return _no_pairs(len(oset), len(obstacles))
+    if at is None and obstacles.native_kernel is not None:
         return _measure_native(oset, obstacles, kin.data.oMf)
     R, p = _placements(oset, kin.data.oMf) if at is None else at
     return _measure(oset, obstacles, R, p)
+
+
+def _no_pairs(n: int, k: int) -> ObserverState:
+    """The state of ``n`` observers and ``k`` obstacles when one of them is 0: no pair."""
+    return ObserverState(np.empty((n, k, 3)), np.empty((n, k, 3)), np.empty((n, k)),
+                         np.empty((n, k, 3)))
 
 
 def observe_at(oset: ObserverSet, robot: Robot, q: np.ndarray,

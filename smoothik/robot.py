@@ -280,7 +280,7 @@ class Robot:
             raise InvalidInput(name, q, f"a vector of size nq={self.nq} of numbers") from None
         if arr.shape != (self.nq,):
             raise InvalidInput(name, q, f"a vector of size nq={self.nq}")
-        if not np.all(np.isfinite(arr)):
+        if not np.isfinite(arr).all():
             raise InvalidInput(name, q, "finite values")
         return arr
 
