@@ -182,4 +182,9 @@ def test_compiled_promotions_refuse_what_they_cannot_do() -> None:
             on_compiled.native_kernel, kin.data.J, oset.support, dq[:-1], state.anchors,
             state.distances, state.normals, oset.is_sphere, oset.radii, on_compiled.zones, 0,
             False, False)
+    with pytest.raises(ValueError):  # moved obstacles without their start distances
+        core.extension().observer_promotions(
+            on_compiled.native_kernel, kin.data.J, oset.support, dq, state.anchors,
+            state.distances, state.normals, oset.is_sphere, oset.radii, on_compiled.zones, 0,
+            False, False, np.zeros((1, 3)), None)
     assert STATES == ("free", "zone", "hard")

@@ -59,6 +59,10 @@ nb::object observer_promotions(const ObstacleKernel& kernel, const In2& joint_ja
   const bool moved = !obstacle_motion.is_none();
   std::vector<double> motion, start;  // (K, 3) obstacle displacements, (N, K) start distances
   if (moved) {
+    if (start_distances.is_none()) {
+      throw nb::value_error("obstacle_motion needs start_distances (N, K): the distances to "
+                            "the obstacles where they were");
+    }
     const In2 om = nb::cast<In2>(obstacle_motion);
     const In2 d0 = nb::cast<In2>(start_distances);
     if (om.shape(0) != k || om.shape(1) != 3 || d0.shape(0) != n || d0.shape(1) != k) {
