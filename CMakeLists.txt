@@ -31,7 +31,7 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
 
-find_package(Python 3.10 COMPONENTS Interpreter Development.Module REQUIRED)
+find_package(Python 3.10 COMPONENTS Interpreter Development.Module NumPy REQUIRED)
 
 # nanobind and Eigen come from the build requirements (pyproject.toml): ask the interpreter
 # that runs the build where they are, so an isolated build env works as well as a venv.
@@ -57,7 +57,8 @@ nanobind_add_module(_core NB_STATIC NOMINSIZE
   src/core/guard.cpp
   src/core/correction.cpp
   src/core/promotion.cpp)
-target_link_libraries(_core PRIVATE Eigen3::Eigen)
+# NumPy's headers: the kernels make their result arrays by NumPy's C API (numpy_out.hpp).
+target_link_libraries(_core PRIVATE Eigen3::Eigen Python::NumPy)
 target_include_directories(_core PRIVATE src/core)
 # The same results on every machine of this kind: no -march=native, no fast-math.
 target_compile_options(_core PRIVATE -Wall -Wextra)

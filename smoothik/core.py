@@ -39,12 +39,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from smoothik.errors import UnknownName
+from smoothik.problem import LinearInequalities
 
 if TYPE_CHECKING:
     from smoothik.hierarchy import HierarchySolver
     from smoothik.hierarchy.level_qp import Limits
     from smoothik.hierarchy.nullspace import HierarchySolution, StackedRows
-    from smoothik.problem import LinearInequalities
 
 __all__ = ["CORES", "CompiledCoreMissing", "available", "default_core", "extension",
            "resolve"]
@@ -139,7 +139,6 @@ def solve_fast(
     Raises:
         SolverError: from the Python chain on a level handed back.
     """
-    from smoothik.problem import LinearInequalities
 
     if type(damping) is not float or (inequalities is not None
                                        and type(inequalities) is not LinearInequalities):

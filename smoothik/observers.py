@@ -25,7 +25,7 @@ from smoothik.geometry import (
     ObstacleBatch,
     Sphere,
 )
-from smoothik.robot import Kinematics, Robot
+from smoothik.robot import Kinematics, Robot, homogeneous_of
 
 OBSERVER_MOTIONS = ("jacobian", "exact")
 
@@ -137,13 +137,13 @@ class ObserverState:
         return float(self.distances.min()) if self.distances.size else float("inf")
 
 
-def _placements(oset: ObserverSet, oMf: Sequence) -> tuple[np.ndarray, np.ndarray]:
-    """Rotations (N, 3, 3) and positions (N, 3) of the observers' frames in ``oMf``."""
+def _placements(oset: ObserverSet, oMf: object) -> tuple[np.ndarray, np.ndarray]:
+    """Rotations (N, 3, 3) and positions (N, 3) of the observers' frames in ``oMf`` (a
+    placement view or ``data.oMf``, :func:`smoothik.robot.homogeneous_of`)."""
     if not len(oset.frame_ids):
         return np.empty((0, 3, 3)), np.empty((0, 3))
     # One 4×4 homogeneous matrix per distinct frame (one conversion each), spread and sliced.
-    homogeneous = np.array([oMf[fid].homogeneous for fid in oset.unique_frame_ids])
-    homogeneous = homogeneous[oset.frame_slot]
+    homogeneous = homogeneous_of(oMf, oset.unique_frame_ids)[oset.frame_slot]
     return homogeneous[:, :3, :3], homogeneous[:, :3, 3]
 
 
@@ -184,7 +184,7 @@ def _measure_shape(oset: ObserverSet, obstacles: ObstacleBatch, i: int, R: np.nd
         local[i, j] = R.T @ (prox.point_other - p)
 
 
-def _measure_native(oset: ObserverSet, obstacles: ObstacleBatch, oMf: Sequence) -> ObserverState:
+def _measure_native(oset: ObserverSet, obstacles: ObstacleBatch, oMf: object) -> ObserverState:
     """:func:`_measure` of the frames' placements in ``oMf`` by the compiled core: the sphere
     observers in one call (:meth:`smoothik._core.ObstacleKernel.observe_spheres`, NumPy's
     arithmetic), the other shapes as :func:`_measure` does."""
@@ -198,8 +198,8 @@ def _measure_native(oset: ObserverSet, obstacles: ObstacleBatch, oMf: Sequence) 
     # (sliced as _placements slices them: the same arithmetic).
     anchors, local, dist, normals = native.observe_spheres(
         oMf, oset.frame_ids[s], oset.sphere_centres_local, oset.radii[s], s, len(oset))
-    for i in oset.other_index:
-        h = oMf[int(oset.frame_ids[i])].homogeneous
+    for i, h in zip(oset.other_index, homogeneous_of(oMf, oset.frame_ids[oset.other_index]),
+                    strict=True):
         _measure_shape(oset, obstacles, int(i), h[:3, :3], h[:3, 3], anchors, local, dist,
                        normals)
     return ObserverState(anchors, local, dist, normals)
@@ -207,7 +207,7 @@ def _measure_native(oset: ObserverSet, obstacles: ObstacleBatch, oMf: Sequence) 
 
 def placements(oset: ObserverSet, kin: Kinematics) -> tuple[np.ndarray, np.ndarray]:
     """Rotations (N, 3, 3) and positions (N, 3) [m] of the observers' frames at ``kin``."""
-    return _placements(oset, kin.data.oMf)
+    return _placements(oset, kin.placements)
 
 
 def observe(oset: ObserverSet, kin: Kinematics, obstacles: ObstacleBatch,
@@ -217,8 +217,8 @@ def observe(oset: ObserverSet, kin: Kinematics, obstacles: ObstacleBatch,
     if not len(oset) or not len(obstacles):
         return _no_pairs(len(oset), len(obstacles))
     if at is None and obstacles.native_kernel is not None:
-        return _measure_native(oset, obstacles, kin.data.oMf)
-    R, p = _placements(oset, kin.data.oMf) if at is None else at
+        return _measure_native(oset, obstacles, kin.placements)
+    R, p = _placements(oset, kin.placements) if at is None else at
     return _measure(oset, obstacles, R, p)
 
 
@@ -232,10 +232,9 @@ def observe_at(oset: ObserverSet, robot: Robot, q: np.ndarray,
                obstacles: ObstacleBatch) -> ObserverState:
     """Every observer–obstacle pair at ``q``, from forward kinematics on the robot's look-ahead
     data (no Jacobians; the update's own kinematics are untouched)."""
-    oMf = robot.frame_placements_at(q)
     if obstacles.native_kernel is not None and len(oset) and len(obstacles):
-        return _measure_native(oset, obstacles, oMf)
-    R, p = _placements(oset, oMf)
+        return _measure_native(oset, obstacles, robot.placements_at(q, "compiled"))
+    R, p = _placements(oset, robot.frame_placements_at(q))
     return _measure(oset, obstacles, R, p)
 
 
@@ -279,8 +278,8 @@ def observer_motion(
         end_d, end_n = _end_by_translation(oset, state, obstacles, disp)
         return ObserverMotion(disp, end_d, end_n)
     if how == "exact":
-        oMf = kin.robot.frame_placements_at(kin.robot.integrate(kin.q, dq))
-        R, p = _placements(oset, oMf)
+        R, p = _placements(oset, kin.robot.placements_at(kin.robot.integrate(kin.q, dq),
+                                                         kin.core))
         moved = p[:, None, :] + np.einsum("nij,nkj->nki", R, state.local_anchors)
         disp = moved - state.anchors
         end = _measure(oset, obstacles, R, p)

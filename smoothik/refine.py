@@ -21,8 +21,8 @@ from smoothik.guard import approach_limits
 from smoothik.hierarchy import HierarchySolver
 from smoothik.limits import JointLimits
 from smoothik.observers import ObserverSet, observe
-from smoothik.problem import HierarchyProblem, LevelRows
-from smoothik.robot import Robot
+from smoothik.problem import HierarchyProblem, LevelRows, LinearInequalities
+from smoothik.robot import Kinematics, Robot
 from smoothik.stack import Stack, level_items
 from smoothik.tasks.base import Level
 
@@ -84,24 +84,58 @@ class Refiner:
         Returns:
             The corrected configuration (``q_next`` itself when the miss is rounding).
         """
-        tasks = top.level.tasks
         meant = top.error + top.jacobian @ dq
         core = self.solver.core
         kin_next = self.robot.compute_kinematics(q_next, with_com=top.level.needs_com,
                                                validate=False, core=core)
+        if core == "compiled":
+            delta = self._compiled(top, kin_next, meant, pairs)
+            if delta is None:
+                return q_next
+            if isinstance(delta, np.ndarray):
+                return self.robot.integrate(q_next, delta)
+            # False: the solve needs the Python path (below), which decides it the same way.
+        return self._step_by_step(top, kin_next, meant, pairs)
+
+    def _compiled(self, top: TopLevel, kin_next: Kinematics, meant: np.ndarray,
+                  pairs: tuple[ObserverSet, ObstacleBatch] | None) -> np.ndarray | bool | None:
+        """The correction by :func:`smoothik._core.refine_step`: the level's rows and miss, the
+        bounds at ``q'`` and the one-level solve in one call, on the very arrays
+        :meth:`_step_by_step` would build (the same bits).  None when the miss is rounding,
+        False when the solve needs the Python path (its validation or the Python chain)."""
+        limits, solver, q_next = self.limits, self.solver, kin_next.q
+        inequalities_of = None
+        if pairs is not None:
+            def inequalities_of(lower: np.ndarray, upper: np.ndarray
+                                ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+                rows = self._guard(kin_next, pairs, lower, upper)
+                return None if rows is None else (rows.matrix, rows.lower, rows.upper)
+
+        data = kin_next.data
+        return _core_switch.extension().refine_step(
+            level_items(top.level, kin_next), data.J, kin_next.placements, kin_next._com,
+            kin_next._com_jacobian, q_next, meant, _MISS_TOL, limits.idx_q, limits.idx_v,
+            limits.lower_q, limits.upper_q, limits.max_step, self.damping, inequalities_of,
+            solver.rank_tol, solver.eps_abs, solver.max_iter)
+
+    def _step_by_step(self, top: TopLevel, kin_next: Kinematics, meant: np.ndarray,
+                      pairs: tuple[ObserverSet, ObstacleBatch] | None) -> np.ndarray:
+        """The correction piece by piece: the reference (``core="python"``), and the compiled
+        core's path for a solve :meth:`_compiled` hands back."""
+        q_next = kin_next.q
         # Errors and Jacobians together (a pose task shares its rotation error between them);
         # only a miss below rounding leaves the Jacobians unused.
-        if core == "compiled":  # the level's rows and the miss in one call
+        if self.solver.core == "compiled":  # the level's rows and the miss in one call
             data = kin_next.data
             rows = _core_switch.extension().refine_rows(
-                level_items(top.level, kin_next), data.J, data.oMf, kin_next._com,
+                level_items(top.level, kin_next), data.J, kin_next.placements, kin_next._com,
                 kin_next._com_jacobian, q_next, meant, _MISS_TOL)
             if rows is None:
                 return q_next
             A, miss = rows
             lower, upper, n_outside = self.limits.bounds_and_outside(q_next, 0.0)
         else:
-            pairs_of_rows = [t.error_and_jacobian(kin_next) for t in tasks]
+            pairs_of_rows = [t.error_and_jacobian(kin_next) for t in top.level.tasks]
             miss = meant - np.concatenate([e for e, _ in pairs_of_rows])
             if float(np.max(np.abs(miss), initial=0.0)) < _MISS_TOL:
                 return q_next
@@ -114,14 +148,20 @@ class Refiner:
         if n_outside:
             outside = self.limits.outside_v(q_next)
             lower[outside] = upper[outside] = 0.0
-        inequalities = None
-        if pairs is not None:  # the correction may not push an observer in either
-            oset, batch = pairs
-            inequalities = approach_limits(oset, kin_next, observe(oset, kin_next, batch), batch)
-            if inequalities is not None:
-                inequalities = inequalities.held_at(np.minimum(np.maximum(0.0, lower), upper))
+        inequalities = None if pairs is None else self._guard(kin_next, pairs, lower, upper)
         problem = HierarchyProblem((LevelRows(A, miss),), lower, upper, self.damping,
                                    inequalities)
         # Trusted: rows of checked tasks, the joint bounds, the IK's damping and guard rows.
         delta = self.solver.solve_problem(problem, trusted=True).x
         return self.robot.integrate(q_next, delta)
+
+    @staticmethod
+    def _guard(kin_next: Kinematics, pairs: tuple[ObserverSet, ObstacleBatch],
+               lower: np.ndarray, upper: np.ndarray) -> LinearInequalities | None:
+        """The guard rows at ``q'``: the correction may not push an observer in either; held
+        at the correction's start point (``0`` clipped into the bounds)."""
+        oset, batch = pairs
+        inequalities = approach_limits(oset, kin_next, observe(oset, kin_next, batch), batch)
+        if inequalities is not None:
+            inequalities = inequalities.held_at(np.minimum(np.maximum(0.0, lower), upper))
+        return inequalities

@@ -12,8 +12,10 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -105,6 +107,16 @@ class Kinematics:
         """The Pinocchio data holding these results (joint Jacobians ``data.J``, ``oMf``)."""
         self._check()
         return self._data
+
+    @property
+    def placements(self) -> object:
+        """The frames' placements as the kernels read them: with ``core="compiled"``, the
+        robot's :func:`placement_view` of its data when these kinematics are on it; else
+        ``data.oMf`` (the same values; the Python reference reads Pinocchio's)."""
+        self._check()
+        view = (self.robot.data_placements
+                if self.core == "compiled" and self._data is self.robot.data else None)
+        return view if view is not None else self._data.oMf
 
     @property
     def com(self) -> np.ndarray:
@@ -212,6 +224,7 @@ class Robot:
         self.data = model.createData()
         # A second data for "look-ahead" kinematics (exact observer motion at q ⊕ Δq).
         self.lookahead_data = model.createData()
+        self._make_placement_views()
         self.name = name or model.name
         self.source = source
         self.floating_base = (
@@ -237,6 +250,23 @@ class Robot:
             raise RobotLoadError(self.name, f"joint {joint!r} has lower limit "
                                  f"{float(self.lower_limits[i])!r} > upper limit "
                                  f"{float(self.upper_limits[i])!r}")
+
+    def _make_placement_views(self) -> None:
+        #: :func:`placement_view` of ``data`` and of ``lookahead_data`` (None without the
+        #: compiled core, or when Pinocchio's layout is not the one checked).
+        self.data_placements = placement_view(self.model, self.data)
+        self.lookahead_placements = placement_view(self.model, self.lookahead_data)
+
+    def __getstate__(self) -> dict[str, object]:
+        # The views hold addresses in this process's data: rebuilt after unpickling.
+        state = self.__dict__.copy()
+        state.pop("data_placements", None)
+        state.pop("lookahead_placements", None)
+        return state
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self._make_placement_views()
 
     # -- sizes -------------------------------------------------------------------------------
     @property
@@ -355,6 +385,83 @@ class Robot:
         """
         pin.framesForwardKinematics(self.model, self.lookahead_data, q)
         return self.lookahead_data.oMf
+
+    def placements_at(self, q: np.ndarray, core: str) -> object:
+        """:meth:`frame_placements_at` as the kernels of ``core`` read them: the look-ahead
+        data's :func:`placement_view` for ``"compiled"`` (its ``oMf`` without one, and for the
+        Python reference)."""
+        oMf = self.frame_placements_at(q)
+        view = self.lookahead_placements if core == "compiled" else None
+        return view if view is not None else oMf
+
+
+class PlacementView(NamedTuple):
+    """A Pinocchio data's frame placements as the compiled kernels read them, at addresses
+    (:func:`placement_view` makes and checks one): ``n_frames`` SE3 every ``stride`` bytes
+    from the address ``base``, each a column-major rotation followed by the translation, in
+    ``data`` (held, so that the storage outlives the view)."""
+
+    data: object
+    base: int
+    n_frames: int
+    stride: int
+
+
+if _core_switch.extension() is not None:
+    _core_switch.extension().register_placement_view(PlacementView)
+
+
+def homogeneous_of(placements: object, frames: Sequence[int] | np.ndarray) -> np.ndarray:
+    """(N, 4, 4) homogeneous placements of ``frames`` from a :class:`PlacementView` or from a
+    Pinocchio vector of SE3 (``data.oMf``): the same values either way."""
+    if type(placements) is PlacementView:
+        return _core_switch.extension().gather_placements(
+            placements, np.asarray(frames, dtype=np.int64))
+    if not len(frames):
+        return np.empty((0, 4, 4))
+    # One bulk conversion of the vector, then plain list indexing: indexing the Pinocchio
+    # vector itself costs about a microsecond per element.
+    items: Any = placements.tolist() if hasattr(placements, "tolist") else placements
+    return np.array([items[int(f)].homogeneous for f in frames])
+
+
+def placement_view(model: pin.Model, data: pin.Data) -> PlacementView | None:
+    """A :class:`PlacementView` of ``data.oMf``, which the compiled kernels read without a
+    Python call a frame, or None (no compiled core, or a layout other than the one checked
+    here).
+
+    Pinocchio's Python ``data.oMf[i].rotation`` and ``.translation`` are NumPy views of the
+    SE3 stored in the data.  The view is made only when every frame's rotation is a
+    column-major 3×3 at one fixed stride from frame 0's, its translation right after it, and
+    when the view reads what ``oMf[i].homogeneous`` gives after a kinematics computation; the
+    data's storage is allocated once with the data, and the view keeps the data alive.
+    """
+    ext = _core_switch.extension()
+    oMf = data.oMf
+    n = len(oMf)
+    if ext is None or n < 2:
+        return None
+
+    def address(a: np.ndarray) -> int:
+        return int(a.__array_interface__["data"][0])
+
+    base = address(oMf[0].rotation)
+    stride = address(oMf[1].rotation) - base
+    for i in range(n):
+        rotation, translation = oMf[i].rotation, oMf[i].translation
+        if (rotation.shape != (3, 3) or rotation.strides != (8, 24) or rotation.flags.owndata
+                or address(rotation) != base + i * stride
+                or address(translation) != base + i * stride + 72
+                or translation.strides != (8,)):
+            return None
+    view = PlacementView(data, base, n, stride)
+    # Read back after a computation at a configuration away from the neutral one.
+    v = 0.1 * np.sin(np.arange(model.nv) + 1.0)
+    pin.framesForwardKinematics(model, data, pin.integrate(model, pin.neutral(model), v))
+    expected = np.array([oMf[i].homogeneous for i in range(n)])
+    if not np.array_equal(ext.gather_placements(view, np.arange(n, dtype=np.int64)), expected):
+        return None
+    return view
 
 
 # -- loading ------------------------------------------------------------------------------------

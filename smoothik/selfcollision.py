@@ -37,7 +37,7 @@ from smoothik.errors import InvalidInput, InvalidPair, ObserverNotFound
 from smoothik.geometry import Capsule, Cylinder, DistanceQuery, Sphere
 from smoothik.observers import Observer
 from smoothik.problem import LevelRows, LinearInequalities
-from smoothik.robot import Kinematics, Robot
+from smoothik.robot import Kinematics, Robot, homogeneous_of
 
 
 def srdf_path(robot: Robot) -> Path | None:
@@ -265,13 +265,9 @@ def _fallback_normals(d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
 
 
 def _homogeneous(oMf: Any, frames: tuple[int, ...]) -> np.ndarray:
-    """(N, 4, 4) placements of ``frames`` in ``oMf`` (Pinocchio's vector of SE3)."""
-    # One bulk conversion of the vector, then plain list indexing: indexing the Pinocchio
-    # vector itself costs about a microsecond per element.
-    placements = oMf.tolist() if hasattr(oMf, "tolist") else oMf
-    if not frames:
-        return np.empty((0, 4, 4))
-    return np.array([placements[f].homogeneous for f in frames])
+    """(N, 4, 4) placements of ``frames`` in ``oMf`` (a placement view or Pinocchio's vector
+    of SE3, :func:`smoothik.robot.homogeneous_of`)."""
+    return homogeneous_of(oMf, frames)
 
 
 def _closed_form(k: _Kernel, H: np.ndarray, full: bool
@@ -504,7 +500,7 @@ class SelfCollision:
                 for bit on this kind of machine, to rounding on any; see
                 :mod:`smoothik.core`).
         """
-        return self._measure(kin.data.oMf, self._resolve(kin.robot), _core_switch.resolve(core))
+        return self._measure(kin.placements, self._resolve(kin.robot), _core_switch.resolve(core))
 
     def distances(self, robot: Robot, q: np.ndarray, *, core: str | None = None
                   ) -> SelfDistances:
@@ -514,8 +510,8 @@ class SelfCollision:
         # Resolved first: resolving the auto pairs measures at the reference configuration on
         # the same look-ahead data, which would overwrite placements read before it.
         resolved = self._resolve(robot)
-        return self._measure(robot.frame_placements_at(robot.validate_q(q)), resolved,
-                             _core_switch.resolve(core))
+        core = _core_switch.resolve(core)
+        return self._measure(robot.placements_at(robot.validate_q(q), core), resolved, core)
 
     def _measure(self, oMf: Any, res: _Resolved, core: str = "python") -> SelfDistances:
         """Every pair at placements ``oMf``: the closed form for spheres and capsules, coal
@@ -652,7 +648,7 @@ class SelfPass:
         self.core = _core_switch.resolve(core)
         # The compiled kernel or None (the NumPy reference then runs): the same arithmetic.
         self._native = self.resolved.compiled(self.core)
-        self.state = sc._measure(kin.data.oMf, self.resolved, self.core)
+        self.state = sc._measure(kin.placements, self.resolved, self.core)
         self.reach = reach
         # (state, close pairs, their J_a − J_b) of the last guard_rows: promotions reuse it.
         self._close_jacobians: tuple[SelfDistances, np.ndarray, np.ndarray] | None = None
@@ -777,7 +773,8 @@ class SelfPass:
     def distances_at(self, q: np.ndarray) -> np.ndarray:
         """Every pair's distance at ``q`` (look-ahead data) [m]."""
         robot = self.kin.robot
-        return self.sc._distances_only(robot.frame_placements_at(q), self.resolved, self.core)
+        return self.sc._distances_only(robot.placements_at(q, self.core), self.resolved,
+                                       self.core)
 
 
 def _cross_rows(u: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -102,7 +102,7 @@ def _compiled_stack(levels: Sequence[Level], kin: Kinematics) -> Stack:
     effectors: list[tuple[Task, int, int, Any]] = []
     items = [level_items(level, kin, k, effectors) for k, level in enumerate(levels)]
     rows_of_levels, points = _core_switch.extension().stack_rows(
-        items, data.J, data.oMf, kin._com, kin._com_jacobian, kin.q)
+        items, data.J, kin.placements, kin._com, kin._com_jacobian, kin.q)
     refs = []
     n = 0  # the core's points, one per spec effector
     for task, k, row, point in effectors:

@@ -223,6 +223,82 @@ def test_compiled_refinement_equals_the_reference() -> None:
     assert same is setup.q0
 
 
+def _refine_cases(setup, rng, n, outside=False):
+    """(q_next, dq, top) of random steps from random configurations of ``setup``'s robot, some
+    with joints pushed beyond their limits (``outside``)."""
+    robot = setup.robot
+    levels = setup.levels(0, setup.q0)
+    limits = JointLimits.from_robot(robot, 0.05)
+    for trial in range(n):
+        q = robot.random_configuration(rng)
+        dq = rng.uniform(-0.05, 0.05, robot.nv)
+        q_next = robot.integrate(q, dq)
+        if outside and trial % 2:
+            j = rng.choice(limits.idx_q, size=3)
+            q_next[j] += rng.choice([-1.0, 1.0], 3) * rng.uniform(0.5, 3.0, 3)
+        kin = robot.compute_kinematics(q, core="compiled")
+        yield q_next, dq, TopLevel.highest(levels, build_stack(levels, kin)), limits
+
+
+@needs_core
+@pytest.mark.parametrize("guarded", [False, True])
+def test_one_call_refinement_equals_the_step_by_step_one(guarded: bool) -> None:
+    """Refiner's compiled correction (refine_step: rows, bounds and solve in one call) gives
+    the bits of its step-by-step path, guard rows and joints outside their limits included."""
+    from smoothik.bench.cores import talos_table_wall_setup
+    from smoothik.geometry import ObstacleBatch
+    from smoothik.observers import ObserverSet
+    from smoothik.stack import validate_obstacles
+
+    setup = talos_table_wall_setup()
+    robot = setup.robot
+    pairs = (ObserverSet.from_observers(robot, tuple(setup.observers)),
+             ObstacleBatch(validate_obstacles(setup.obstacles(0)), core="compiled")
+             ) if guarded else None
+    solver = HierarchySolver(core="compiled")
+    rng = np.random.default_rng(11)
+    solved = 0
+    for q_next, dq, top, limits in _refine_cases(setup, rng, 24, outside=True):
+        refiner = Refiner(robot, limits, solver, 1e-6)
+        kin_next = robot.compute_kinematics(q_next, with_com=top.level.needs_com,
+                                            validate=False, core="compiled")
+        meant = top.error + top.jacobian @ dq
+        delta = refiner._compiled(top, kin_next, meant, pairs)
+        by_steps = refiner._step_by_step(top, kin_next, meant, pairs)
+        assert delta is not False
+        if delta is None:
+            assert by_steps is q_next
+            continue
+        solved += 1
+        assert np.array_equal(robot.integrate(q_next, delta), by_steps)
+        assert np.array_equal(refiner(top, q_next, dq, pairs), by_steps)
+    assert solved >= 20  # the random steps' second order is no rounding
+
+
+@needs_core
+def test_one_call_refinement_hands_a_failed_solve_to_the_python_path() -> None:
+    """A level the compiled solve cannot finish (one dual iteration allowed) comes back as
+    False, and the refinement then takes the Python chain's answer, as step by step."""
+    setup = get_scene("talos-reach").build()
+    robot = setup.robot
+    solver = HierarchySolver(core="compiled", max_iter=1, qp_solver=("daqp", "proxsuite"))
+    rng = np.random.default_rng(2)
+    handed_back = 0
+    for q_next, dq, top, limits in _refine_cases(setup, rng, 40):
+        refiner = Refiner(robot, limits, solver, 1e-6)
+        kin_next = robot.compute_kinematics(q_next, with_com=top.level.needs_com,
+                                            validate=False, core="compiled")
+        meant = top.error + top.jacobian @ (20.0 * dq)  # a miss the bounds cut
+        if refiner._compiled(top, kin_next, meant, None) is not False:
+            continue
+        handed_back += 1
+        fallbacks = solver.n_core_fallbacks
+        by_steps = refiner._step_by_step(top, kin_next, meant, None)
+        assert solver.n_core_fallbacks > fallbacks  # the Python chain solved it
+        assert np.all(np.isfinite(by_steps))
+    assert handed_back > 0
+
+
 @needs_core
 def test_a_task_with_rows_of_its_own_is_checked() -> None:
     """A task overriding compute_rows gets its shapes checked, with the reference's error."""

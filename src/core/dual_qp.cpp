@@ -52,7 +52,7 @@ inline void rotate_columns(Mat& J, Eigen::Index i, Eigen::Index j, const Givens&
 
 QPResult dual_qp(const Vec& h, const Vec& g, const Mat& C, const Vec& l, const Vec& u,
                  int max_iter) {
-  if (!(h.array() > 0.0).all() || !h.allFinite() || !g.allFinite() || !C.allFinite()) {
+  if (!(h.array() > 0.0).all() || !all_finite(h) || !all_finite(g) || !all_finite(C)) {
     QPResult res;
     res.lam = Vec::Zero(C.rows());
     res.status = QPStatus::bad_input;
@@ -68,7 +68,7 @@ QPResult dual_qp_from(Mat J, Vec y, const Mat& C, const Vec& l, const Vec& u, in
   const Eigen::Index r = y.size();
   const Eigen::Index m = C.rows();
   res.lam = Vec::Zero(m);
-  if (J.rows() != r || J.cols() != r || !J.allFinite() || !y.allFinite() || !C.allFinite()) {
+  if (J.rows() != r || J.cols() != r || !all_finite(J) || !all_finite(y) || !all_finite(C)) {
     res.status = QPStatus::bad_input;
     return res;
   }

@@ -13,6 +13,13 @@ namespace smoothik {
 using Vec = Eigen::VectorXd;
 using Mat = Eigen::MatrixXd;  // column-major
 
+// Whether every coefficient is finite: x * 0 is 0 for a finite x and NaN otherwise, summed in
+// one vectorised pass (Eigen's allFinite compares x - x with itself, several times slower).
+template <class Derived>
+bool all_finite(const Eigen::DenseBase<Derived>& m) {
+  return (m.derived().array() * 0.0).sum() == 0.0;
+}
+
 enum class QPStatus : int {
   optimal = 0,
   infeasible = 1,     // no step length available: reported, never trusted (caller falls back)

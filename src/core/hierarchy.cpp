@@ -104,7 +104,7 @@ bool small_svd(const Mat& m_mat, Mat& u, Vec& s, Mat& v) {
       }
     }
   }
-  if (!converged || !a.allFinite()) return false;
+  if (!converged || !all_finite(a)) return false;
   // Sorted down, as an SVD's.
   std::vector<Eigen::Index> order(r);
   Vec norms = a.colwise().norm().transpose();

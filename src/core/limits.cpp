@@ -4,6 +4,7 @@
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 
+#include "core_calls.hpp"
 #include "numpy_out.hpp"
 
 #include <algorithm>
@@ -22,8 +23,11 @@ using Idx = smoothik::IndexIn;
 // j (q index idx_q[j], velocity index idx_v[j]) with lo = lower_q - q, hi = upper_q - q and
 // cap = max_step[idx_v]: lower = min(max(lo, -cap), cap), upper = max(min(hi, cap), -cap).
 // outside: how many of those joints are below lower_q - tol or above upper_q + tol.
-nb::tuple joint_bounds(const In1& q, const Idx& idx_q, const Idx& idx_v, const In1& lower_q,
-                       const In1& upper_q, const In1& max_step, double tol) {
+}  // namespace
+
+nb::tuple smoothik::joint_bounds(const In1& q, const Idx& idx_q, const Idx& idx_v,
+                                 const In1& lower_q, const In1& upper_q, const In1& max_step,
+                                 double tol) {
   const size_t nv = max_step.shape(0), n = idx_q.shape(0), nq = q.shape(0);
   if (idx_v.shape(0) != n || lower_q.shape(0) != n || upper_q.shape(0) != n) {
     throw nb::value_error("idx_q, idx_v, lower_q and upper_q must have one entry a joint");
@@ -53,11 +57,9 @@ nb::tuple joint_bounds(const In1& q, const Idx& idx_q, const Idx& idx_v, const I
   return nb::make_tuple(lo_out, hi_out, outside);
 }
 
-}  // namespace
-
 void bind_limits(nb::module_& m) {
-  m.def("joint_bounds", &joint_bounds, "q"_a, "idx_q"_a, "idx_v"_a, "lower_q"_a, "upper_q"_a,
-        "max_step"_a, "tol"_a,
+  m.def("joint_bounds", &smoothik::joint_bounds, "q"_a, "idx_q"_a, "idx_v"_a, "lower_q"_a,
+        "upper_q"_a, "max_step"_a, "tol"_a,
         "(lower, upper, outside) on dq at q, as smoothik.limits.JointLimits.bounds, and the "
         "number of joints beyond their limits by more than tol [rad or m].");
 }

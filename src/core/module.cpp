@@ -1,17 +1,22 @@
 // smoothik._core: the compiled hot path of smoothik (nanobind bindings).
+// This unit imports NumPy's C API for all of them (numpy_out.hpp).
+#define SMOOTHIK_NUMPY_IMPORT
 #include <nanobind/eigen/dense.h>
 #include <nanobind/ndarray.h>
 
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <nanobind/nanobind.h>
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
+#include "core_calls.hpp"
 #include "dual_qp.hpp"
 #include "hierarchy.hpp"
 #include "numpy_out.hpp"
+#include "placements.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -33,6 +38,11 @@ void bind_promotion(nb::module_& m);
 using smoothik::Mat;
 using smoothik::RMat;
 using smoothik::Vec;
+
+PyTypeObject*& smoothik::placement_view_type() {
+  static PyTypeObject* type = nullptr;
+  return type;
+}
 
 namespace {
 
@@ -119,13 +129,17 @@ bool read_weight(nb::handle w, Eigen::Index m, Vec& sqrt_w, Eigen::Index at) {
   return true;
 }
 
-nb::object solve_levels(nb::handle levels, nb::handle lower, nb::handle upper, double damping,
-                        nb::handle g_mat_h, nb::handle g_lower_h, nb::handle g_upper_h,
-                        double rank_tol, double eps_abs, int max_iter, nb::object fallback) {
-  if (!(PyList_CheckExact(levels.ptr()) || PyTuple_CheckExact(levels.ptr()))) return nb::none();
-  if (!(std::isfinite(damping) && damping >= 0.0) || max_iter < 1) return nb::none();
+// solve_levels with the fallback given in C++: the output, or nothing when the inputs need the
+// Python validation.
+std::optional<smoothik::HierarchyOutput> solve_levels_with(
+    nb::handle levels, nb::handle lower, nb::handle upper, double damping, nb::handle g_mat_h,
+    nb::handle g_lower_h, nb::handle g_upper_h, double rank_tol, double eps_abs, int max_iter,
+    const smoothik::Fallback& fb) {
+  const std::optional<smoothik::HierarchyOutput> none;
+  if (!(PyList_CheckExact(levels.ptr()) || PyTuple_CheckExact(levels.ptr()))) return none;
+  if (!(std::isfinite(damping) && damping >= 0.0) || max_iter < 1) return none;
   const Py_ssize_t n_levels = PySequence_Fast_GET_SIZE(levels.ptr());
-  if (n_levels == 0) return nb::none();
+  if (n_levels == 0) return none;
   std::vector<CArr2> a_list(n_levels);
   std::vector<CArr1> b_list(n_levels);
   // Owned: an attribute read from a LevelRows is a new reference.
@@ -137,7 +151,7 @@ nb::object solve_levels(nb::handle levels, nb::handle lower, nb::handle upper, d
     nb::object a_h, b_h;
     if (PyTuple_CheckExact(level.ptr()) || PyList_CheckExact(level.ptr())) {
       const Py_ssize_t len = PySequence_Fast_GET_SIZE(level.ptr());
-      if (len != 2 && len != 3) return nb::none();
+      if (len != 2 && len != 3) return none;
       a_h = nb::borrow(PySequence_Fast_GET_ITEM(level.ptr(), 0));
       b_h = nb::borrow(PySequence_Fast_GET_ITEM(level.ptr(), 1));
       w_list[k] = len == 3 ? nb::borrow(PySequence_Fast_GET_ITEM(level.ptr(), 2)) : nb::none();
@@ -146,30 +160,30 @@ nb::object solve_levels(nb::handle levels, nb::handle lower, nb::handle upper, d
       a_h = nb::getattr(level, "A", nb::none());
       b_h = nb::getattr(level, "b", nb::none());
       w_list[k] = nb::getattr(level, "w", nb::none());
-      if (a_h.is_none() || b_h.is_none()) return nb::none();
+      if (a_h.is_none() || b_h.is_none()) return none;
     }
     if (!nb::try_cast(a_h, a_list[k], false) || !nb::try_cast(b_h, b_list[k], false)) {
-      return nb::none();
+      return none;
     }
     const auto m = static_cast<Eigen::Index>(a_list[k].shape(0));
     const auto cols = static_cast<Eigen::Index>(a_list[k].shape(1));
     if (n < 0) n = cols;
-    if (cols != n || static_cast<Eigen::Index>(b_list[k].shape(0)) != m) return nb::none();
+    if (cols != n || static_cast<Eigen::Index>(b_list[k].shape(0)) != m) return none;
     starts.push_back(starts.back() + static_cast<int>(m));
   }
   const Eigen::Index total = starts.back();
-  if (total == 0) return nb::none();
+  if (total == 0) return none;
   RMat a(total, n);
   Vec b(total), sqrt_w(total);
   for (Py_ssize_t k = 0; k < n_levels; ++k) {
     const Eigen::Index m = starts[k + 1] - starts[k];
     // The weights of a level without rows are validated too (the Python validation does).
-    if (!read_weight(w_list[k], m, sqrt_w, starts[k])) return nb::none();
+    if (!read_weight(w_list[k], m, sqrt_w, starts[k])) return none;
     if (!m) continue;
     a.middleRows(starts[k], m) = Eigen::Map<const RMat>(a_list[k].data(), m, n);
     b.segment(starts[k], m) = Eigen::Map<const Vec>(b_list[k].data(), m);
   }
-  if (!a.allFinite() || !b.allFinite()) return nb::none();
+  if (!smoothik::all_finite(a) || !smoothik::all_finite(b)) return none;
   const bool has_ineq = !g_mat_h.is_none();
   RMat g_mat(0, n);
   Vec g_lower(0), g_upper(0);
@@ -178,12 +192,12 @@ nb::object solve_levels(nb::handle levels, nb::handle lower, nb::handle upper, d
     CArr1 gl, gu;
     if (!nb::try_cast(g_mat_h, gm, false) || !nb::try_cast(g_lower_h, gl, false) ||
         !nb::try_cast(g_upper_h, gu, false)) {
-      return nb::none();
+      return none;
     }
     const auto p = static_cast<Eigen::Index>(gm.shape(0));
     if (static_cast<Eigen::Index>(gm.shape(1)) != n || static_cast<Eigen::Index>(gl.shape(0)) != p ||
         static_cast<Eigen::Index>(gu.shape(0)) != p) {
-      return nb::none();
+      return none;
     }
     g_mat = Eigen::Map<const RMat>(gm.data(), p, n);
     g_lower = Eigen::Map<const Vec>(gl.data(), p);
@@ -197,32 +211,103 @@ nb::object solve_levels(nb::handle levels, nb::handle lower, nb::handle upper, d
     if (h.is_none()) continue;
     CArr1 arr;
     if (!nb::try_cast(h, arr, false) || static_cast<Eigen::Index>(arr.shape(0)) != n) {
-      return nb::none();
+      return none;
     }
     (side == 0 ? lo : hi) = Eigen::Map<const Vec>(arr.data(), n);
   }
   for (Eigen::Index i = 0; i < n; ++i) {
     // hi - lo >= 0 fails on NaN, crossed bounds and infinities on the wrong side.
-    if (!(hi[i] - lo[i] >= 0.0)) return nb::none();
+    if (!(hi[i] - lo[i] >= 0.0)) return none;
   }
   if (g_mat.rows()) {
     // The start point x = clip(0, lo, hi) must satisfy the general rows (else Python raises).
     const Vec x0 = Vec::Zero(n).cwiseMax(lo).cwiseMin(hi);
     const Vec gx = g_mat * x0;
     for (Eigen::Index j = 0; j < gx.size(); ++j) {
-      if (std::max(g_lower[j] - gx[j], gx[j] - g_upper[j]) > 1e-10) return nb::none();
+      if (std::max(g_lower[j] - gx[j], gx[j] - g_upper[j]) > 1e-10) return none;
     }
   }
   smoothik::HierarchyInput in{a,       b,       sqrt_w,  starts,   bounded, lo,     hi,
                               g_mat,   g_lower, g_upper, damping,  rank_tol, eps_abs, max_iter};
+  return smoothik::solve_hierarchy(in, fb, false);
+}
+
+nb::object solve_levels(nb::handle levels, nb::handle lower, nb::handle upper, double damping,
+                        nb::handle g_mat_h, nb::handle g_lower_h, nb::handle g_upper_h,
+                        double rank_tol, double eps_abs, int max_iter, nb::object fallback) {
   smoothik::Fallback fb = [&fallback](int k, const Vec& x, double base, const Mat& zv,
                                       const Vec& h, const Vec& g) {
     nb::object ans = fallback(k, x, base, RMatOut(zv), h, g);
     auto t = nb::cast<std::tuple<Vec, int, double>>(ans);
     return smoothik::FallbackAnswer{std::get<0>(t), std::get<1>(t), std::get<2>(t)};
   };
-  smoothik::HierarchyOutput out = smoothik::solve_hierarchy(in, fb, false);
-  return solution_tuple(out);
+  const std::optional<smoothik::HierarchyOutput> out = solve_levels_with(
+      levels, lower, upper, damping, g_mat_h, g_lower_h, g_upper_h, rank_tol, eps_abs, max_iter,
+      fb);
+  if (!out) return nb::none();
+  return solution_tuple(*out);
+}
+
+// A level the compiled solve hands back (refine_step): the caller takes the reference's path.
+struct NeedsReference {};
+
+// The refinement's correction (smoothik.refine.Refiner) in one call: the level's rows at q' and
+// the miss (refine_rows), the joint bounds at q' with the joints still outside their limits held
+// (joint_bounds; Refiner's "outside" rule), the guard rows inequalities_of(lower, upper) gives
+// ((G, lower, upper) or None; called only when the miss is not rounding), and the one-level
+// solve.  Returns None when the miss is rounding, the correction delta (nv,) [rad or m], or
+// False when the solve needs the Python path (its validation, or the Python chain for the
+// level): the same arrays go to the same solve as Refiner's step by step, so the bits are the
+// same.
+nb::object refine_step(nb::handle level, const smoothik::In2& joint_jacobians,
+                       nb::handle placements, const smoothik::In1& com,
+                       const smoothik::In2& com_jacobian, const smoothik::In1& q_next,
+                       const smoothik::In1& meant, double miss_tol, const smoothik::IndexIn& idx_q,
+                       const smoothik::IndexIn& idx_v, const smoothik::In1& lower_q,
+                       const smoothik::In1& upper_q, const smoothik::In1& max_step,
+                       double damping, nb::object inequalities_of, double rank_tol,
+                       double eps_abs, int max_iter) {
+  nb::object rows = smoothik::refine_rows(level, joint_jacobians, placements, com, com_jacobian,
+                                          q_next, meant, miss_tol);
+  if (rows.is_none()) return nb::none();
+  nb::tuple bounds = smoothik::joint_bounds(q_next, idx_q, idx_v, lower_q, upper_q, max_step, 0.0);
+  nb::object lower = bounds[0], upper = bounds[1];
+  if (nb::cast<int>(bounds[2]) > 0) {
+    // A joint still outside its limits is being brought back at the step bound already: the
+    // correction may not move it by another step (strictly outside, as JointLimits.outside_v).
+    double* lo = nb::cast<smoothik::NumpyOut>(lower).data();
+    double* hi = nb::cast<smoothik::NumpyOut>(upper).data();
+    for (size_t j = 0; j < idx_q.shape(0); ++j) {
+      const double qi = q_next.data()[idx_q.data()[j * idx_q.stride(0)] * q_next.stride(0)];
+      if (qi < lower_q.data()[j * lower_q.stride(0)] ||
+          qi > upper_q.data()[j * upper_q.stride(0)]) {
+        const int64_t iv = idx_v.data()[j * idx_v.stride(0)];
+        lo[iv] = hi[iv] = 0.0;
+      }
+    }
+  }
+  nb::object g_mat = nb::none(), g_lower = nb::none(), g_upper = nb::none();
+  if (!inequalities_of.is_none()) {
+    nb::object rows_g = inequalities_of(lower, upper);
+    if (!rows_g.is_none()) {
+      nb::tuple t = nb::cast<nb::tuple>(rows_g);
+      if (nb::len(t) != 3) throw nb::value_error("inequalities_of must give (G, lower, upper)");
+      g_mat = t[0];
+      g_lower = t[1];
+      g_upper = t[2];
+    }
+  }
+  smoothik::Fallback fb = [](int, const Vec&, double, const Mat&, const Vec&,
+                             const Vec&) -> smoothik::FallbackAnswer { throw NeedsReference{}; };
+  std::optional<smoothik::HierarchyOutput> out;
+  try {
+    out = solve_levels_with(nb::make_tuple(rows), lower, upper, damping, g_mat, g_lower, g_upper,
+                            rank_tol, eps_abs, max_iter, fb);
+  } catch (const NeedsReference&) {
+    return nb::bool_(false);
+  }
+  if (!out) return nb::bool_(false);
+  return nb::cast(to_numpy(out->x));
 }
 
 nb::tuple dual_qp(VecRef h, VecRef g, RMatRef c, VecRef l, VecRef u, int max_iter) {
@@ -238,6 +323,7 @@ nb::tuple dual_qp(VecRef h, VecRef g, RMatRef c, VecRef l, VecRef u, int max_ite
 }  // namespace
 
 NB_MODULE(_core, m) {
+  if (_import_array() < 0) throw nb::python_error();
   m.doc() =
       "smoothik's compiled hot path: the level hierarchy, its exact dual QP solver, the frame "
       "tasks' rows and the self-collision kernels.";
@@ -248,6 +334,42 @@ NB_MODULE(_core, m) {
   bind_guard(m);
   bind_correction(m);
   bind_promotion(m);
+  m.def(
+      "register_placement_view",
+      [](nb::handle type) {
+        if (!PyType_Check(type.ptr()) ||
+            !PyType_IsSubtype(reinterpret_cast<PyTypeObject*>(type.ptr()), &PyTuple_Type)) {
+          throw nb::type_error("the placement view must be a tuple type");
+        }
+        Py_INCREF(type.ptr());  // held for the module's life, as the kernels read its instances
+        smoothik::placement_view_type() = reinterpret_cast<PyTypeObject*>(type.ptr());
+      },
+      "type"_a,
+      "The type (smoothik.robot.PlacementView) whose instances the kernels read as frame "
+      "placements at addresses; called once by smoothik.robot.");
+  m.def(
+      "gather_placements",
+      [](nb::handle placements, const smoothik::IndexIn& frames) {
+        const smoothik::PlacementSource source(placements);
+        const size_t n = frames.shape(0);
+        double* h;
+        smoothik::NumpyOut out = smoothik::new_array({n, 4, 4}, h);
+        for (size_t i = 0; i < n; ++i) {
+          double R[3][3], t[3];
+          source.read(frames.data()[i * frames.stride(0)], R, t);
+          double* hi = h + 16 * i;
+          for (int r = 0; r < 3; ++r) {
+            for (int c = 0; c < 3; ++c) hi[4 * r + c] = R[r][c];
+            hi[4 * r + 3] = t[r];
+          }
+          hi[12] = hi[13] = hi[14] = 0.0;
+          hi[15] = 1.0;
+        }
+        return out;
+      },
+      "placements"_a, "frames"_a,
+      "(N, 4, 4) homogeneous placements of the frames (as SE3.homogeneous) from a placement "
+      "view or a sequence of SE3.");
   m.def("solve_hierarchy", &solve_hierarchy, "a"_a, "b"_a, "sqrt_w"_a, "starts"_a, "bounded"_a,
         "lower"_a, "upper"_a, "g_mat"_a, "g_lower"_a, "g_upper"_a, "damping"_a, "rank_tol"_a,
         "eps_abs"_a, "max_iter"_a, "fallback"_a.none(), "force_fallback"_a = false,
@@ -257,6 +379,12 @@ NB_MODULE(_core, m) {
         "eps_abs"_a, "max_iter"_a, "fallback"_a,
         "HierarchySolver.solve's inputs as given, without copies: the solve's tuple, or None "
         "when they need the Python validation.");
+  m.def("refine_step", &refine_step, "level"_a, "joint_jacobians"_a, "placements"_a, "com"_a,
+        "com_jacobian"_a, "q_next"_a, "meant"_a, "miss_tol"_a, "idx_q"_a, "idx_v"_a,
+        "lower_q"_a, "upper_q"_a, "max_step"_a, "damping"_a, "inequalities_of"_a.none(),
+        "rank_tol"_a, "eps_abs"_a, "max_iter"_a,
+        "The refinement's correction in one call (smoothik.refine.Refiner): None when the miss "
+        "is rounding, delta (nv,) [rad or m], or False when the solve needs the Python path.");
   m.def("dual_qp", &dual_qp, "h"_a, "g"_a, "c"_a, "l"_a, "u"_a, "max_iter"_a = 300,
         "min 1/2 y'diag(h)y + g'y s.t. l <= C y <= u (Goldfarb-Idnani): (y or None, lam, "
         "status, iterations); status 0 optimal, 1 infeasible, 2 iteration limit, 3 bad input.");

@@ -11,6 +11,7 @@
 
 #include "numpy_out.hpp"
 #include "obstacles.hpp"
+#include "placements.hpp"
 
 #include <algorithm>
 #include <array>
@@ -108,7 +109,8 @@ ObstacleKernel::ObstacleKernel(const Kinds& kinds, const In2& params) {
 }
 
 // Every sphere observer against the K obstacles (smoothik.observers._measure): its frame's
-// placement read from placements[frame] (data.oMf, .homogeneous), its centre p + R c [m]
+// placement read from placements (placements.hpp: a FramePlacements view or data.oMf), its
+// centre p + R c [m]
 // (R c summed as NumPy's einsum sums it), its radius [m].  Returns (anchors (N, K, 3) [m],
 // local anchors (N, K, 3) [m], distance (N, K) [m], normal (N, K, 3)).  With `rows` (N,)
 // and n_rows, the arrays have n_rows rows and sphere i goes to row rows[i]: the other rows
@@ -147,6 +149,7 @@ nb::tuple ObstacleKernel::observe_spheres(nb::handle placements, const Kinds& fr
     std::fill(nrm, nrm + n_rows * k * 3, 0.0);
   }
   // One placement read per distinct frame (observers often share a link).
+  const smoothik::PlacementSource frames_in(placements);
   std::vector<std::pair<int64_t, std::array<double, 12>>> seen;
   for (size_t i = 0; i < n; ++i) {
     const int64_t fid = frames.data()[i * frames.stride(0)];
@@ -155,11 +158,12 @@ nb::tuple ObstacleKernel::observe_spheres(nb::handle placements, const Kinds& fr
       if (entry.first == fid) rt = &entry.second;
     }
     if (rt == nullptr) {
-      In2 h = nb::cast<In2>(placements[fid].attr("homogeneous"));
-      if (h.shape(0) != 4 || h.shape(1) != 4) throw nb::value_error("placements must be SE3");
+      double rot[3][3], tr[3];
+      frames_in.read(fid, rot, tr);
       std::array<double, 12> m{};
       for (int r = 0; r < 3; ++r) {
-        for (int c = 0; c < 4; ++c) m[4 * r + c] = h.data()[r * h.stride(0) + c * h.stride(1)];
+        for (int c = 0; c < 3; ++c) m[4 * r + c] = rot[r][c];
+        m[4 * r + 3] = tr[r];
       }
       seen.emplace_back(fid, m);
       rt = &seen.back().second;

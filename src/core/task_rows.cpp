@@ -11,6 +11,8 @@
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
+#include "core_calls.hpp"
+#include "placements.hpp"
 #include "numpy_out.hpp"
 
 #include <algorithm>
@@ -313,9 +315,10 @@ using smoothik::CArr2;
 
 // The rows (A, b, w, e) of every level: a TaskSpec's from the kinematics, any other task's as the
 // Python reference gave them (a tuple of C-contiguous float64 A, b, w, e).  joint_jacobians is
-// data.J, placements data.oMf (indexed by frame, each with .homogeneous), com and com_jacobian
-// the centre of mass and its Jacobian, q the configuration.  Returns the levels' (A, b, w, e)
-// and the points of the TaskSpecs' effectors, in stack order (n, 3) [m].
+// data.J, placements the frames' placements (smoothik.robot's PlacementView of data.oMf, or
+// data.oMf itself; placements.hpp), com and com_jacobian the centre of mass and its Jacobian,
+// q the configuration.  Returns the levels' (A, b, w, e) and the points of the TaskSpecs'
+// effectors, in stack order (n, 3) [m].
 struct LevelOut {
   Out A, b, w, e;
 };
@@ -374,6 +377,7 @@ std::vector<LevelOut> build_levels(nb::handle levels, const In2& joint_jacobians
       }
     }
   }
+  const smoothik::PlacementSource frames(placements);
   double* points;
   effector_points = new_array({n_effectors, 3}, points);
   size_t eff = 0;
@@ -403,17 +407,9 @@ std::vector<LevelOut> build_levels(nb::handle levels, const In2& joint_jacobians
       const TaskSpec& s = *it.spec;
       std::copy(s.weights.begin(), s.weights.end(), w + row);
       if (s.kind <= kOrientation) {
-        nb::object placement = placements[s.frame];
-        In2 H = nb::cast<In2>(placement.attr("homogeneous"));
-        if (H.shape(0) != 4 || H.shape(1) != 4) throw nb::value_error("placements must be SE3");
-        const double* h = H.data();
-        const int64_t h0 = H.stride(0), h1 = H.stride(1);
         M3 R;
         double t[3], p[3];
-        for (int i = 0; i < 3; ++i) {
-          for (int j = 0; j < 3; ++j) R.a[i][j] = h[i * h0 + j * h1];
-          t[i] = h[i * h0 + 3 * h1];
-        }
+        frames.read(s.frame, R.a, t);
         frame_kernel(J, js0, js1, nv, s.support.data(), 1, R, t, s.local, s.target_rotation,
                      s.target_position, s.kind, er, Ar, p);
         for (size_t i = 0; i < s.rows; ++i) br[i] = -s.gain * er[i];
@@ -459,11 +455,13 @@ nb::tuple stack_rows(nb::handle levels, const In2& joint_jacobians, nb::handle p
   return nb::make_tuple(nb::tuple(out_levels), points);
 }
 
+}  // namespace
+
 // The refinement's rows (smoothik.refine.Refiner): the Jacobian A of one level's tasks at q' and
 // the miss meant - e(q') [m or rad], or None when every |miss| < miss_tol (rounding).
-nb::object refine_rows(nb::handle level, const In2& joint_jacobians, nb::handle placements,
-                       const In1& com, const In2& com_jacobian, const In1& q, const In1& meant,
-                       double miss_tol) {
+nb::object smoothik::refine_rows(nb::handle level, const In2& joint_jacobians,
+                                 nb::handle placements, const In1& com, const In2& com_jacobian,
+                                 const In1& q, const In1& meant, double miss_tol) {
   Out points;
   std::vector<LevelOut> out = build_levels(nb::make_tuple(level), joint_jacobians, placements,
                                            com, com_jacobian, q, points);
@@ -482,8 +480,6 @@ nb::object refine_rows(nb::handle level, const In2& joint_jacobians, nb::handle 
   return nb::make_tuple(lv.A, lv.e);
 }
 
-}  // namespace
-
 void bind_task_rows(nb::module_& m) {
   nb::class_<TaskSpec>(m, "TaskSpec",
                        "One of smoothik's own tasks resolved for a robot (see stack_rows).")
@@ -498,8 +494,8 @@ void bind_task_rows(nb::module_& m) {
       .def_prop_ro("rows", [](const TaskSpec& s) { return s.rows; })
       .def_prop_ro("frame", [](const TaskSpec& s) { return s.frame; })
       .def_prop_ro("effector", [](const TaskSpec& s) { return s.effector; });
-  m.def("refine_rows", &refine_rows, "level"_a, "joint_jacobians"_a, "placements"_a, "com"_a,
-        "com_jacobian"_a, "q"_a, "meant"_a, "miss_tol"_a,
+  m.def("refine_rows", &smoothik::refine_rows, "level"_a, "joint_jacobians"_a, "placements"_a,
+        "com"_a, "com_jacobian"_a, "q"_a, "meant"_a, "miss_tol"_a,
         "(A, meant - e) of one level's tasks (as stack_rows) at q, or None when every |miss| "
         "< miss_tol (smoothik.refine.Refiner).");
   m.def("stack_rows", &stack_rows, "levels"_a, "joint_jacobians"_a, "placements"_a, "com"_a,
