@@ -267,6 +267,9 @@ class Robot:
     def __setstate__(self, state: dict[str, object]) -> None:
         self.__dict__.update(state)
         self._make_placement_views()
+        # Making a view computes kinematics on the data: a Kinematics unpickled with this
+        # robot no longer holds what the data does.
+        self._kinematics_generation += 1
 
     # -- sizes -------------------------------------------------------------------------------
     @property
@@ -411,17 +414,18 @@ if _core_switch.extension() is not None:
     _core_switch.extension().register_placement_view(PlacementView)
 
 
-def homogeneous_of(placements: object, frames: Sequence[int] | np.ndarray) -> np.ndarray:
+def homogeneous_of(placements: object, frames: Sequence[int] | np.ndarray, *,
+                   bulk: bool = False) -> np.ndarray:
     """(N, 4, 4) homogeneous placements of ``frames`` from a :class:`PlacementView` or from a
-    Pinocchio vector of SE3 (``data.oMf``): the same values either way."""
+    Pinocchio vector of SE3 (``data.oMf``): the same values either way.  ``bulk``: convert
+    the whole vector once and index the list (for many frames: indexing the Pinocchio
+    vector costs about a microsecond an element), instead of indexing the vector."""
     if type(placements) is PlacementView:
         return _core_switch.extension().gather_placements(
             placements, np.asarray(frames, dtype=np.int64))
     if not len(frames):
         return np.empty((0, 4, 4))
-    # One bulk conversion of the vector, then plain list indexing: indexing the Pinocchio
-    # vector itself costs about a microsecond per element.
-    items: Any = placements.tolist() if hasattr(placements, "tolist") else placements
+    items: Any = placements.tolist() if bulk and hasattr(placements, "tolist") else placements
     return np.array([items[int(f)].homogeneous for f in frames])
 
 

@@ -267,7 +267,7 @@ def _fallback_normals(d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
 def _homogeneous(oMf: Any, frames: tuple[int, ...]) -> np.ndarray:
     """(N, 4, 4) placements of ``frames`` in ``oMf`` (a placement view or Pinocchio's vector
     of SE3, :func:`smoothik.robot.homogeneous_of`)."""
-    return homogeneous_of(oMf, frames)
+    return homogeneous_of(oMf, frames, bulk=True)
 
 
 def _closed_form(k: _Kernel, H: np.ndarray, full: bool

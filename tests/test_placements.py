@@ -110,6 +110,11 @@ def test_a_pickled_robot_gets_views_of_its_own_data() -> None:
     assert type(copy.data_placements) is PlacementView
     assert copy.data_placements.data is copy.data
     assert copy.data_placements.base != robot.data_placements.base
+    # Making the copy's views computed kinematics on its data: a Kinematics pickled with the
+    # robot is stale in the copy, not silently reading other placements.
+    kin = robot.compute_kinematics(robot.q0, core="compiled")
+    _, kin_copy = pickle.loads(pickle.dumps((robot, kin)))
+    assert kin.valid and not kin_copy.valid
     kin = copy.compute_kinematics(copy.q0, core="compiled")
     expected = np.array([kin.data.oMf[i].homogeneous for i in range(copy.model.nframes)])
     assert np.array_equal(homogeneous_of(kin.placements, _all_frames(copy)), expected)

@@ -25,7 +25,10 @@ class PlacementSource {
  public:
   explicit PlacementSource(nanobind::handle placements) : seq_(placements) {
     PyObject* p = placements.ptr();
-    if (placement_view_type() == nullptr || Py_TYPE(p) != placement_view_type()) return;
+    if (placement_view_type() == nullptr || Py_TYPE(p) != placement_view_type() ||
+        PyTuple_GET_SIZE(p) != 4) {
+      return;
+    }
     base_ = static_cast<uintptr_t>(PyLong_AsSize_t(PyTuple_GET_ITEM(p, 1)));
     n_frames_ = PyLong_AsSize_t(PyTuple_GET_ITEM(p, 2));
     stride_ = PyLong_AsSize_t(PyTuple_GET_ITEM(p, 3));
