@@ -109,12 +109,11 @@ ObstacleKernel::ObstacleKernel(const Kinds& kinds, const In2& params) {
 }
 
 // Every sphere observer against the K obstacles (smoothik.observers._measure): its frame's
-// placement read from placements (placements.hpp: a FramePlacements view or data.oMf), its
-// centre p + R c [m]
-// (R c summed as NumPy's einsum sums it), its radius [m].  Returns (anchors (N, K, 3) [m],
-// local anchors (N, K, 3) [m], distance (N, K) [m], normal (N, K, 3)).  With `rows` (N,)
-// and n_rows, the arrays have n_rows rows and sphere i goes to row rows[i]: the other rows
-// (observers of other shapes, which the caller measures) are zero.
+// placement read from placements (placements.hpp: a PlacementView of data.oMf, or data.oMf),
+// its centre p + R c [m] (R c summed as NumPy's einsum sums it), its radius [m].  Returns
+// (anchors (N, K, 3) [m], local anchors (N, K, 3) [m], distance (N, K) [m], normal (N, K, 3)).
+// With `rows` (N,) and n_rows, the arrays have n_rows rows and sphere i goes to row rows[i]:
+// the other rows (observers of other shapes, which the caller measures) are zero.
 nb::tuple ObstacleKernel::observe_spheres(nb::handle placements, const Kinds& frames,
                                           const In2& centres_local, const In1& radii,
                                           nb::handle rows, size_t n_rows) const {
