@@ -44,7 +44,7 @@ from smoothik.problem import LinearInequalities
 if TYPE_CHECKING:
     from smoothik.hierarchy import HierarchySolver
     from smoothik.hierarchy.level_qp import Limits
-    from smoothik.hierarchy.nullspace import HierarchySolution, StackedRows
+    from smoothik.hierarchy.nullspace import StackedRows
 
 __all__ = ["CORES", "CompiledCoreMissing", "available", "default_core", "extension",
            "resolve"]
@@ -181,8 +181,6 @@ def _solution(solver: HierarchySolver, out: tuple[Any, ...],
         out: the extension's ``(x, residuals, status, iterations, ranks, times, n_fallback)``.
         hows: the statuses the Python chain gave the levels handed to it.
     """
-    from smoothik.hierarchy.nullspace import HierarchySolution
-
     x, residuals, status, iters, ranks, times, n_fb = out
     solver.n_core_fallbacks += n_fb
     x.setflags(write=False)
@@ -264,3 +262,7 @@ def solve_compiled(
     return _solution(solver, _ext.solve_hierarchy(
         st.a, st.b, sqrt_w, st.starts, bounded, lo_a, hi_a, g_mat, g_lo, g_hi, lam,
         solver.rank_tol, solver.eps_abs, solver.max_iter, fallback, force_fallback), hows)
+
+
+# Last, as the hierarchy imports this module: an import inside _solution cost ~2 µs a solve.
+from smoothik.hierarchy.nullspace import HierarchySolution  # noqa: E402

@@ -175,9 +175,11 @@ def _measure_shape(oset: ObserverSet, obstacles: ObstacleBatch, i: int, R: np.nd
     """Row ``i`` of the pairs' arrays: observer ``i`` (not a sphere) placed by ``R``, ``p``
     against every obstacle, through coal."""
     shape = oset.observers[i].shape
+    query = oset.query
+    placement = query.placement_of(shape, R, p)  # one for all the obstacles
     for j, obstacle in enumerate(obstacles.obstacles):
         # Trusted: the placements come from Pinocchio, the shapes were checked.
-        prox = oset.query.placed_distance(obstacle, shape, R, p)
+        prox = query.distance_at(obstacle, shape, placement, R, p)
         dist[i, j] = prox.distance
         normals[i, j] = prox.normal
         anchors[i, j] = prox.point_other

@@ -105,8 +105,10 @@ class LinearInequalities:
         rows = object.__new__(cls)
         object.__setattr__(rows, "matrix", matrix)
         object.__setattr__(rows, "lower", lower)
-        object.__setattr__(rows, "upper", np.full(lower.shape, np.inf) if upper is None
-                           else upper)
+        if upper is None:  # empty + fill: np.full costs several times more at these sizes
+            upper = np.empty(lower.shape)
+            upper.fill(np.inf)
+        object.__setattr__(rows, "upper", upper)
         return rows
 
     def stacked(self, other: LinearInequalities | None) -> LinearInequalities:

@@ -10,7 +10,7 @@ the user's levels.  New policies are new functions in :data:`POLICIES`.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -117,15 +117,30 @@ def promoted_levels(
     blocks = []
     placed = []
     for level, group in enumerate(groups):
-        if rows == "position":
+        if len(group) == 1:  # the paper's smooth levels: one observer each, no stacking
+            (p,) = group
+            if rows == "position":
+                A, b = p.jacobian.copy(), p.corrected.copy()
+            else:
+                A, b = (p.normal @ p.jacobian).reshape(1, -1), np.array([p.normal @ p.corrected])
+        elif rows == "position":
             A = np.vstack([p.jacobian for p in group])
             b = np.concatenate([p.corrected for p in group])
         else:
             A = np.vstack([p.normal @ p.jacobian for p in group])
             b = np.array([p.normal @ p.corrected for p in group])
         blocks.append(LevelRows(A, b))
-        placed += [replace(p, level=level) for p in group]
+        placed += [_at_level(p, level) for p in group]
     return blocks, placed
+
+
+def _at_level(promotion: Promotion, level: int) -> Promotion:
+    """``dataclasses.replace(promotion, level=level)`` without its field-by-field re-init (a
+    fifth of pass 2's Python time on pick-a-book): the same fields, ``level`` set."""
+    placed = object.__new__(type(promotion))
+    placed.__dict__.update(promotion.__dict__)
+    object.__setattr__(placed, "level", level)
+    return placed
 
 
 def find_promotions(
@@ -374,4 +389,6 @@ def second_pass(first: HierarchyProblem, promotions: Sequence[Promotion],
     above, between = len(promoted), len(self_levels)
     user_levels = (*range(above, above + keep),
                    *range(above + keep + between, above + between + len(user)))
-    return SecondPass(replace(first, levels=levels), tuple(placed), user_levels)
+    problem = HierarchyProblem(levels, first.lower, first.upper, first.damping,
+                               first.inequalities)  # replace(first, levels=...), but cheaper
+    return SecondPass(problem, tuple(placed), user_levels)

@@ -10,6 +10,7 @@ configuration, and returns a :class:`Kinematics` view that tasks and observers r
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import sys
 from collections.abc import Sequence
@@ -51,6 +52,12 @@ def _skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
+#: The centre of mass of kinematics computed without it: NaN, read-only (np.full took ~4 µs of
+#: every refinement's kinematics).
+_NO_COM = np.full(3, np.nan)
+_NO_COM.setflags(write=False)
+
+
 class Kinematics:
     """Kinematic quantities of one robot at one configuration ``q``.
 
@@ -90,7 +97,7 @@ class Kinematics:
             self._com = data.com[0].copy()
         else:
             self._com_jacobian = np.zeros((3, model.nv))
-            self._com = np.full(3, np.nan)
+            self._com = _NO_COM
 
     @property
     def valid(self) -> bool:
@@ -313,7 +320,9 @@ class Robot:
             raise InvalidInput(name, q, f"a vector of size nq={self.nq} of numbers") from None
         if arr.shape != (self.nq,):
             raise InvalidInput(name, q, f"a vector of size nq={self.nq}")
-        if not np.isfinite(arr).all():
+        # A finite sum says every value is finite in one NumPy call; only a sum that is not
+        # (NaN, inf, or an overflow of huge values) needs the element-wise check.
+        if not math.isfinite(arr.sum()) and not np.isfinite(arr).all():
             raise InvalidInput(name, q, "finite values")
         return arr
 

@@ -72,8 +72,8 @@ def test_a_broken_distance_is_counted_not_hidden(monkeypatch: pytest.MonkeyPatch
     from smoothik import geometry
     from smoothik.check import RandomScene, run_scene_checks
 
-    def broken(self: object, obstacle: object, shape: object, rotation: object,
-               translation: object) -> geometry.Proximity:
+    def broken(self: object, obstacle: object, shape: object, placement: object,
+               rotation: object, translation: object) -> geometry.Proximity:
         far = np.full(3, 1e307)
         return geometry.Proximity(-float(np.finfo(np.float64).max), np.array([1.0, 0.0, 0.0]),
                                   -far, far)
@@ -85,7 +85,7 @@ def test_a_broken_distance_is_counted_not_hidden(monkeypatch: pytest.MonkeyPatch
                         (sik.Observer("link_1", capsule),), {"max_joint_step": 0.05})
     assert run_scene_checks(scene, "none", 2) == []  # a sound query: nothing to report
     # The hot path's query (shape_distance validates, then asks it).
-    monkeypatch.setattr(geometry.DistanceQuery, "placed_distance", broken)
+    monkeypatch.setattr(geometry.DistanceQuery, "distance_at", broken)
     incidents = run_scene_checks(scene, "none", 2)
     assert [i.kind for i in incidents] == ["distance", "distance"]
 

@@ -139,10 +139,21 @@ class DistanceQuery:
         rotation and ``t`` a (3,) translation [m] already float64 (a frame's placement
         read from Pinocchio), ``obstacle`` and ``shape`` already checked.  The same answer.
         """
+        return self.distance_at(obstacle, shape, self.placement_of(shape, R, t), R, t)
+
+    @staticmethod
+    def placement_of(shape: ObserverShape, R: FloatArray, t: FloatArray) -> coal.Transform3s:
+        """coal's placement of ``shape`` on a link at rotation ``R`` (3, 3) and translation
+        ``t`` (3,) [m]: made once per observer, for all the obstacles it is measured to."""
+        rotation_local, translation_local = shape.coal_frame()
+        return coal.Transform3s(R @ rotation_local, R @ translation_local + t)
+
+    def distance_at(self, obstacle: Obstacle, shape: ObserverShape,
+                    tf_shape: coal.Transform3s, R: FloatArray, t: FloatArray) -> Proximity:
+        """:meth:`placed_distance` with the shape's coal placement ``tf_shape`` already made
+        (:meth:`placement_of` of ``R``, ``t``)."""
         g_obs, tf_obs = obstacle.to_coal()
         g_shape = shape.to_coal()[0]
-        rotation_local, translation_local = shape.coal_frame()
-        tf_shape = coal.Transform3s(R @ rotation_local, R @ translation_local + t)
         res = self.result
         tried: list[float] = []
         for request in (self.request, *self._retries):
