@@ -298,6 +298,45 @@ def test_both_cores_agree_on_wide_levels_of_full_row_rank(seed: int, damping: fl
 
 
 @needs_core
+@pytest.mark.parametrize("damping", [1e-6, 1e-3])
+@pytest.mark.parametrize("ratio", [1e-3, 1e-6, 3e-8])
+@pytest.mark.parametrize("seed", range(12))
+def test_both_cores_agree_on_ill_conditioned_wide_levels(seed: int, ratio: float,
+                                                         damping: float) -> None:
+    # A first level of full row rank whose smallest singular value is `ratio` of its largest
+    # (the feet of a humanoid with nearly straight knees: 1e-8), yet above the rank tolerance:
+    # too ill-conditioned for the Cholesky factor of R R' + lambda I, the compiled core solves
+    # it, when damped, as the least-squares problem [R'; sqrt(lambda) I] (hierarchy.cpp,
+    # wide_level_damped), and its dual QP on that factor when a bound binds.  (Undamped, such
+    # a level is as sensitive as its condition number: any two exact methods then differ by
+    # about cond · eps relative, 1e-8 here, and the SVD decides it.)  Columns left untouched
+    # as the feet's; narrow boxes make bounds bind on most seeds.
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(8, 30))
+    m1 = int(rng.integers(2, n // 2 + 1))
+    used = rng.permutation(n)[:int(rng.integers(m1 + 1, n + 1))]
+    u, _ = np.linalg.qr(rng.standard_normal((m1, m1)))
+    v, _ = np.linalg.qr(rng.standard_normal((used.size, m1)))
+    s = 3.0 * np.logspace(0.0, np.log10(ratio), m1)
+    a1 = np.zeros((m1, n))
+    a1[:, used] = u @ np.diag(s) @ v.T
+    m2 = int(rng.integers(1, 4))
+    levels = [(a1, 2.0 * rng.standard_normal(m1)),
+              (rng.standard_normal((m2, n)), rng.standard_normal(m2), 3.0),
+              (np.eye(n), rng.standard_normal(n), 0.1)]
+    if seed % 2:  # below a promoted observer's row, as in pass 2: the step is no longer 0 there
+        levels.insert(0, (rng.standard_normal((1, n)), rng.standard_normal(1)))
+    lower = upper = ineq = None
+    if seed % 4 >= 2:  # else the closed form decides (a bound binding, the dual QP)
+        width = float(rng.choice([0.02, 0.3, 5.0]))
+        lower, upper = -width * rng.uniform(0.2, 1.0, n), width * rng.uniform(0.2, 1.0, n)
+    if seed % 4 == 3:
+        ineq = LinearInequalities(rng.standard_normal((2, n)), np.full(2, -0.05),
+                                  np.full(2, 0.05))
+    _compare((levels, lower, upper, damping, ineq, 1e-9), 1e-9, relative=True)
+
+
+@needs_core
 @settings(max_examples=100, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), r=st.integers(1, 30), m=st.integers(1, 40))
 def test_dual_qp_matches_daqp(seed: int, r: int, m: int) -> None:

@@ -200,8 +200,28 @@ void level_decompose(const Mat& m_mat, const Mat* z_basis, Mat& u, Vec& s, Mat& 
   }
 }
 
+// |L^-1|_F² of the lower triangle L of `l` (n x n), by forward substitution column by column:
+// about n³/6 multiply-adds, where Eigen's blocked triangular solve on the identity costs tens of
+// thousands of instructions at these sizes.  Only the rank certificates read it; the dual QP's
+// J0 is still Eigen's inverse, made when a QP runs, so no answer depends on these last bits.
+double lower_inverse_squared_norm(const Mat& l) {
+  const Eigen::Index n = l.rows();
+  Vec col(n);
+  double total = 0.0;
+  for (Eigen::Index j = 0; j < n; ++j) {
+    for (Eigen::Index i = j; i < n; ++i) {  // column j of L^-1 is zero above row j
+      double v = i == j ? 1.0 : 0.0;
+      for (Eigen::Index k = j; k < i; ++k) v -= l(i, k) * col[k];
+      col[i] = v / l(i, i);
+      total += col[i] * col[i];
+    }
+  }
+  return total;
+}
+
 struct TallAnswer {
   bool done = false;  // false: take the rotated path (SVD) for this level
+  bool ill_conditioned = false;  // declined because the factor could not certify the rank
   Vec x;
   double excess = 0.0;
   int status = kClosedForm;
@@ -272,9 +292,7 @@ TallAnswer tall_level(const Mat& m_mat, const Vec& c, const Mat* z_basis, const 
   hess.diagonal().array() += lam;
   Eigen::LLT<Mat> llt(hess);
   if (llt.info() != Eigen::Success || !(trace > 0.0)) return ans;
-  Mat l_inv = Mat::Identity(r, r);
-  llt.matrixL().solveInPlace(l_inv);
-  const double bound = 1.0 / l_inv.squaredNorm() - lam;  // <= s_min²
+  const double bound = 1.0 / lower_inverse_squared_norm(llt.matrixLLT()) - lam;  // <= s_min²
   const double floor_rank = 10.0 * in.rank_tol * std::max(1.0, std::sqrt(trace));
   if (!(bound > 1e-4 * trace && bound > floor_rank * floor_rank)) return ans;
   // g = lambda Z'x - M'c, y = -H^-1 g (the damping pulls x + Z y toward 0).
@@ -283,7 +301,11 @@ TallAnswer tall_level(const Mat& m_mat, const Vec& c, const Mat* z_basis, const 
   const Vec y = -llt.solve(g);
   return finish_factored(
       x, z_basis, y, excess, in, limits, !force_fallback,
-      [&l_inv] { return Mat(l_inv.transpose()); },
+      [&llt, r] {
+        Mat l_inv = Mat::Identity(r, r);
+        llt.matrixL().solveInPlace(l_inv);
+        return Mat(l_inv.transpose());
+      },
       [&hess, &g](const Vec& yy) { return Vec(hess * yy + g); });
 }
 
@@ -351,16 +373,20 @@ TallAnswer wide_level(const Mat& rt, const Mat& zq, const Vec& c, const Vec& x, 
   // s_min <= min |R_ii|: a level that cannot pass the certificate below (a rank-deficient
   // one, the stretched legs' feet) is told without the factor.
   const double r_min_sq = rt.diagonal().cwiseAbs2().minCoeff();
-  if (!(r_min_sq > 1e-4 * trace && r_min_sq > floor_rank * floor_rank)) return ans;
+  if (!(r_min_sq > 1e-4 * trace && r_min_sq > floor_rank * floor_rank)) {
+    ans.ill_conditioned = true;
+    return ans;
+  }
   Mat h1 = Mat::Zero(m, m);
   h1.selfadjointView<Eigen::Lower>().rankUpdate(rt.transpose());  // R R' = rt' rt
   h1.diagonal().array() += lam;
   Eigen::LLT<Mat> llt(h1);
   if (llt.info() != Eigen::Success || !(trace > 0.0)) return ans;
-  Mat l_inv = Mat::Identity(m, m);
-  llt.matrixL().solveInPlace(l_inv);
-  const double bound = 1.0 / l_inv.squaredNorm() - lam;  // <= s_min²
-  if (!(bound > 1e-4 * trace && bound > floor_rank * floor_rank)) return ans;
+  const double bound = 1.0 / lower_inverse_squared_norm(llt.matrixLLT()) - lam;  // <= s_min²
+  if (!(bound > 1e-4 * trace && bound > floor_rank * floor_rank)) {
+    ans.ill_conditioned = true;
+    return ans;
+  }
   Vec g = Vec::Zero(r);
   if (lam > 0.0) g.noalias() = lam * (zq.transpose() * x);
   g.head(m).noalias() -= rt.transpose() * c;
@@ -371,7 +397,9 @@ TallAnswer wide_level(const Mat& rt, const Mat& zq, const Vec& c, const Vec& x, 
   } else {
     t.tail(r - m).setZero();
   }
-  auto make_j0 = [&l_inv, lam, m, r] {
+  auto make_j0 = [&llt, lam, m, r] {
+    Mat l_inv = Mat::Identity(m, m);
+    llt.matrixL().solveInPlace(l_inv);
     Mat j0 = Mat::Zero(r, r);
     j0.topLeftCorner(m, m) = l_inv.transpose();
     j0.diagonal().tail(r - m).setConstant(1.0 / std::sqrt(lam));
@@ -386,6 +414,75 @@ TallAnswer wide_level(const Mat& rt, const Mat& zq, const Vec& c, const Vec& x, 
   // No curvature in the null directions with lambda = 0: no dual QP (the SVD route's is).
   return finish_factored(x, &zq, t, excess, in, limits, !force_fallback && lam > 0.0, make_j0,
                          grad_of);
+}
+
+// A wide level of full row rank that wide_level declined for its conditioning (the feet of a
+// humanoid whose knees are nearly straight: s_min / s_max ~ 1e-8), with damping lambda > 0.
+// The rank is certified on R' itself, not on R R': s_min >= 1 / |R'^-1|_F > 2 rank_tol
+// max(1, |R'|_F) >= 2 rank_tol max(1, s_max), and a computed triangular inverse is accurate to
+// about m eps cond(R') (below 1e-5 relative when the bound passes, as it then caps cond(R') at
+// 1 / (2 rank_tol)), far inside the factor 2.  (The feet's s_min is ~10 times the rank
+// tolerance: tall_level's factor 10 would turn them away.)  The step's range part t1 minimises |R' t1 - c|² + lambda |t1 + x1|² (x1 the first m
+// entries of (ZQ)'x), solved as the least-squares problem [R'; sqrt(lambda) I] t1 ≈
+// [c; -sqrt(lambda) x1] by a QR factor T: backward stable in cond([R'; sqrt(lambda) I]) =
+// sqrt(cond(H)), where the Cholesky factor of H = R R' + lambda I (wide_level's) is so in
+// cond(H), too coarse for 1e-9 here.  The null part and the dual QP are wide_level's, with
+// J0 = blockdiag(T^-1, lambda^-1/2 I) (T'T = H).  The SVD route, several times dearer, gives
+// the same answer to rounding; it still decides when this declines (no damping, cond(H) over
+// 1e10, the rank not certified, or the QP's answer failing its checks).
+TallAnswer wide_level_damped(const Mat& rt, const Mat& zq, const Vec& c, const Vec& x,
+                             double lam, const HierarchyInput& in, const Limits& limits,
+                             double excess, bool force_fallback) {
+  constexpr double kMaxHessianCondition = 1e10;  // cond(H) <= (trace + lambda) / lambda
+  TallAnswer ans;
+  const Eigen::Index m = rt.rows(), r = zq.cols();
+  const double trace = rt.squaredNorm();  // |M|_F² >= s_max²
+  if (!(lam > 0.0 && trace > 0.0 && (trace + lam) / lam <= kMaxHessianCondition)) return ans;
+  const double inv_sq = lower_inverse_squared_norm(rt);  // 1 / inv_sq <= s_min²
+  const double floor_rank = 2.0 * in.rank_tol * std::max(1.0, std::sqrt(trace));
+  if (!(std::isfinite(inv_sq) && 1.0 / inv_sq > floor_rank * floor_rank)) return ans;
+  const double sqrt_lam = std::sqrt(lam);
+  Mat k_mat = Mat::Zero(2 * m, m);
+  k_mat.topRows(m) = rt.triangularView<Eigen::Lower>();
+  k_mat.bottomRows(m).diagonal().setConstant(sqrt_lam);
+  Eigen::HouseholderQR<Mat> qr(k_mat);
+  const Vec zx = zq.transpose() * x;
+  Vec d(2 * m);
+  d.head(m) = c;
+  d.tail(m) = -sqrt_lam * zx.head(m);
+  const Vec qd = qr.householderQ().transpose() * d;
+  const Mat t_up = qr.matrixQR().topRows(m).triangularView<Eigen::Upper>();
+  // g as wide_level's (the gradient at t = 0), for the null part and the optimality check.
+  Vec g = lam * zx;
+  g.head(m).noalias() -= rt.transpose() * c;
+  Vec t(r);
+  t.head(m) = t_up.triangularView<Eigen::Upper>().solve(qd.head(m));
+  t.tail(r - m) = -g.tail(r - m) / lam;
+  // The range part is stationary, (R R' + lambda I) t1 + g1 = 0, to rounding (R (R' t1): no
+  // squared matrix formed); else the SVD route decides.
+  const Vec rt_t = rt.triangularView<Eigen::Lower>() * t.head(m);
+  const Vec stationarity = rt.transpose() * rt_t + lam * t.head(m) + g.head(m);
+  if (!(stationarity.norm() <= kKktTol * (1.0 + g.head(m).norm() + trace * t.head(m).norm()))) {
+    return ans;
+  }
+  auto make_j0 = [&t_up, sqrt_lam, m, r] {
+    Mat j0 = Mat::Zero(r, r);
+    Mat t_inv = Mat::Identity(m, m);
+    t_up.triangularView<Eigen::Upper>().solveInPlace(t_inv);
+    j0.topLeftCorner(m, m) = t_inv;
+    j0.diagonal().tail(r - m).setConstant(1.0 / sqrt_lam);
+    return j0;
+  };
+  auto grad_of = [&rt, &g, lam, m, r](const Vec& y) {  // H y + g, H = blockdiag(R R', 0) + lam
+    Mat h1 = Mat::Zero(m, m);
+    h1.selfadjointView<Eigen::Lower>().rankUpdate(rt.transpose());  // R R' = rt' rt
+    h1.diagonal().array() += lam;
+    Vec grad = g;
+    grad.head(m).noalias() += h1.selfadjointView<Eigen::Lower>() * y.head(m);
+    grad.tail(r - m) += lam * y.tail(r - m);
+    return grad;
+  };
+  return finish_factored(x, &zq, t, excess, in, limits, !force_fallback, make_j0, grad_of);
 }
 
 double seconds_since(std::chrono::steady_clock::time_point t0) {
@@ -483,6 +580,9 @@ HierarchyOutput solve_hierarchy(const HierarchyInput& in, const Fallback& fallba
     const bool have_qr = mk < r && wide_qr(m_mat, identity ? nullptr : &z_basis, rt_mat, zq);
     if (have_qr) {
       TallAnswer wa = wide_level(rt_mat, zq, c, x, lam, in, limits, excess, force_fallback);
+      if (wa.ill_conditioned) {
+        wa = wide_level_damped(rt_mat, zq, c, x, lam, in, limits, excess, force_fallback);
+      }
       if (wa.done) {
         // Full row rank: the level consumes its m directions, Z Q's last r - m columns remain.
         x = std::move(wa.x);
