@@ -422,14 +422,15 @@ TallAnswer wide_level(const Mat& rt, const Mat& zq, const Vec& c, const Vec& x, 
 // max(1, |R'|_F) >= 2 rank_tol max(1, s_max), and a computed triangular inverse is accurate to
 // about m eps cond(R') (below 1e-5 relative when the bound passes, as it then caps cond(R') at
 // 1 / (2 rank_tol)), far inside the factor 2.  (The feet's s_min is ~10 times the rank
-// tolerance: tall_level's factor 10 would turn them away.)  The step's range part t1 minimises |R' t1 - c|² + lambda |t1 + x1|² (x1 the first m
-// entries of (ZQ)'x), solved as the least-squares problem [R'; sqrt(lambda) I] t1 ≈
-// [c; -sqrt(lambda) x1] by a QR factor T: backward stable in cond([R'; sqrt(lambda) I]) =
-// sqrt(cond(H)), where the Cholesky factor of H = R R' + lambda I (wide_level's) is so in
-// cond(H), too coarse for 1e-9 here.  The null part and the dual QP are wide_level's, with
-// J0 = blockdiag(T^-1, lambda^-1/2 I) (T'T = H).  The SVD route, several times dearer, gives
-// the same answer to rounding; it still decides when this declines (no damping, cond(H) over
-// 1e10, the rank not certified, or the QP's answer failing its checks).
+// tolerance: tall_level's factor 10 would turn them away.)  The step's range part t1
+// minimises |R' t1 - c|² + lambda |t1 + x1|² (x1 the first m entries of (ZQ)'x), solved as
+// the least-squares problem [R'; sqrt(lambda) I] t1 ≈ [c; -sqrt(lambda) x1] by a QR factor
+// T: backward stable in cond([R'; sqrt(lambda) I]) = sqrt(cond(H)), where the Cholesky factor
+// of H = R R' + lambda I (wide_level's) is so in cond(H), too coarse for 1e-9 here.  The null
+// part and the dual QP are wide_level's, with J0 = blockdiag(T^-1, lambda^-1/2 I) (T'T = H).
+// The SVD route, several times dearer, gives the same answer to rounding; it still decides
+// when this declines (no damping, cond(H) over 1e10, the rank not certified, the closed form
+// not stationary, or the QP's answer failing its checks).
 TallAnswer wide_level_damped(const Mat& rt, const Mat& zq, const Vec& c, const Vec& x,
                              double lam, const HierarchyInput& in, const Limits& limits,
                              double excess, bool force_fallback) {

@@ -5,9 +5,11 @@
 // else the exact dual active-set solver on the rotated level QP, its answer accepted only when it
 // passes the optimality check of the Python reference and stays within the bounds.  A level whose
 // answer fails goes to `fallback` (the Python chain, HierarchySolver._solve_qp).  The SVD is
-// computed the cheap way that is accurate for the level, and a tall level of certified full
-// column rank is solved on its Hessian by a Cholesky factor instead (hierarchy.cpp); the answers
-// equal the reference's to rounding.
+// computed the cheap way that is accurate for the level; a tall level of certified full column
+// rank is solved on its Hessian by a Cholesky factor instead, a wide one of certified full row
+// rank on the Cholesky factor of R R' + lambda I or, ill-conditioned and damped, on the QR
+// factor of [R'; sqrt(lambda) I] (hierarchy.cpp); the answers equal the reference's to
+// rounding.
 #pragma once
 
 #include <Eigen/Dense>
