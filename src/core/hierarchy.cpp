@@ -459,11 +459,19 @@ TallAnswer wide_level_damped(const Mat& rt, const Mat& zq, const Vec& c, const V
   Vec t(r);
   t.head(m) = t_up.triangularView<Eigen::Upper>().solve(qd.head(m));
   t.tail(r - m) = -g.tail(r - m) / lam;
-  // The range part is stationary, (R R' + lambda I) t1 + g1 = 0, to rounding (R (R' t1): no
-  // squared matrix formed); else the SVD route decides.
-  const Vec rt_t = rt.triangularView<Eigen::Lower>() * t.head(m);
-  const Vec stationarity = rt.transpose() * rt_t + lam * t.head(m) + g.head(m);
-  if (!(stationarity.norm() <= kKktTol * (1.0 + g.head(m).norm() + trace * t.head(m).norm()))) {
+  // One step of refinement on the normal equations (R R' + lambda I) t1 = -g1, their residual
+  // formed as R (R' t1) (no squared matrix) and solved on T'T: the corrected semi-normal
+  // equations, which bring the answer to the SVD's accuracy where the level's residual is not
+  // small (pick-a-book's recorded problems: 8.5e-9 -> 3.4e-9 of the reference, relative).  The
+  // range part must then be stationary to rounding; else the SVD route decides.
+  auto stationarity_of = [&rt, &g, lam, m](const Vec& t1) -> Vec {
+    const Vec rt_t1 = rt.triangularView<Eigen::Lower>() * t1;
+    return rt.transpose() * rt_t1 + lam * t1 + g.head(m);
+  };
+  const Vec w = t_up.transpose().triangularView<Eigen::Lower>().solve(stationarity_of(t.head(m)));
+  t.head(m) -= t_up.triangularView<Eigen::Upper>().solve(w);
+  const double stationarity = stationarity_of(t.head(m)).norm();
+  if (!(stationarity <= kKktTol * (1.0 + g.head(m).norm() + trace * t.head(m).norm()))) {
     return ans;
   }
   auto make_j0 = [&t_up, sqrt_lam, m, r] {
