@@ -200,10 +200,9 @@ void level_decompose(const Mat& m_mat, const Mat* z_basis, Mat& u, Vec& s, Mat& 
   }
 }
 
-// |L^-1|_F² of the lower triangle L of `l` (n x n), by forward substitution column by column:
-// about n³/6 multiply-adds, where Eigen's blocked triangular solve on the identity costs tens of
-// thousands of instructions at these sizes.  Only the rank certificates read it; the dual QP's
-// J0 is still Eigen's inverse, made when a QP runs, so no answer depends on these last bits.
+// |L^-1|_F² of the lower triangle L of `l` (n x n), by forward substitution column by column
+// (about n³/6 multiply-adds): wide_level_damped's rank certificate, which needs no inverse
+// besides.  (tall_level and wide_level keep Eigen's inverse: their dual QP starts from it.)
 double lower_inverse_squared_norm(const Mat& l) {
   const Eigen::Index n = l.rows();
   Vec col(n);
@@ -292,7 +291,9 @@ TallAnswer tall_level(const Mat& m_mat, const Vec& c, const Mat* z_basis, const 
   hess.diagonal().array() += lam;
   Eigen::LLT<Mat> llt(hess);
   if (llt.info() != Eigen::Success || !(trace > 0.0)) return ans;
-  const double bound = 1.0 / lower_inverse_squared_norm(llt.matrixLLT()) - lam;  // <= s_min²
+  Mat l_inv = Mat::Identity(r, r);
+  llt.matrixL().solveInPlace(l_inv);
+  const double bound = 1.0 / l_inv.squaredNorm() - lam;  // <= s_min²
   const double floor_rank = 10.0 * in.rank_tol * std::max(1.0, std::sqrt(trace));
   if (!(bound > 1e-4 * trace && bound > floor_rank * floor_rank)) return ans;
   // g = lambda Z'x - M'c, y = -H^-1 g (the damping pulls x + Z y toward 0).
@@ -301,11 +302,7 @@ TallAnswer tall_level(const Mat& m_mat, const Vec& c, const Mat* z_basis, const 
   const Vec y = -llt.solve(g);
   return finish_factored(
       x, z_basis, y, excess, in, limits, !force_fallback,
-      [&llt, r] {
-        Mat l_inv = Mat::Identity(r, r);
-        llt.matrixL().solveInPlace(l_inv);
-        return Mat(l_inv.transpose());
-      },
+      [&l_inv] { return Mat(l_inv.transpose()); },
       [&hess, &g](const Vec& yy) { return Vec(hess * yy + g); });
 }
 
@@ -382,7 +379,9 @@ TallAnswer wide_level(const Mat& rt, const Mat& zq, const Vec& c, const Vec& x, 
   h1.diagonal().array() += lam;
   Eigen::LLT<Mat> llt(h1);
   if (llt.info() != Eigen::Success || !(trace > 0.0)) return ans;
-  const double bound = 1.0 / lower_inverse_squared_norm(llt.matrixLLT()) - lam;  // <= s_min²
+  Mat l_inv = Mat::Identity(m, m);
+  llt.matrixL().solveInPlace(l_inv);
+  const double bound = 1.0 / l_inv.squaredNorm() - lam;  // <= s_min²
   if (!(bound > 1e-4 * trace && bound > floor_rank * floor_rank)) {
     ans.ill_conditioned = true;
     return ans;
@@ -397,9 +396,7 @@ TallAnswer wide_level(const Mat& rt, const Mat& zq, const Vec& c, const Vec& x, 
   } else {
     t.tail(r - m).setZero();
   }
-  auto make_j0 = [&llt, lam, m, r] {
-    Mat l_inv = Mat::Identity(m, m);
-    llt.matrixL().solveInPlace(l_inv);
+  auto make_j0 = [&l_inv, lam, m, r] {
     Mat j0 = Mat::Zero(r, r);
     j0.topLeftCorner(m, m) = l_inv.transpose();
     j0.diagonal().tail(r - m).setConstant(1.0 / std::sqrt(lam));
