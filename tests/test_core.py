@@ -303,14 +303,15 @@ def test_both_cores_agree_on_wide_levels_of_full_row_rank(seed: int, damping: fl
 @pytest.mark.parametrize("seed", range(12))
 def test_both_cores_agree_on_ill_conditioned_wide_levels(seed: int, ratio: float,
                                                          damping: float) -> None:
-    # A first level of full row rank whose smallest singular value is `ratio` of its largest
-    # (the feet of a humanoid with nearly straight knees: 1e-8), yet above the rank tolerance:
-    # too ill-conditioned for the Cholesky factor of R R' + lambda I, the compiled core solves
-    # it, when damped, as the least-squares problem [R'; sqrt(lambda) I] (hierarchy.cpp,
+    # A level of full row rank whose smallest singular value is `ratio` of its largest (the
+    # feet of a humanoid with nearly straight knees: 1e-8), yet above the rank tolerance: too
+    # ill-conditioned for the Cholesky factor of R R' + lambda I, the compiled core solves it,
+    # when damped, as the least-squares problem [R'; sqrt(lambda) I] (hierarchy.cpp,
     # wide_level_damped), and its dual QP on that factor when a bound binds.  (Undamped, such
     # a level is as sensitive as its condition number: any two exact methods then differ by
     # about cond · eps relative, 1e-8 here, and the SVD decides it.)  Columns left untouched
-    # as the feet's; narrow boxes make bounds bind on most seeds.
+    # as the feet's; half the seeds unbounded (the closed form), half in boxes, narrow ones
+    # making bounds bind (the dual QP).
     rng = np.random.default_rng(seed)
     n = int(rng.integers(8, 30))
     m1 = int(rng.integers(2, n // 2 + 1))
@@ -327,7 +328,7 @@ def test_both_cores_agree_on_ill_conditioned_wide_levels(seed: int, ratio: float
     if seed % 2:  # below a promoted observer's row, as in pass 2: the step is no longer 0 there
         levels.insert(0, (rng.standard_normal((1, n)), rng.standard_normal(1)))
     lower = upper = ineq = None
-    if seed % 4 >= 2:  # else the closed form decides (a bound binding, the dual QP)
+    if seed % 4 >= 2:
         width = float(rng.choice([0.02, 0.3, 5.0]))
         lower, upper = -width * rng.uniform(0.2, 1.0, n), width * rng.uniform(0.2, 1.0, n)
     if seed % 4 == 3:
