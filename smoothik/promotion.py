@@ -10,7 +10,7 @@ the user's levels.  New policies are new functions in :data:`POLICIES`.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -389,6 +389,4 @@ def second_pass(first: HierarchyProblem, promotions: Sequence[Promotion],
     above, between = len(promoted), len(self_levels)
     user_levels = (*range(above, above + keep),
                    *range(above + keep + between, above + between + len(user)))
-    problem = HierarchyProblem(levels, first.lower, first.upper, first.damping,
-                               first.inequalities)  # replace(first, levels=...), but cheaper
-    return SecondPass(problem, tuple(placed), user_levels)
+    return SecondPass(replace(first, levels=levels), tuple(placed), user_levels)
