@@ -46,22 +46,43 @@ if TYPE_CHECKING:
     from smoothik.hierarchy.level_qp import Limits
     from smoothik.hierarchy.nullspace import StackedRows
 
-__all__ = ["CORES", "CompiledCoreMissing", "available", "default_core", "extension",
-           "resolve"]
+__all__ = ["CORES", "CompiledCoreMissing", "available", "coal_mismatch", "default_core",
+           "extension", "resolve"]
 
 #: The implementations of the hierarchy, by name.
 CORES = ("compiled", "python")
 
+
+def coal_mismatch(built: str, running: str) -> ImportError | None:
+    """Why the compiled core may not run beside the coal ``running`` (its ``__version__``)
+    when it was built against coal ``built`` (``smoothik._core.coal_version``), or None.
+
+    The extension links coal's C++ library (capsule and cylinder observers are measured
+    through it), whose ABI is its exact version's: another version means another build.
+    """
+    if built == running:
+        return None
+    return ImportError(
+        f"smoothik._core was built against coal {built}, and coal {running} is installed: "
+        "reinstall smoothik (pip install -e .) to build it against this coal")
+
+
 _ext: Any
+_IMPORT_ERROR: ImportError | None
 try:
+    # coal's C++ library, which the extension links, loaded by coal's own module first.
+    import coal as _coal
+
     # By module path: `from smoothik import _core` would blame a "circular import" when the
     # extension is simply not there (smoothik is still initialising).
     _ext = importlib.import_module("smoothik._core")
 except ImportError as exc:  # no compiler at install time, or a broken build
     _ext = None
-    _IMPORT_ERROR: ImportError | None = exc
+    _IMPORT_ERROR = exc
 else:
-    _IMPORT_ERROR = None
+    _IMPORT_ERROR = coal_mismatch(str(_ext.coal_version), str(_coal.__version__))
+    if _IMPORT_ERROR is not None:
+        _ext = None
 
 _warned = False
 

@@ -25,6 +25,7 @@ from smoothik.geometry import (
     ObstacleBatch,
     Sphere,
 )
+from smoothik.geometry.query import coal_parameters
 from smoothik.robot import Kinematics, Robot, homogeneous_of
 
 OBSERVER_MOTIONS = ("jacobian", "exact")
@@ -90,6 +91,10 @@ class ObserverSet:
     unique_frame_ids: tuple[int, ...] = field(default=(), compare=False, repr=False)
     frame_slot: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int),
                                    compare=False, repr=False)  # (N,)
+    # The capsule / cylinder observers as the compiled core's coal queries read them
+    # (:meth:`smoothik._core.CoalObstacles.observe_shapes`): their frames (M,), kinds (M,),
+    # radius and half length (M, 2) [m], coal frames in their links (M, 3, 3), (M, 3) [m].
+    coal_shapes: tuple[np.ndarray, ...] = field(default=(), compare=False, repr=False)
 
     @classmethod
     def from_observers(cls, robot: Robot, observers: Sequence[Observer]) -> ObserverSet:
@@ -109,7 +114,8 @@ class ObserverSet:
         is_sphere[sph] = True
         unique, slot = np.unique(fids, return_inverse=True)
         return cls(obs, fids, sph, oth, centres, radii, DistanceQuery(), support, is_sphere,
-                   tuple(int(f) for f in unique), slot.reshape(-1).astype(int))
+                   tuple(int(f) for f in unique), slot.reshape(-1).astype(int),
+                   _coal_shapes(obs, fids, oth))
 
     def __len__(self) -> int:
         return len(self.observers)
@@ -145,6 +151,23 @@ def _placements(oset: ObserverSet, oMf: object) -> tuple[np.ndarray, np.ndarray]
     # One 4×4 homogeneous matrix per distinct frame (one conversion each), spread and sliced.
     homogeneous = homogeneous_of(oMf, oset.unique_frame_ids)[oset.frame_slot]
     return homogeneous[:, :3, :3], homogeneous[:, :3, 3]
+
+
+def _coal_shapes(observers: tuple[Observer, ...], frame_ids: np.ndarray,
+                 others: np.ndarray) -> tuple[np.ndarray, ...]:
+    """:attr:`ObserverSet.coal_shapes` of the observers ``others`` (capsules, cylinders)."""
+    params = [coal_parameters(observers[int(i)].shape) for i in others]
+    rows = [p for p in params if p is not None]
+    if len(rows) != len(params):  # an observer shape of another kind: coal from Python
+        return ()
+    arrays = (np.array(frame_ids[others], dtype=np.int64).reshape(-1),
+              np.array([p[0] for p in rows], dtype=np.int64).reshape(-1),
+              np.array([[p[1], p[2]] for p in rows], dtype=np.float64).reshape(-1, 2),
+              np.array([p[4] for p in rows], dtype=np.float64).reshape(-1, 3, 3),
+              np.array([p[5] for p in rows], dtype=np.float64).reshape(-1, 3))
+    for a in arrays:
+        a.setflags(write=False)
+    return arrays
 
 
 def _measure(
@@ -183,16 +206,20 @@ def _measure_shape(oset: ObserverSet, obstacles: ObstacleBatch, i: int, R: np.nd
         dist[i, j] = prox.distance
         normals[i, j] = prox.normal
         anchors[i, j] = prox.point_other
-        local[i, j] = R.T @ (prox.point_other - p)
+        w = prox.point_other - p
+        local[i, j] = R[0] * w[0] + R[1] * w[1] + R[2] * w[2]  # Rᵀ w, left to right
 
 
 def _measure_native(oset: ObserverSet, obstacles: ObstacleBatch, oMf: object) -> ObserverState:
     """:func:`_measure` of the frames' placements in ``oMf`` by the compiled core: the sphere
     observers in one call (:meth:`smoothik._core.ObstacleKernel.observe_spheres`, NumPy's
-    arithmetic), the other shapes as :func:`_measure` does."""
+    arithmetic), the other shapes in another, through coal's C++ library
+    (:meth:`smoothik._core.CoalObstacles.observe_shapes`, the reference's arithmetic), any
+    it hands back as :func:`_measure` does."""
     s = oset.sphere_index
     native = obstacles.native_kernel
-    if not oset.other_index.size:
+    others = oset.other_index
+    if not others.size:
         return ObserverState(*native.observe_spheres(
             oMf, oset.frame_ids[s], oset.sphere_centres_local, oset.radii[s]))
     # Spheres and other shapes: the spheres in their rows of the whole set's arrays, the
@@ -200,8 +227,17 @@ def _measure_native(oset: ObserverSet, obstacles: ObstacleBatch, oMf: object) ->
     # (sliced as _placements slices them: the same arithmetic).
     anchors, local, dist, normals = native.observe_spheres(
         oMf, oset.frame_ids[s], oset.sphere_centres_local, oset.radii[s], s, len(oset))
-    for i, h in zip(oset.other_index, homogeneous_of(oMf, oset.frame_ids[oset.other_index]),
-                    strict=True):
+    coal_obstacles = obstacles.native_coal if oset.coal_shapes else None
+    if coal_obstacles is not None:
+        query = oset.query
+        left = coal_obstacles.observe_shapes(
+            oMf, *oset.coal_shapes, others, query.request.gjk_tolerance,
+            query.epa_tolerances, anchors, local, dist, normals)
+        if not left:
+            return ObserverState(anchors, local, dist, normals)
+        # No normal from coal, or a failed query: the reference's own handling.
+        others = others[left]
+    for i, h in zip(others, homogeneous_of(oMf, oset.frame_ids[others]), strict=True):
         _measure_shape(oset, obstacles, int(i), h[:3, :3], h[:3, 3], anchors, local, dist,
                        normals)
     return ObserverState(anchors, local, dist, normals)

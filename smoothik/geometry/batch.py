@@ -87,7 +87,7 @@ class ObstacleBatch:
             :class:`~smoothik.geometry.MovingObstacle` must be resolved with ``.at(t)``).
     """
 
-    __slots__ = ("obstacles", "zones", "_groups", "_single", "_native")
+    __slots__ = ("obstacles", "zones", "_groups", "_single", "_native", "_native_coal")
 
     def __init__(self, obstacles: Sequence[Obstacle], core: str = "python") -> None:
         self.obstacles = tuple(obstacles)
@@ -107,12 +107,24 @@ class ObstacleBatch:
         # One kind only: the kernel's own arrays are the result (no copy into a fresh one).
         self._single = (groups[0][1], groups[0][2]) if len(groups) == 1 else None
         self._native = _native_kernel(self.obstacles) if core == "compiled" else None
+        self._native_coal: Any = False  # built on first use (capsule and cylinder observers)
 
     @property
     def native_kernel(self) -> Any:
         """The compiled core's :class:`smoothik._core.ObstacleKernel` of these obstacles, or
         None (the NumPy kernels run)."""
         return self._native
+
+    @property
+    def native_coal(self) -> Any:
+        """The compiled core's :class:`smoothik._core.CoalObstacles` of these obstacles (coal
+        geometries measured against capsule and cylinder observers in C++, the reference's
+        values bit for bit), built on first use; None on the Python core or for a kind
+        defined elsewhere."""
+        if self._native_coal is False:
+            self._native_coal = (_native_coal(self.obstacles) if self._native is not None
+                                 else None)
+        return self._native_coal
 
     @property
     def core(self) -> str:
@@ -201,6 +213,24 @@ def _native_kernel(obstacles: tuple[Obstacle, ...]) -> Any:
         params[k, :sum(packed[i][0].size for i in order)] = np.concatenate(
             [packed[i][0].reshape(-1) for i in order])
     return ext.ObstacleKernel(kinds, params)
+
+
+def _native_coal(obstacles: tuple[Obstacle, ...]) -> Any:
+    """The compiled core's coal geometries of ``obstacles`` (:func:`coal_parameters` of
+    each), or None for a kind coal_parameters does not know."""
+    from smoothik import core as _core_switch
+    from smoothik.geometry.query import coal_parameters
+
+    params = [coal_parameters(o) for o in obstacles]
+    if any(p is None for p in params):
+        return None
+    rows = [p for p in params if p is not None]
+    return _core_switch.extension().CoalObstacles(
+        np.array([p[0] for p in rows], dtype=np.int64).reshape(-1),
+        np.array([[p[1], p[2]] for p in rows], dtype=np.float64).reshape(-1, 2),
+        np.array([p[3] for p in rows], dtype=np.float64).reshape(-1, 4),
+        np.array([p[4] for p in rows], dtype=np.float64).reshape(-1, 3, 3),
+        np.array([p[5] for p in rows], dtype=np.float64).reshape(-1, 3))
 
 
 def point_distances(obstacle: Obstacle, points: ArrayLike) -> PointProximity:

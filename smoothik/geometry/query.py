@@ -103,6 +103,9 @@ class DistanceQuery:
                 retry.gjk_tolerance = self.request.gjk_tolerance
                 retry.epa_tolerance = tol
                 self._retries.append(retry)
+        #: The EPA tolerances tried in turn [m] (the request's, then the retries').
+        self.epa_tolerances: tuple[float, ...] = tuple(
+            r.epa_tolerance for r in (self.request, *self._retries))
 
     def shape_distance(
         self,
@@ -145,8 +148,12 @@ class DistanceQuery:
     def placement_of(shape: ObserverShape, R: FloatArray, t: FloatArray) -> coal.Transform3s:
         """coal's placement of ``shape`` on a link at rotation ``R`` (3, 3) and translation
         ``t`` (3,) [m]: made once per observer, for all the obstacles it is measured to."""
-        rotation_local, translation_local = shape.coal_frame()
-        return coal.Transform3s(R @ rotation_local, R @ translation_local + t)
+        Rl, tl = shape.coal_frame()
+        # R Rl and R tl + t, each sum left to right: the compiled core composes the placement
+        # with the same arithmetic (src/core/coal_shapes.cpp), where a matrix product's order
+        # is BLAS's.
+        rotation = R[:, 0:1] * Rl[0] + R[:, 1:2] * Rl[1] + R[:, 2:3] * Rl[2]
+        return coal.Transform3s(rotation, R[:, 0] * tl[0] + R[:, 1] * tl[1] + R[:, 2] * tl[2] + t)
 
     def distance_at(self, obstacle: Obstacle, shape: ObserverShape,
                     tf_shape: coal.Transform3s, R: FloatArray, t: FloatArray) -> Proximity:
@@ -171,13 +178,40 @@ class DistanceQuery:
                 f"(EPA tolerances tried: {', '.join(f'{t:g}' for t in tried)})"
             )
         normal = np.array(res.normal)  # a copy: res.normal is a view of the result's own
-        norm = math.sqrt(normal.dot(normal))  # np.linalg.norm's arithmetic, without its checks
+        nx, ny, nz = normal.tolist()
+        norm = math.sqrt(nx * nx + ny * ny + nz * nz)  # left to right, as the compiled core
         if norm < 0.5:  # degenerate placement: coal gives no direction
             centre = R @ shape.center + t
             normal = np.array(point_distances(obstacle, centre).normal[0])
         elif norm != 1.0:
             normal /= norm
         return Proximity(d, readonly(normal), readonly(p1), readonly(res.getNearestPoint2()))
+
+
+#: coal_parameters' kind codes (src/core/coal_shapes.cpp).
+_COAL_KINDS = {"Sphere": 0, "Capsule": 1, "Cylinder": 2, "Halfspace": 3}
+
+
+def coal_parameters(shape: Obstacle | ObserverShape) -> tuple[int, float, float, FloatArray,
+                                                              FloatArray, FloatArray] | None:
+    """What the compiled core needs to build the coal geometry ``shape.to_coal()`` queries:
+    ``(kind, radius [m], half length [m], plane (4,), rotation (3, 3), translation (3,) [m])``,
+    each read back from the coal objects (the very values coal holds), kind 0 sphere,
+    1 capsule, 2 cylinder, 3 half-space (``plane`` its ``n`` and ``d``).  None for a geometry
+    of another kind."""
+    geometry, placement = shape.to_coal()
+    kind = _COAL_KINDS.get(type(geometry).__name__)
+    if kind is None:
+        return None
+    radius = float(getattr(geometry, "radius", 0.0))
+    half_length = float(getattr(geometry, "halfLength", 0.0))
+    plane = np.zeros(4)
+    if kind == 3:
+        plane[:3] = np.array(geometry.n, dtype=np.float64)
+        plane[3] = float(geometry.d)
+    return (kind, radius, half_length, plane,
+            np.array(placement.getRotation(), dtype=np.float64),
+            np.array(placement.getTranslation(), dtype=np.float64))
 
 
 def shape_distance(
@@ -187,4 +221,4 @@ def shape_distance(
     return DistanceQuery().shape_distance(obstacle, shape, rotation, translation)
 
 
-__all__ = ["DistanceQuery", "Proximity", "shape_distance"]
+__all__ = ["DistanceQuery", "Proximity", "coal_parameters", "shape_distance"]

@@ -35,6 +35,8 @@ void bind_guard(nb::module_& m);
 void bind_correction(nb::module_& m);
 // promotion.cpp
 void bind_promotion(nb::module_& m);
+// coal_shapes.cpp
+void bind_coal_shapes(nb::module_& m);
 using smoothik::Mat;
 using smoothik::RMat;
 using smoothik::Vec;
@@ -334,6 +336,7 @@ NB_MODULE(_core, m) {
   bind_guard(m);
   bind_correction(m);
   bind_promotion(m);
+  bind_coal_shapes(m);
   m.def(
       "register_placement_view",
       [](nb::handle type) {
