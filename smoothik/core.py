@@ -80,7 +80,9 @@ except ImportError as exc:  # no compiler at install time, or a broken build
     _ext = None
     _IMPORT_ERROR = exc
 else:
-    _IMPORT_ERROR = coal_mismatch(str(_ext.coal_version), str(_coal.__version__))
+    # An extension built before it linked coal says no version: a mismatch too.
+    _IMPORT_ERROR = coal_mismatch(str(getattr(_ext, "coal_version", "unknown")),
+                                  str(_coal.__version__))
     if _IMPORT_ERROR is not None:
         _ext = None
 

@@ -156,9 +156,13 @@ class CoalObstacles {
       if (kind != kCapsule && kind != kCylinder) {
         throw nb::value_error("observer kinds are 1 capsule or 2 cylinder");
       }
-      const double plane[4] = {0.0, 0.0, 0.0, 0.0};
-      const std::shared_ptr<coal::ShapeBase> shape =
-          make_shape(kind, sizes(o, 0), sizes(o, 1), plane);
+      // On the stack, with the Python shape's exact parameters (as make_shape sets them).
+      coal::Capsule capsule(sizes(o, 0), 2.0 * sizes(o, 1));
+      coal::Cylinder cylinder(sizes(o, 0), 2.0 * sizes(o, 1));
+      capsule.radius = cylinder.radius = sizes(o, 0);
+      capsule.halfLength = cylinder.halfLength = sizes(o, 1);
+      const coal::ShapeBase* shape = kind == kCapsule ? static_cast<coal::ShapeBase*>(&capsule)
+                                                      : &cylinder;
       double R[3][3], t[3];
       source.read(frames(o), R, t);
       // DistanceQuery.placement_of: R Rl and R tl + t, each sum left to right.
@@ -179,8 +183,7 @@ class CoalObstacles {
         double d = 0.0;
         for (const coal::DistanceRequest& request : requests) {
           res.clear();
-          d = coal::distance(shapes_[j].get(), placements_[j], shape.get(), placement, request,
-                             res);
+          d = coal::distance(shapes_[j].get(), placements_[j], shape, placement, request, res);
           const coal::Vec3s& p1 = res.nearest_points[0];
           if (d > kAbsurdDistance && std::isfinite(((d + p1[0]) + p1[1]) + p1[2])) {
             found = true;
