@@ -88,8 +88,6 @@ else:
 
 _warned = False
 
-# Level status codes of smoothik._core (hierarchy.hpp, LevelStatus).
-_STATUS = ("closed_form", "solved", "solved_fallback", "no_freedom", "empty")
 
 
 class CompiledCoreMissing(UserWarning):
@@ -201,22 +199,23 @@ def _solution(solver: HierarchySolver, out: tuple[Any, ...],
 
     Args:
         solver: counts the levels handed back (``n_core_fallbacks``).
-        out: the extension's ``(x, residuals, status, iterations, ranks, times, n_fallback)``.
+        out: the extension's ``(x, residuals, status, iterations, ranks, times, n_fallback)``,
+            x and residuals read-only, the status names and the others tuples.
         hows: the statuses the Python chain gave the levels handed to it.
     """
-    x, residuals, status, iters, ranks, times, n_fb = out
-    solver.n_core_fallbacks += n_fb
-    x.setflags(write=False)
-    residuals.setflags(write=False)
-    names = [_STATUS[s] for s in status]
-    for k, how in hows.items():
-        # Handed back: "solved_fallback"; a status of the Python chain's own that says more
-        # (an answer it could not verify, say) is kept as it is.
-        if how not in ("solved", "solved_fallback"):
-            names[k] = how
-    return HierarchySolution(
-        x=x, residuals=residuals, status=tuple(names),
-        iterations=tuple(iters), solve_time_s=tuple(times), ranks=tuple(ranks))
+    x, residuals, names, iters, ranks, times, n_fb = out
+    if n_fb:
+        solver.n_core_fallbacks += n_fb
+    if hows:
+        status = list(names)
+        for k, how in hows.items():
+            # Handed back: "solved_fallback"; a status of the Python chain's own that says
+            # more (an answer it could not verify, say) is kept as it is.
+            if how not in ("solved", "solved_fallback"):
+                status[k] = how
+        names = tuple(status)
+    return HierarchySolution(x=x, residuals=residuals, status=names, iterations=iters,
+                             solve_time_s=times, ranks=ranks)
 
 
 def solve_compiled(

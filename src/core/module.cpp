@@ -62,10 +62,55 @@ smoothik::NumpyOut to_numpy(const Vec& v) {
   return out;
 }
 
-// The solve's tuple: (x, residuals, status, iterations, ranks, times, n_fallback).
+// The level statuses by code (hierarchy.hpp, LevelStatus) as smoothik.core names them:
+// interned strings made once and held for the module's life.
+PyObject* status_name(int code) {
+  static PyObject* names[5] = {nullptr, nullptr, nullptr, nullptr, nullptr};
+  static const char* const text[5] = {"closed_form", "solved", "solved_fallback", "no_freedom",
+                                      "empty"};
+  if (code < 0 || code > 4) throw nb::value_error("unknown level status");
+  if (names[code] == nullptr) {
+    names[code] = PyUnicode_InternFromString(text[code]);
+    if (names[code] == nullptr) throw nb::python_error();
+  }
+  return names[code];
+}
+
+// A tuple of Python objects made by `item` from each of `values` (a new reference each).
+template <class T, class Item>
+nb::tuple tuple_of(const std::vector<T>& values, Item item) {
+  PyObject* t = PyTuple_New(static_cast<Py_ssize_t>(values.size()));
+  if (t == nullptr) throw nb::python_error();
+  nb::tuple out = nb::steal<nb::tuple>(t);
+  for (size_t i = 0; i < values.size(); ++i) {
+    PyObject* o = item(values[i]);
+    if (o == nullptr) throw nb::python_error();
+    PyTuple_SET_ITEM(t, static_cast<Py_ssize_t>(i), o);
+  }
+  return out;
+}
+
+// A read-only NumPy copy of v (a HierarchySolution's x and residuals are read-only).
+smoothik::NumpyOut to_readonly_numpy(const Vec& v) {
+  smoothik::NumpyOut out = to_numpy(v);
+  PyArray_CLEARFLAGS(reinterpret_cast<PyArrayObject*>(out.ptr()), NPY_ARRAY_WRITEABLE);
+  return out;
+}
+
+// The solve's tuple, the fields of smoothik.hierarchy.HierarchySolution as they are: (x,
+// residuals, status names, iterations, ranks, times, n_fallback), x and residuals read-only,
+// the others tuples (building them in Python was about a third of a solve's Python time).
 nb::tuple solution_tuple(const smoothik::HierarchyOutput& out) {
-  return nb::make_tuple(to_numpy(out.x), to_numpy(out.residuals), out.status, out.iterations,
-                        out.ranks, out.times, out.n_fallback);
+  auto name = [](int code) {
+    PyObject* o = status_name(code);
+    Py_INCREF(o);
+    return o;
+  };
+  auto integer = [](int v) { return PyLong_FromLong(v); };
+  auto real = [](double v) { return PyFloat_FromDouble(v); };
+  return nb::make_tuple(to_readonly_numpy(out.x), to_readonly_numpy(out.residuals),
+                        tuple_of(out.status, name), tuple_of(out.iterations, integer),
+                        tuple_of(out.ranks, integer), tuple_of(out.times, real), out.n_fallback);
 }
 
 nb::tuple solve_hierarchy(RMatRef a, VecRef b, VecRef sqrt_w, const std::vector<int>& starts,
