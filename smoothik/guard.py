@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -39,6 +40,7 @@ __all__ = [
     "approach_limits",
     "approach_rows",
     "close_pairs",
+    "guard_kernel",
     "guard_rows",
     "land",
 ]
@@ -118,6 +120,30 @@ def approach_limits(oset: ObserverSet, kin: Kinematics, state: ObserverState,
     """The rows of :func:`approach_rows` alone (None when no pair is close)."""
     rows = approach_rows(oset, kin, state, obstacles, reach)
     return None if rows is None else rows.limits
+
+
+def guard_kernel(oset: ObserverSet, obstacles: ObstacleBatch, reach: float = REACH) -> Any:
+    """The compiled core's :class:`smoothik._core.GuardAt` of ``oset`` against ``obstacles``:
+    :func:`approach_limits` of the observers measured at a configuration, in one C++ call on
+    the same kernels (the refinement's guard rows at ``q'``).  None on the Python core.  Made
+    once per observer set and obstacle batch (:class:`smoothik.IK` keeps the last one)."""
+    native = obstacles.native_kernel
+    if native is None or not len(oset) or not len(obstacles):
+        return None
+    s, others = oset.sphere_index, oset.other_index
+    coal_obstacles = obstacles.native_coal if others.size and oset.coal_shapes else None
+    if others.size and coal_obstacles is None:
+        return None  # coal from Python for these observers: the Python path
+    shapes = oset.coal_shapes if others.size else (
+        np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros((0, 2)),
+        np.zeros((0, 3, 3)), np.zeros((0, 3)))
+    query = oset.query
+    return _core_switch.extension().GuardAt(
+        native, coal_obstacles, np.ascontiguousarray(oset.frame_ids[s], dtype=np.int64),
+        oset.sphere_centres_local, np.ascontiguousarray(oset.radii[s]),
+        np.ascontiguousarray(s, dtype=np.int64), len(oset), *shapes,
+        np.ascontiguousarray(others, dtype=np.int64), query.request.gjk_tolerance,
+        list(query.epa_tolerances), oset.support, obstacles.zones, reach)
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -71,7 +72,8 @@ class Refiner:
     damping: float
 
     def __call__(self, top: TopLevel, q_next: np.ndarray, dq: np.ndarray,
-                 pairs: tuple[ObserverSet, ObstacleBatch] | None = None) -> np.ndarray:
+                 pairs: tuple[ObserverSet, ObstacleBatch] | None = None,
+                 guard: Any = None) -> np.ndarray:
         """``q_next`` corrected so that ``top`` ends where ``dq`` meant it to.
 
         Args:
@@ -80,6 +82,8 @@ class Refiner:
             dq: the step applied [rad or m].
             pairs: the observers and obstacles whose guard rows the correction keeps too
                 (None: no guard).
+            guard: :func:`smoothik.guard.guard_kernel` of ``pairs`` (the compiled core then
+                makes their rows in C++, where it can; None: through :meth:`_guard`).
 
         Returns:
             The corrected configuration (``q_next`` itself when the miss is rounding).
@@ -89,7 +93,7 @@ class Refiner:
         kin_next = self.robot.compute_kinematics(q_next, with_com=top.level.needs_com,
                                                validate=False, core=core)
         if core == "compiled":
-            delta = self._compiled(top, kin_next, meant, pairs)
+            delta = self._compiled(top, kin_next, meant, pairs, guard)
             if delta is None:
                 return q_next
             if isinstance(delta, np.ndarray):
@@ -98,9 +102,11 @@ class Refiner:
         return self._step_by_step(top, kin_next, meant, pairs)
 
     def _compiled(self, top: TopLevel, kin_next: Kinematics, meant: np.ndarray,
-                  pairs: tuple[ObserverSet, ObstacleBatch] | None) -> np.ndarray | bool | None:
+                  pairs: tuple[ObserverSet, ObstacleBatch] | None,
+                  guard: Any = None) -> np.ndarray | bool | None:
         """The correction by :func:`smoothik._core.refine_step`: the level's rows and miss, the
-        bounds at ``q'`` and the one-level solve in one call, on the very arrays
+        bounds at ``q'``, the guard rows (by ``guard`` in C++ where it can, else by
+        :meth:`_guard`) and the one-level solve in one call, on the very arrays
         :meth:`_step_by_step` would build (the same bits).  None when the miss is rounding,
         False when the solve needs the Python path (its validation or the Python chain)."""
         limits, solver, q_next = self.limits, self.solver, kin_next.q
@@ -116,7 +122,8 @@ class Refiner:
             level_items(top.level, kin_next), data.J, kin_next.placements, kin_next._com,
             kin_next._com_jacobian, q_next, meant, _MISS_TOL, limits.idx_q, limits.idx_v,
             limits.lower_q, limits.upper_q, limits.max_step, self.damping, inequalities_of,
-            solver.rank_tol, solver.eps_abs, solver.max_iter)
+            solver.rank_tol, solver.eps_abs, solver.max_iter,
+            guard if inequalities_of is not None else None)
 
     def _step_by_step(self, top: TopLevel, kin_next: Kinematics, meant: np.ndarray,
                       pairs: tuple[ObserverSet, ObstacleBatch] | None) -> np.ndarray:

@@ -23,13 +23,14 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from smoothik.context import UpdateContext, validate_obstacle_motion
 from smoothik.errors import InvalidInput, OutsideLimits, SolverError, UnknownName
 from smoothik.geometry import Obstacle, ObstacleBatch
-from smoothik.guard import GuardRows, Landing, guard_rows, land
+from smoothik.guard import GuardRows, Landing, guard_kernel, guard_rows, land
 from smoothik.hierarchy import HierarchySolution, HierarchySolver
 from smoothik.limits import JointLimits
 from smoothik.observers import Observer, ObserverSet, observe_at
@@ -235,6 +236,8 @@ class IK:
         # same (frozen) objects: a moved obstacle is a new object.
         self._observer_set: ObserverSet | None = None
         self._obstacle_batch: ObstacleBatch | None = None
+        # The refinement's compiled guard of the two above (guard.guard_kernel), made with them.
+        self._guard: tuple[ObserverSet, ObstacleBatch, Any] | None = None
 
     def step(
         self,
@@ -369,15 +372,26 @@ class IK:
         guarded = ctx.avoid and self.safeguards.guard
         pairs = ((ctx.observers, ctx.obstacles)
                  if guarded and len(ctx.observers) and len(ctx.obstacles) else None)
+        guard = self._guard_kernel(*pairs) if pairs is not None else None
+
         def integrate(dq: np.ndarray) -> np.ndarray:
             q_next = self.robot.integrate(ctx.q, dq)
-            return self.refiner(top, q_next, dq, pairs) if top is not None else q_next
+            return self.refiner(top, q_next, dq, pairs, guard) if top is not None else q_next
 
         def solve(p: HierarchyProblem) -> HierarchySolution:
             return self.solver.solve_problem(p, trusted=True)
 
         return land(ctx, problem, solution, rows, integrate, solve,
                     obstacles=pairs is not None, self_pairs=guarded and ctx.avoids_itself)
+
+    def _guard_kernel(self, oset: ObserverSet, batch: ObstacleBatch) -> Any:
+        """:func:`smoothik.guard.guard_kernel` of these (cached) observers and obstacles, made
+        once for them."""
+        cached = self._guard
+        if cached is None or cached[0] is not oset or cached[1] is not batch:
+            cached = (oset, batch, guard_kernel(oset, batch))
+            self._guard = cached
+        return cached[2]
 
     def _observers(self, observers: Sequence[Observer]) -> ObserverSet:
         cached = self._observer_set

@@ -21,6 +21,7 @@ import pytest
 import smoothik as sik
 from smoothik import core
 from smoothik.errors import FrameNotFound, InvalidInput
+from smoothik.guard import guard_kernel
 from smoothik.hierarchy import HierarchySolver
 from smoothik.limits import JointLimits
 from smoothik.refine import Refiner, TopLevel
@@ -265,14 +266,59 @@ def test_one_call_refinement_equals_the_step_by_step_one(guarded: bool) -> None:
         meant = top.error + top.jacobian @ dq
         delta = refiner._compiled(top, kin_next, meant, pairs)
         by_steps = refiner._step_by_step(top, kin_next, meant, pairs)
+        # The guard rows in C++ (GuardAt), or handed to _guard where it declines.
+        guard = guard_kernel(*pairs) if pairs is not None else None
+        assert (guard is not None) == guarded
+        with_guard = refiner._compiled(top, kin_next, meant, pairs, guard)
         assert delta is not False
         if delta is None:
-            assert by_steps is q_next
+            assert by_steps is q_next and with_guard is None
             continue
         solved += 1
         assert np.array_equal(robot.integrate(q_next, delta), by_steps)
+        assert np.array_equal(with_guard, delta)
         assert np.array_equal(refiner(top, q_next, dq, pairs), by_steps)
+        assert np.array_equal(refiner(top, q_next, dq, pairs, guard), by_steps)
     assert solved >= 20  # the random steps' second order is no rounding
+
+
+@needs_core
+def test_the_compiled_guard_rows_equal_the_reference() -> None:
+    """GuardAt.rows (the refinement's guard rows at q' in one C++ call: the observers, the
+    torso's capsule through coal among them, measured, then approach_rows) gives the arrays of
+    Refiner._guard bit for bit, None where it gives None, and declines (False) where the
+    correction's start point is not 0."""
+    from smoothik.bench.cores import talos_table_wall_setup
+    from smoothik.geometry import ObstacleBatch
+    from smoothik.observers import ObserverSet
+    from smoothik.stack import validate_obstacles
+
+    setup = talos_table_wall_setup()
+    robot = setup.robot
+    pairs = (ObserverSet.from_observers(robot, tuple(setup.observers)),
+             ObstacleBatch(validate_obstacles(setup.obstacles(0)), core="compiled"))
+    guard = guard_kernel(*pairs)
+    rng = np.random.default_rng(5)
+    counts = {"rows": 0, "none": 0, "declined": 0}
+    for q_next, _, _, limits in _refine_cases(setup, rng, 40, outside=True):
+        kin = robot.compute_kinematics(q_next, validate=False, core="compiled")
+        lower, upper, _ = limits.bounds_and_outside(q_next, 0.0)
+        if rng.random() < 0.5:  # bounds that hold 0: the start point is 0
+            lower, upper = np.minimum(lower, 0.0), np.maximum(upper, 0.0)
+        got = guard.rows(kin.placements, kin.data.J, lower, upper)
+        want = Refiner._guard(kin, pairs, lower, upper)
+        if got is False:
+            counts["declined"] += 1
+            assert np.minimum(np.maximum(0.0, lower), upper).any()
+            continue
+        if want is None:
+            counts["none"] += 1
+            assert got is None
+            continue
+        counts["rows"] += 1
+        for a, b in zip(got, (want.matrix, want.lower, want.upper), strict=True):
+            assert np.array_equal(a, b)
+    assert counts["rows"] >= 5 and counts["declined"] >= 1
 
 
 @needs_core

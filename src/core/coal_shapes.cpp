@@ -18,13 +18,17 @@
 #include <coal/distance.h>
 #include <coal/shape/geometric_shapes.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <vector>
 
+#include "guard_at.hpp"
 #include "numpy_out.hpp"
+#include "obstacles.hpp"
 #include "placements.hpp"
 
 namespace nb = nanobind;
@@ -36,8 +40,6 @@ using smoothik::In1;
 using smoothik::In2;
 using smoothik::In3;
 using smoothik::IndexIn;
-using Out3 = nb::ndarray<double, nb::ndim<3>, nb::c_contig, nb::device::cpu>;
-using Out2 = nb::ndarray<double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
 
 // smoothik.geometry.query.ABSURD_DISTANCE: at or below it a query failed (coal gives -DBL_MAX
 // when EPA fails).
@@ -121,23 +123,25 @@ class CoalObstacles {
                                       const IndexIn& kinds, const In2& sizes,
                                       const In3& rotations_local, const In2& translations_local,
                                       const IndexIn& rows, double gjk_tolerance,
-                                      const std::vector<double>& epa_tolerances, Out3 anchors,
-                                      Out3 local, Out2 distances, Out3 normals) const {
+                                      const std::vector<double>& epa_tolerances,
+                                      nb::handle anchors_out, nb::handle local_out,
+                                      nb::handle distances_out, nb::handle normals_out) const {
     const size_t m = frames.shape(0), k = shapes_.size();
     if (kinds.shape(0) != m || sizes.shape(0) != m || sizes.shape(1) != 2 ||
         rotations_local.shape(0) != m || rotations_local.shape(1) != 3 ||
         rotations_local.shape(2) != 3 || translations_local.shape(0) != m ||
-        translations_local.shape(1) != 3 || rows.shape(0) != m || epa_tolerances.empty()) {
+        translations_local.shape(1) != 3 || rows.shape(0) != m || epa_tolerances.empty() ||
+        !PyArray_Check(distances_out.ptr())) {
       throw nb::value_error("one row of frames, kinds, sizes, rotations_local, "
                             "translations_local and rows an observer; an EPA tolerance");
     }
-    const size_t n = distances.shape(0);
-    if (distances.shape(1) != k || anchors.shape(0) != n || local.shape(0) != n ||
-        normals.shape(0) != n || anchors.shape(1) != k || local.shape(1) != k ||
-        normals.shape(1) != k || anchors.shape(2) != 3 || local.shape(2) != 3 ||
-        normals.shape(2) != 3) {
-      throw nb::value_error("the output arrays must be (N, K, 3) and (N, K)");
-    }
+    const size_t n = static_cast<size_t>(
+        PyArray_DIM(reinterpret_cast<PyArrayObject*>(distances_out.ptr()), 0));
+    const char* what = "the output arrays must be float64 C arrays (N, K, 3) and (N, K)";
+    double* anchors = smoothik::writable_array(anchors_out, {n, k, 3}, what);
+    double* local = smoothik::writable_array(local_out, {n, k, 3}, what);
+    double* distances = smoothik::writable_array(distances_out, {n, k}, what);
+    double* normals = smoothik::writable_array(normals_out, {n, k, 3}, what);
     std::vector<coal::DistanceRequest> requests(epa_tolerances.size());
     for (size_t t = 0; t < requests.size(); ++t) {
       requests[t].enable_signed_distance = true;
@@ -202,12 +206,12 @@ class CoalObstacles {
         const coal::Vec3s& p2 = res.nearest_points[1];
         const double w[3] = {p2[0] - t[0], p2[1] - t[1], p2[2] - t[2]};
         const size_t at = static_cast<size_t>(row) * k + j;
-        distances.data()[at] = d;
+        distances[at] = d;
         for (int i = 0; i < 3; ++i) {
-          normals.data()[3 * at + i] = nrm[i];
-          anchors.data()[3 * at + i] = p2[i];
+          normals[3 * at + i] = nrm[i];
+          anchors[3 * at + i] = p2[i];
           // R' (p2 - t), each sum left to right (_measure_shape).
-          local.data()[3 * at + i] = (R[0][i] * w[0] + R[1][i] * w[1]) + R[2][i] * w[2];
+          local[3 * at + i] = (R[0][i] * w[0] + R[1][i] * w[1]) + R[2][i] * w[2];
         }
       }
       if (!done) left.push_back(static_cast<int64_t>(o));
@@ -222,7 +226,70 @@ class CoalObstacles {
 
 }  // namespace
 
+nb::object smoothik::GuardAt::rows(nb::handle placements, const In2& joint_jacobians,
+                                   const In1& lower, const In1& upper) const {
+  const size_t nv = lower.shape(0);
+  if (upper.shape(0) != nv) throw nb::value_error("lower and upper must be (nv,)");
+  for (size_t i = 0; i < nv; ++i) {
+    // Guard.held_at relaxes the rows to a start point clip(0, lower, upper) other than 0.
+    const double start = std::min(std::max(0.0, lower(i)), upper(i));
+    if (start != 0.0) return nb::bool_(false);
+  }
+  const ObstacleKernel& obstacles = nb::cast<const ObstacleKernel&>(kernel);
+  const size_t m = shape_frames.shape(0);
+  // _measure_native: the spheres (in their rows when other shapes share the arrays), then
+  // the capsules and cylinders through coal.
+  nb::tuple measured =
+      m == 0 ? obstacles.observe_spheres(placements, sphere_frames, sphere_centres, sphere_radii,
+                                         nb::none(), 0)
+             : obstacles.observe_spheres(placements, sphere_frames, sphere_centres, sphere_radii,
+                                         sphere_rows, n_observers);
+  if (m > 0) {
+    if (coal.is_none()) return nb::bool_(false);
+    const std::vector<int64_t> left = nb::cast<const CoalObstacles&>(coal).observe_shapes(
+        placements, shape_frames, shape_kinds, shape_sizes, shape_rotations, shape_translations,
+        shape_rows, gjk_tolerance, epa_tolerances, measured[0], measured[1], measured[2],
+        measured[3]);
+    if (!left.empty()) return nb::bool_(false);
+  }
+  nb::object found = approach_rows(joint_jacobians, support, nb::cast<In2>(measured[2]),
+                                   nb::cast<In3>(measured[3]), nb::cast<In3>(measured[0]), zones,
+                                   reach);
+  if (found.is_none()) return found;
+  nb::tuple t = nb::cast<nb::tuple>(found);
+  const size_t r = nb::len(nb::handle(t[3]));
+  double* up;
+  NumpyOut upper_out = new_array({r}, up);
+  std::fill(up, up + r, std::numeric_limits<double>::infinity());
+  return nb::make_tuple(t[2], t[3], upper_out);
+}
+
 void bind_coal_shapes(nb::module_& m) {
+  nb::class_<smoothik::GuardAt>(m, "GuardAt",
+                                "One observer set against one obstacle batch: the refinement's "
+                                "guard rows at a configuration in C++ (smoothik.refine).")
+      .def(
+          "__init__",
+          [](smoothik::GuardAt* g, nb::object kernel, nb::object coal, const IndexIn& s_frames,
+             const In2& s_centres, const In1& s_radii, nb::object s_rows, size_t n,
+             const IndexIn& frames, const IndexIn& kinds, const In2& sizes, const In3& rotations,
+             const In2& translations, const IndexIn& rows, double gjk,
+             const std::vector<double>& epa, const In2& support, const In1& zones,
+             double reach) {
+            new (g) smoothik::GuardAt{kernel, coal, s_frames, s_centres, s_radii, s_rows, n,
+                                      frames, kinds, sizes, translations, rotations, rows, gjk,
+                                      epa, support, zones, reach};
+          },
+          "kernel"_a, "coal"_a.none(), "sphere_frames"_a, "sphere_centres"_a,
+          "sphere_radii"_a, "sphere_rows"_a, "n_observers"_a, "shape_frames"_a,
+          "shape_kinds"_a, "shape_sizes"_a, "shape_rotations"_a, "shape_translations"_a,
+          "shape_rows"_a, "gjk_tolerance"_a, "epa_tolerances"_a, "support"_a, "zones"_a,
+          "reach"_a)
+      .def("rows", &smoothik::GuardAt::rows, "placements"_a, "joint_jacobians"_a, "lower"_a,
+           "upper"_a,
+           "(G, lower, upper) of the close pairs, None when none is close, False when the "
+           "Python path must decide (the start point is not 0, or coal handed an observer "
+           "back).");
   m.attr("coal_version") = COAL_VERSION;
   nb::class_<CoalObstacles>(m, "CoalObstacles",
                             "K obstacles as coal geometries: capsule and cylinder observers "

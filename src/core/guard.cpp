@@ -8,6 +8,7 @@
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 
+#include "guard_at.hpp"
 #include "numpy_out.hpp"
 
 #include <algorithm>
@@ -18,17 +19,15 @@
 namespace nb = nanobind;
 using namespace nb::literals;
 
-namespace {
-
 using smoothik::In1;
 using smoothik::In2;
 using smoothik::In3;
 
 // (observer_index, obstacle_index, rows, lower) of the close pairs, in row-major pair order
 // (np.nonzero's), or None when no pair is close.
-nb::object approach_rows(const In2& joint_jacobians, const In2& support, const In2& distances,
-                         const In3& normals, const In3& anchors, const In1& zones,
-                         double reach) {
+nb::object smoothik::approach_rows(const In2& joint_jacobians, const In2& support,
+                                   const In2& distances, const In3& normals, const In3& anchors,
+                                   const In1& zones, double reach) {
   const size_t n = distances.shape(0), k = distances.shape(1), nv = joint_jacobians.shape(1);
   if (joint_jacobians.shape(0) != 6 || support.shape(0) != n || support.shape(1) != nv ||
       normals.shape(0) != n || normals.shape(1) != k || normals.shape(2) != 3 ||
@@ -84,11 +83,9 @@ nb::object approach_rows(const In2& joint_jacobians, const In2& support, const I
   return nb::make_tuple(obs_out, obst_out, rows_out, lower_out);
 }
 
-}  // namespace
-
 void bind_guard(nb::module_& m) {
-  m.def("approach_rows", &approach_rows, "joint_jacobians"_a, "support"_a, "distances"_a,
-        "normals"_a, "anchors"_a, "zones"_a, "reach"_a,
+  m.def("approach_rows", &smoothik::approach_rows, "joint_jacobians"_a, "support"_a,
+        "distances"_a, "normals"_a, "anchors"_a, "zones"_a, "reach"_a,
         "(observer_index, obstacle_index, rows, lower) of the pairs closer than reach zones: "
         "the guard rows n' J_a dq >= lower = -max(d, 0) (smoothik.guard.approach_rows), or None "
         "when no pair is close.");

@@ -14,6 +14,7 @@
 
 #include "core_calls.hpp"
 #include "dual_qp.hpp"
+#include "guard_at.hpp"
 #include "hierarchy.hpp"
 #include "numpy_out.hpp"
 #include "placements.hpp"
@@ -313,7 +314,7 @@ nb::object refine_step(nb::handle level, const smoothik::In2& joint_jacobians,
                        const smoothik::IndexIn& idx_v, const smoothik::In1& lower_q,
                        const smoothik::In1& upper_q, const smoothik::In1& max_step,
                        double damping, nb::object inequalities_of, double rank_tol,
-                       double eps_abs, int max_iter) {
+                       double eps_abs, int max_iter, nb::object guard) {
   nb::object rows = smoothik::refine_rows(level, joint_jacobians, placements, com, com_jacobian,
                                           q_next, meant, miss_tol);
   if (rows.is_none()) return nb::none();
@@ -335,7 +336,14 @@ nb::object refine_step(nb::handle level, const smoothik::In2& joint_jacobians,
   }
   nb::object g_mat = nb::none(), g_lower = nb::none(), g_upper = nb::none();
   if (!inequalities_of.is_none()) {
-    nb::object rows_g = inequalities_of(lower, upper);
+    // The guard rows in C++ when the observers and obstacles allow (GuardAt), else Python's.
+    nb::object rows_g = nb::bool_(false);
+    if (!guard.is_none()) {
+      rows_g = nb::cast<const smoothik::GuardAt&>(guard).rows(
+          placements, joint_jacobians, nb::cast<smoothik::In1>(lower),
+          nb::cast<smoothik::In1>(upper));
+    }
+    if (rows_g.is(Py_False)) rows_g = inequalities_of(lower, upper);
     if (!rows_g.is_none()) {
       nb::tuple t = nb::cast<nb::tuple>(rows_g);
       if (nb::len(t) != 3) throw nb::value_error("inequalities_of must give (G, lower, upper)");
@@ -430,7 +438,7 @@ NB_MODULE(_core, m) {
   m.def("refine_step", &refine_step, "level"_a, "joint_jacobians"_a, "placements"_a, "com"_a,
         "com_jacobian"_a, "q_next"_a, "meant"_a, "miss_tol"_a, "idx_q"_a, "idx_v"_a,
         "lower_q"_a, "upper_q"_a, "max_step"_a, "damping"_a, "inequalities_of"_a.none(),
-        "rank_tol"_a, "eps_abs"_a, "max_iter"_a,
+        "rank_tol"_a, "eps_abs"_a, "max_iter"_a, "guard"_a.none() = nb::none(),
         "The refinement's correction in one call (smoothik.refine.Refiner): None when the miss "
         "is rounding, delta (nv,) [rad or m], or False when the solve needs the Python path.");
   m.def("dual_qp", &dual_qp, "h"_a, "g"_a, "c"_a, "l"_a, "u"_a, "max_iter"_a = 300,

@@ -162,6 +162,23 @@ inline IndexOut new_index_array(std::initializer_list<size_t> shape, int64_t*& d
   return new_array_of<int64_t>(shape, data);
 }
 
+// The buffer of `o`, a writable C-contiguous float64 NumPy array of exactly `shape` (the
+// kernels filling arrays a caller made); throws ValueError otherwise.
+inline double* writable_array(nanobind::handle o, std::initializer_list<size_t> shape,
+                              const char* what) {
+  PyObject* p = o.ptr();
+  bool ok = PyArray_Check(p);
+  PyArrayObject* a = reinterpret_cast<PyArrayObject*>(p);
+  ok = ok && PyArray_TYPE(a) == NPY_DOUBLE && PyArray_ISCARRAY(a) &&
+       PyArray_NDIM(a) == static_cast<int>(shape.size());
+  int i = 0;
+  for (size_t s : shape) {
+    ok = ok && static_cast<size_t>(PyArray_DIM(a, i++)) == s;
+  }
+  if (!ok) throw nanobind::value_error(what);
+  return static_cast<double*>(PyArray_DATA(a));
+}
+
 }  // namespace smoothik
 
 namespace nanobind::detail {
