@@ -1,6 +1,7 @@
 // Capsule and cylinder observers against the obstacles through coal's C++ library, the very
 // one the coal Python module runs (libcoal, its exact version pinned at build and run time:
-// pyproject.toml; module.cpp exports COAL_VERSION, smoothik.core checks it at import).
+// pyproject.toml; bind_coal_shapes exports COAL_VERSION as smoothik._core.coal_version, which
+// smoothik.core checks at import).
 //
 // smoothik.observers._measure_shape is the reference: it calls coal.distance from Python for
 // each pair, about 12 µs of Python around the 1-2 µs of coal's own work.  Here the same

@@ -17,7 +17,8 @@ nanobind::object approach_rows(const In2& joint_jacobians, const In2& support,
                                const In2& distances, const In3& normals, const In3& anchors,
                                const In1& zones, double reach);
 
-// One observer set against one obstacle batch, made once (ObstacleBatch.guard_at).
+// One observer set against one obstacle batch, made once (smoothik.guard.guard_kernel; the IK
+// keeps the last one with the set and the batch).
 struct GuardAt {
   nanobind::object kernel;        // the batch's ObstacleKernel
   nanobind::object coal;          // its CoalObstacles, or None (no other shapes to measure)
