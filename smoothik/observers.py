@@ -25,7 +25,7 @@ from smoothik.geometry import (
     ObstacleBatch,
     Sphere,
 )
-from smoothik.geometry.query import coal_parameters
+from smoothik.geometry.query import packed_coal_parameters
 from smoothik.robot import Kinematics, Robot, homogeneous_of
 
 OBSERVER_MOTIONS = ("jacobian", "exact")
@@ -156,18 +156,13 @@ def _placements(oset: ObserverSet, oMf: object) -> tuple[np.ndarray, np.ndarray]
 def _coal_shapes(observers: tuple[Observer, ...], frame_ids: np.ndarray,
                  others: np.ndarray) -> tuple[np.ndarray, ...]:
     """:attr:`ObserverSet.coal_shapes` of the observers ``others`` (capsules, cylinders)."""
-    params = [coal_parameters(observers[int(i)].shape) for i in others]
-    rows = [p for p in params if p is not None]
-    if len(rows) != len(params):  # an observer shape of another kind: coal from Python
+    packed = packed_coal_parameters([observers[int(i)].shape for i in others])
+    if packed is None:  # an observer shape of another kind: coal from Python
         return ()
-    arrays = (np.array(frame_ids[others], dtype=np.int64).reshape(-1),
-              np.array([p[0] for p in rows], dtype=np.int64).reshape(-1),
-              np.array([[p[1], p[2]] for p in rows], dtype=np.float64).reshape(-1, 2),
-              np.array([p[4] for p in rows], dtype=np.float64).reshape(-1, 3, 3),
-              np.array([p[5] for p in rows], dtype=np.float64).reshape(-1, 3))
-    for a in arrays:
-        a.setflags(write=False)
-    return arrays
+    kinds, sizes, _, rotations, translations = packed
+    frames = np.array(frame_ids[others], dtype=np.int64).reshape(-1)
+    frames.setflags(write=False)
+    return frames, kinds, sizes, rotations, translations
 
 
 def _measure(

@@ -216,21 +216,13 @@ def _native_kernel(obstacles: tuple[Obstacle, ...]) -> Any:
 
 
 def _native_coal(obstacles: tuple[Obstacle, ...]) -> Any:
-    """The compiled core's coal geometries of ``obstacles`` (:func:`coal_parameters` of
-    each), or None for a kind coal_parameters does not know."""
+    """The compiled core's coal geometries of ``obstacles`` (:func:`packed_coal_parameters`),
+    or None for a kind coal_parameters does not know."""
     from smoothik import core as _core_switch
-    from smoothik.geometry.query import coal_parameters
+    from smoothik.geometry.query import packed_coal_parameters
 
-    params = [coal_parameters(o) for o in obstacles]
-    if any(p is None for p in params):
-        return None
-    rows = [p for p in params if p is not None]
-    return _core_switch.extension().CoalObstacles(
-        np.array([p[0] for p in rows], dtype=np.int64).reshape(-1),
-        np.array([[p[1], p[2]] for p in rows], dtype=np.float64).reshape(-1, 2),
-        np.array([p[3] for p in rows], dtype=np.float64).reshape(-1, 4),
-        np.array([p[4] for p in rows], dtype=np.float64).reshape(-1, 3, 3),
-        np.array([p[5] for p in rows], dtype=np.float64).reshape(-1, 3))
+    packed = packed_coal_parameters(obstacles)
+    return None if packed is None else _core_switch.extension().CoalObstacles(*packed)
 
 
 def point_distances(obstacle: Obstacle, points: ArrayLike) -> PointProximity:

@@ -34,6 +34,7 @@ closed form:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import coal
@@ -214,6 +215,25 @@ def coal_parameters(shape: Obstacle | ObserverShape) -> tuple[int, float, float,
             np.array(placement.getTranslation(), dtype=np.float64))
 
 
+def packed_coal_parameters(shapes: Sequence[Obstacle | ObserverShape]
+                           ) -> tuple[np.ndarray, ...] | None:
+    """:func:`coal_parameters` of ``shapes`` as the compiled core reads them: kinds (M,),
+    radius and half length (M, 2) [m], planes (M, 4), rotations (M, 3, 3) and translations
+    (M, 3) [m], read-only; None when one of them is of a kind coal_parameters does not know."""
+    params = [coal_parameters(s) for s in shapes]
+    rows = [p for p in params if p is not None]
+    if len(rows) != len(params):
+        return None
+    arrays = (np.array([p[0] for p in rows], dtype=np.int64).reshape(-1),
+              np.array([[p[1], p[2]] for p in rows], dtype=np.float64).reshape(-1, 2),
+              np.array([p[3] for p in rows], dtype=np.float64).reshape(-1, 4),
+              np.array([p[4] for p in rows], dtype=np.float64).reshape(-1, 3, 3),
+              np.array([p[5] for p in rows], dtype=np.float64).reshape(-1, 3))
+    for a in arrays:
+        a.setflags(write=False)
+    return arrays
+
+
 def shape_distance(
     obstacle: Obstacle, shape: ObserverShape, rotation: ArrayLike, translation: ArrayLike
 ) -> Proximity:
@@ -221,4 +241,5 @@ def shape_distance(
     return DistanceQuery().shape_distance(obstacle, shape, rotation, translation)
 
 
-__all__ = ["DistanceQuery", "Proximity", "coal_parameters", "shape_distance"]
+__all__ = ["DistanceQuery", "Proximity", "coal_parameters", "packed_coal_parameters",
+           "shape_distance"]
