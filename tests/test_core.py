@@ -337,6 +337,63 @@ def test_both_cores_agree_on_ill_conditioned_wide_levels(seed: int, ratio: float
     _compare((levels, lower, upper, damping, ineq, 1e-9), 1e-9, relative=True)
 
 
+# Where the smallest singular value of a first level sits against the rank tolerance
+# rank_tol max(1, s_max) (3e-9 here): below it (0.5, 0.8: rank m - 1), just above (1.3: the
+# SVD decides), or above the compiled core's certificate (2, 4: wide_level_damped).
+RANK_EDGE = (0.5, 0.8, 1.3, 2.0, 4.0)
+# Such a level's null space moves by eps · cond (up to 2e9 here) under rounding, by any exact
+# method, and the levels below with it: the two cores' steps differ by up to 1.6e-7 [rad].
+RANK_EDGE_DQ_TOL = 1e-6
+
+
+@needs_core
+@pytest.mark.parametrize("edge", RANK_EDGE)
+@pytest.mark.parametrize("seed", range(8))
+def test_both_cores_decide_the_rank_alike_at_the_rank_tolerance(seed: int, edge: float) -> None:
+    # The feet of pick-a-book as its knees straighten: a first level whose s_min / s_max falls
+    # through 1e-9, the rank tolerance, over the run.  The same ranks on both cores, the
+    # answers within the level's own sensitivity; odd seeds below a promoted row, seeds 2, 3,
+    # 6, 7 in a narrow box.
+    rng = np.random.default_rng(100 + seed)
+    n = int(rng.integers(12, 30))
+    m1 = int(rng.integers(3, 13))
+    used = rng.permutation(n)[:int(rng.integers(m1 + 1, n + 1))]
+    u, _ = np.linalg.qr(rng.standard_normal((m1, m1)))
+    v, _ = np.linalg.qr(rng.standard_normal((used.size, m1)))
+    s = np.concatenate([3.0 * np.logspace(0.0, -1.0, m1 - 1), [3.0 * edge * 1e-9]])
+    a1 = np.zeros((m1, n))
+    a1[:, used] = u @ np.diag(s) @ v.T
+    levels = [(a1, 2.0 * rng.standard_normal(m1)),
+              (rng.standard_normal((2, n)), rng.standard_normal(2), 3.0),
+              (np.eye(n), rng.standard_normal(n), 0.1)]
+    if seed % 2:
+        levels.insert(0, (rng.standard_normal((1, n)), rng.standard_normal(1)))
+    lower = upper = None
+    if seed % 4 >= 2:
+        lower, upper = -0.05 * rng.uniform(0.2, 1.0, n), 0.05 * rng.uniform(0.2, 1.0, n)
+    damping = 1e-6
+    ref = HierarchySolver(core="python", qp_solver=EXACT_FIRST).solve(levels, lower, upper,
+                                                                       damping)
+    got = HierarchySolver(core="compiled").solve(levels, lower, upper, damping)
+    assert got.ranks == ref.ranks
+    if lower is not None:
+        assert np.all(got.x >= lower - BOUND_TOL) and np.all(got.x <= upper + BOUND_TOL)
+    if "solved_fallback" not in ref.status:
+        assert _same_statuses(ref.status, got.status), (ref.status, got.status)
+        assert np.abs(got.x - ref.x).max() <= RANK_EDGE_DQ_TOL * max(1.0, np.abs(ref.x).max())
+        return
+    # Where the reference's exact solvers both failed a level and its chain took the first
+    # answer within the bounds (a degenerate level QP), the compiled answer must be as good
+    # level by level, in priority order: strict priority is that order.
+    f_ref = _level_objectives(levels, damping, ref.x)
+    f_got = _level_objectives(levels, damping, got.x)
+    for fr, fg in zip(f_ref, f_got, strict=True):
+        tol = SCENE_OBJECTIVE_TOL * max(1.0, fr)
+        assert fg <= fr + tol, (f_got, f_ref)
+        if fg < fr - tol:
+            break
+
+
 @needs_core
 @settings(max_examples=100, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), r=st.integers(1, 30), m=st.integers(1, 40))

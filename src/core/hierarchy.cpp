@@ -24,6 +24,7 @@ struct Limits {
   const Eigen::Ref<const Vec>& glo;
   const Eigen::Ref<const Vec>& ghi;
   std::vector<Eigen::Index> rows_in;
+  mutable Vec gx;  // G x, kept between calls (sized once)
 
   // Largest excursion of x beyond the box and the general rows (0 inside).
   double excess(const Vec& x) const {
@@ -32,7 +33,7 @@ struct Limits {
       e = std::max(e, std::max(lo[i] - x[i], x[i] - hi[i]));
     }
     if (gen.rows()) {
-      const Vec gx = gen * x;
+      gx.noalias() = gen * x;
       for (Eigen::Index i = 0; i < gx.size(); ++i) {
         e = std::max(e, std::max(glo[i] - gx[i], gx[i] - ghi[i]));
       }
@@ -55,10 +56,10 @@ struct Limits {
     }
     if (gen.rows()) {
       c.bottomRows(gen.rows()).noalias() = gen * zv;
-      const Vec v = gen * x;
+      gx.noalias() = gen * x;
       for (Eigen::Index j = 0; j < gen.rows(); ++j) {
-        l[nb + j] = std::min(glo[j] - v[j] + margin, 0.0);
-        u[nb + j] = std::max(ghi[j] - v[j] - margin, 0.0);
+        l[nb + j] = std::min(glo[j] - gx[j] + margin, 0.0);
+        u[nb + j] = std::max(ghi[j] - gx[j] - margin, 0.0);
       }
     }
   }
@@ -119,7 +120,11 @@ bool small_svd(const Mat& m_mat, Mat& u, Vec& s, Mat& v) {
     s[i] = norms[o];
     v_sorted.col(i) = v.col(o);
     // A zero column's direction is arbitrary: U is read only up to the rank.
-    u.col(i) = norms[o] > 0.0 ? Vec(a.col(o) / norms[o]) : Vec::Zero(rows);
+    if (norms[o] > 0.0) {
+      u.col(i) = a.col(o) / norms[o];
+    } else {
+      u.col(i).setZero();
+    }
   }
   v = std::move(v_sorted);
   return true;
@@ -216,6 +221,33 @@ double lower_inverse_squared_norm(const Mat& l) {
     }
   }
   return total;
+}
+
+// An upper bound of s_max(R) = |R|_2 within a factor m^(1/16) (1.17 at m = 12), by the
+// spectral radius of G = R'R: rho(G) <= |G^p|_inf^(1/p) for any p, and |G^p|_inf <=
+// sqrt(m) rho(G)^p for a symmetric G, here with p = 4 (two squarings, each scaled to unit
+// norm so that nothing overflows).  Rounding moves the bound by about p m eps relative.
+// |R|_F bounds s_max too, but only within sqrt(rank): 1.8 on a humanoid's feet.
+double spectral_norm_bound(const Mat& r_mat) {
+  const Eigen::Index m = r_mat.cols();
+  Mat g(m, m), sq(m, m);
+  // X'X as dot products of contiguous columns, the lower half mirrored (G G = G'G for a
+  // symmetric G).
+  auto gram = [m, &g](const Mat& x) {
+    for (Eigen::Index j = 0; j < m; ++j) {
+      for (Eigen::Index i = j; i < m; ++i) g(i, j) = g(j, i) = x.col(i).dot(x.col(j));
+    }
+  };
+  gram(r_mat);
+  double log_bound = 0.0;  // log |G^(2^j)|_inf after j squarings
+  for (int j = 0; j <= 2; ++j) {
+    if (j > 0) gram(sq);
+    const double norm = g.cwiseAbs().rowwise().sum().maxCoeff();
+    if (!(norm > 0.0 && std::isfinite(norm))) return norm == 0.0 ? 0.0 : kInf;
+    log_bound = 2.0 * log_bound + std::log(norm);
+    sq = g / norm;
+  }
+  return std::exp(log_bound / 8.0);  // (|G^4|_inf^(1/4))^(1/2)
 }
 
 struct TallAnswer {
@@ -414,11 +446,15 @@ TallAnswer wide_level(const Mat& rt, const Mat& zq, const Vec& c, const Vec& x, 
 }
 
 // A wide level of full row rank that wide_level declined for its conditioning (the feet of a
-// humanoid whose knees are nearly straight: s_min / s_max ~ 1e-8), with damping lambda > 0.
-// The rank is certified on R' itself, not on R R': s_min >= 1 / |R'^-1|_F > 2 rank_tol
-// max(1, |R'|_F) >= 2 rank_tol max(1, s_max), and a computed triangular inverse is accurate to
-// about m eps cond(R') (below 1e-5 relative when the bound passes, as it then caps cond(R') at
-// 1 / (2 rank_tol)), far inside the factor 2.  (The feet's s_min is ~10 times the rank
+// humanoid whose knees are nearly straight: s_min / s_max ~ 1e-9 to 1e-8), with damping
+// lambda > 0.  The rank is certified on R' itself, not on R R': s_min >= 1 / |R'^-1|_F >
+// margin rank_tol max(1, b) >= margin rank_tol max(1, s_max), b = |R'|_F or, where that is too
+// loose, spectral_norm_bound(R'), and a computed triangular inverse is accurate to about m eps
+// cond(R') (below 1e-5 relative when the bound passes, as it then caps cond(R') at 1 / rank_tol).
+// `exact_rows`: M is the reference's to the bit (Z = I or a selection of joints, nothing solved
+// above), so the reference's singular values are these to eps s_max and a margin of 1.1 is far
+// above every rounding; below solved levels, the null space Z carries their rounding, amplified
+// by their conditioning, and the margin is 2.  (The feet's s_min is 1.2 to 10 times the rank
 // tolerance: tall_level's factor 10 would turn them away.)  The step's range part t1
 // minimises |R' t1 - c|² + lambda |t1 + x1|² (x1 the first m entries of (ZQ)'x), solved as
 // the least-squares problem [R'; sqrt(lambda) I] t1 ≈ [c; -sqrt(lambda) x1] by a QR factor
@@ -430,15 +466,23 @@ TallAnswer wide_level(const Mat& rt, const Mat& zq, const Vec& c, const Vec& x, 
 // not stationary, or the QP's answer failing its checks).
 TallAnswer wide_level_damped(const Mat& rt, const Mat& zq, const Vec& c, const Vec& x,
                              double lam, const HierarchyInput& in, const Limits& limits,
-                             double excess, bool force_fallback) {
+                             double excess, bool force_fallback, bool exact_rows) {
   constexpr double kMaxHessianCondition = 1e10;  // cond(H) <= (trace + lambda) / lambda
   TallAnswer ans;
   const Eigen::Index m = rt.rows(), r = zq.cols();
   const double trace = rt.squaredNorm();  // |M|_F² >= s_max²
   if (!(lam > 0.0 && trace > 0.0 && (trace + lam) / lam <= kMaxHessianCondition)) return ans;
   const double inv_sq = lower_inverse_squared_norm(rt);  // 1 / inv_sq <= s_min²
-  const double floor_rank = 2.0 * in.rank_tol * std::max(1.0, std::sqrt(trace));
-  if (!(std::isfinite(inv_sq) && 1.0 / inv_sq > floor_rank * floor_rank)) return ans;
+  if (!std::isfinite(inv_sq)) return ans;
+  const double margin = exact_rows ? 1.1 : 2.0;
+  double s_max_bound = std::sqrt(trace);
+  double floor_rank = margin * in.rank_tol * std::max(1.0, s_max_bound);
+  if (!(1.0 / inv_sq > floor_rank * floor_rank) && s_max_bound > 1.0) {
+    // |R'|_F may be loose: the tighter bound (a few small products) before the SVD route.
+    s_max_bound = std::min(s_max_bound, spectral_norm_bound(rt));
+    floor_rank = margin * in.rank_tol * std::max(1.0, s_max_bound);
+  }
+  if (!(1.0 / inv_sq > floor_rank * floor_rank)) return ans;
   const double sqrt_lam = std::sqrt(lam);
   Mat k_mat = Mat::Zero(2 * m, m);
   k_mat.topRows(m) = rt.triangularView<Eigen::Lower>();
@@ -509,7 +553,7 @@ HierarchyOutput solve_hierarchy(const HierarchyInput& in, const Fallback& fallba
   out.times.reserve(n_levels);
 
   Vec x = Vec::Zero(n);
-  Limits limits{in.lower, in.upper, in.g_mat, in.g_lower, in.g_upper, {}};
+  Limits limits{in.lower, in.upper, in.g_mat, in.g_lower, in.g_upper, {}, {}};
   std::vector<Eigen::Index> free_cols;
   bool any_fixed = false;
   if (in.bounded) {
@@ -530,6 +574,8 @@ HierarchyOutput solve_hierarchy(const HierarchyInput& in, const Fallback& fallba
   // z_basis: an orthonormal basis of the null space of the levels solved so far; `identity`
   // stands for Z = I (nothing solved yet, nothing fixed) without forming it.
   bool identity = !any_fixed;
+  // Nothing solved yet: M = sqrt(W) A Z is the reference's to the bit (wide_level_damped).
+  bool exact_rows = true;
   Mat z_basis;
   Eigen::Index r = n;
   if (any_fixed) {
@@ -587,7 +633,8 @@ HierarchyOutput solve_hierarchy(const HierarchyInput& in, const Fallback& fallba
     if (have_qr) {
       TallAnswer wa = wide_level(rt_mat, zq, c, x, lam, in, limits, excess, force_fallback);
       if (wa.ill_conditioned) {
-        wa = wide_level_damped(rt_mat, zq, c, x, lam, in, limits, excess, force_fallback);
+        wa = wide_level_damped(rt_mat, zq, c, x, lam, in, limits, excess, force_fallback,
+                               exact_rows);
       }
       if (wa.done) {
         // Full row rank: the level consumes its m directions, Z Q's last r - m columns remain.
@@ -595,6 +642,7 @@ HierarchyOutput solve_hierarchy(const HierarchyInput& in, const Fallback& fallba
         excess = wa.excess;
         z_basis = zq.rightCols(r - mk);
         identity = false;
+        exact_rows = false;
         r -= mk;
         out.status.push_back(wa.status);
         out.iterations.push_back(wa.iterations);
@@ -671,6 +719,7 @@ HierarchyOutput solve_hierarchy(const HierarchyInput& in, const Fallback& fallba
     x = x_new;
     z_basis = zv.rightCols(r - rank);
     identity = false;
+    exact_rows = false;
     r -= rank;
     out.status.push_back(status);
     out.iterations.push_back(n_it);
