@@ -337,6 +337,33 @@ def test_both_cores_agree_on_ill_conditioned_wide_levels(seed: int, ratio: float
     _compare((levels, lower, upper, damping, ineq, 1e-9), 1e-9, relative=True)
 
 
+@needs_core
+@pytest.mark.parametrize("damping", [0.0, 1e-6, 1e-3])
+@pytest.mark.parametrize("seed", range(8))
+def test_both_cores_agree_on_levels_the_levels_above_already_decide(seed: int,
+                                                                     damping: float) -> None:
+    # A level whose rows lie in the span of the rows above (a hand's position that its pose
+    # task above already fixes, as on Talos at a table and a wall): rank 0, solved without a
+    # decomposition by the compiled core, only its damping moving x.  Odd seeds in a box that
+    # binds, seeds 2, 3, 6, 7 with a second such level lower down.
+    rng = np.random.default_rng(300 + seed)
+    n = int(rng.integers(6, 20))
+    m0 = int(rng.integers(2, n - 2))
+    a0 = rng.standard_normal((m0, n))
+    combo = rng.standard_normal((int(rng.integers(1, 4)), m0))
+    levels = [(a0, rng.standard_normal(m0)),
+              (combo @ a0, rng.standard_normal(combo.shape[0]), 2.0),
+              (rng.standard_normal((2, n)), rng.standard_normal(2))]
+    if seed % 4 >= 2:
+        levels.append((rng.standard_normal((1, 2)) @ levels[2][0], rng.standard_normal(1)))
+    lower = upper = None
+    if seed % 2:
+        lower, upper = -0.05 * rng.uniform(0.2, 1.0, n), 0.05 * rng.uniform(0.2, 1.0, n)
+    _compare((levels, lower, upper, damping, None, 1e-9), 1e-9, relative=True)
+    got = HierarchySolver(core="compiled").solve(levels, lower, upper, damping)
+    assert got.ranks[1] == 0
+
+
 # Where the smallest singular value of a first level sits against the rank tolerance
 # rank_tol max(1, s_max) (3e-9 here): below it (0.5, 0.8: rank m - 1), just above (1.3: the
 # SVD decides), or above the compiled core's certificate (2, 4: wide_level_damped).

@@ -535,6 +535,21 @@ TallAnswer wide_level_damped(const Mat& rt, const Mat& zq, const Vec& c, const V
   return finish_factored(x, &zq, t, excess, in, limits, !force_fallback, make_j0, grad_of);
 }
 
+// A level of rank 0 in the null space Z (nullptr: the identity): Hessian lambda I, gradient
+// lambda Z'x, so t = -Z'x, and J0 = lambda^-1/2 I for the dual QP when a bound binds (none
+// without damping: `done` false, the SVD route decides).
+TallAnswer rank_zero_level(const Mat* z_basis, const Vec& x, double lam, const HierarchyInput& in,
+                           const Limits& limits, double excess, bool force_fallback) {
+  const Eigen::Index r = z_basis ? z_basis->cols() : x.size();
+  Vec g = Vec::Zero(r);
+  if (lam > 0.0) g = lam * (z_basis ? Vec(z_basis->transpose() * x) : x);
+  const Vec t = lam > 0.0 ? Vec(-g / lam) : Vec::Zero(r);
+  auto make_j0 = [lam, r] { return Mat(Mat::Identity(r, r) / std::sqrt(lam)); };
+  auto grad_of = [&g, lam](const Vec& y) { return Vec(g + lam * y); };
+  return finish_factored(x, z_basis, t, excess, in, limits, !force_fallback && lam > 0.0, make_j0,
+                         grad_of);
+}
+
 double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
@@ -614,6 +629,22 @@ HierarchyOutput solve_hierarchy(const HierarchyInput& in, const Fallback& fallba
       }
     }
     c = (in.b.segment(i0, mk) - a_k * x).cwiseProduct(sw);
+    if ((exact_rows ? 1.1 : 2.0) * m_mat.norm() < in.rank_tol) {
+      // Every singular value is below rank_tol / margin <= the reference's tolerance: rank 0,
+      // the level's rows count for nothing and its damping pulls x + Z t toward 0, t = -Z'x
+      // (any orthonormal basis of the null space gives this x).  The null space stays Z.
+      TallAnswer za = rank_zero_level(identity ? nullptr : &z_basis, x, lam, in, limits, excess,
+                                      force_fallback);
+      if (za.done) {
+        x = std::move(za.x);
+        excess = za.excess;
+        out.status.push_back(za.status);
+        out.iterations.push_back(za.iterations);
+        out.ranks.push_back(0);
+        out.times.push_back(seconds_since(t0));
+        continue;
+      }
+    }
     if (mk >= r) {
       TallAnswer ta = tall_level(m_mat, c, identity ? nullptr : &z_basis, x, lam, in, limits,
                                  excess, force_fallback);
