@@ -8,8 +8,8 @@
 // computed the cheap way that is accurate for the level; a tall level of certified full column
 // rank is solved on its Hessian by a Cholesky factor instead, a wide one of certified full row
 // rank on the Cholesky factor of R R' + lambda I or, ill-conditioned and damped, on the QR
-// factor of [R'; sqrt(lambda) I] (hierarchy.cpp); the answers equal the reference's to
-// rounding.
+// factor of [R'; sqrt(lambda) I], and a level of rank 0 (|M|_F below the tolerance) without
+// any (hierarchy.cpp); the answers equal the reference's to rounding.
 #pragma once
 
 #include <Eigen/Dense>
