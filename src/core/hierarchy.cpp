@@ -13,6 +13,11 @@ namespace {
 constexpr double kBoundTol = 1e-10;
 constexpr double kFixedWidth = 1e-12;
 constexpr double kKktTol = 1e-9;
+
+// The margin a rank certificate keeps above (or below) the reference's tolerance: 1.1 where
+// M = sqrt(W) A Z is the reference's to the bit (nothing solved above: Z = I or a selection of
+// joints), 2 below solved levels, whose rounding Z carries (wide_level_damped).
+double rank_margin(bool exact_rows) { return exact_rows ? 1.1 : 2.0; }
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
 // The box rows that can bind (finite and not fixed) and the general rows, as one stack
@@ -474,7 +479,7 @@ TallAnswer wide_level_damped(const Mat& rt, const Mat& zq, const Vec& c, const V
   if (!(lam > 0.0 && trace > 0.0 && (trace + lam) / lam <= kMaxHessianCondition)) return ans;
   const double inv_sq = lower_inverse_squared_norm(rt);  // 1 / inv_sq <= s_min²
   if (!std::isfinite(inv_sq)) return ans;
-  const double margin = exact_rows ? 1.1 : 2.0;
+  const double margin = rank_margin(exact_rows);
   double s_max_bound = std::sqrt(trace);
   double floor_rank = margin * in.rank_tol * std::max(1.0, s_max_bound);
   if (!(1.0 / inv_sq > floor_rank * floor_rank) && s_max_bound > 1.0) {
@@ -629,7 +634,7 @@ HierarchyOutput solve_hierarchy(const HierarchyInput& in, const Fallback& fallba
       }
     }
     c = (in.b.segment(i0, mk) - a_k * x).cwiseProduct(sw);
-    if ((exact_rows ? 1.1 : 2.0) * m_mat.norm() < in.rank_tol) {
+    if (rank_margin(exact_rows) * m_mat.norm() < in.rank_tol) {
       // Every singular value is below rank_tol / margin <= the reference's tolerance: rank 0,
       // the level's rows count for nothing and its damping pulls x + Z t toward 0, t = -Z'x
       // (any orthonormal basis of the null space gives this x).  The null space stays Z.
