@@ -273,6 +273,42 @@ def test_both_cores_agree_when_a_first_level_leaves_columns_untouched(seed: int)
 
 
 @needs_core
+@pytest.mark.parametrize("bounded", [False, True])
+@pytest.mark.parametrize("seed", range(20))
+def test_both_cores_agree_when_levels_below_solved_ones_leave_directions_untouched(
+        seed: int, bounded: bool) -> None:
+    # A humanoid's limbs: observers promoted on one arm (with the base) above the feet (base
+    # and legs), a level on the head, a posture on every joint.  Below the arm's levels the
+    # null space keeps the legs' and the head's directions as they are, so the feet's and the
+    # head's rows leave columns of M = A Z exactly zero: the compiled core turns only the
+    # used columns of Z.  Every seed's blocks, rows and bounds differ.
+    rng = np.random.default_rng(seed)
+    sizes = rng.integers(2, 7, 4)  # base, arm, legs, head
+    starts = np.concatenate([[0], np.cumsum(sizes)])
+    n = int(starts[-1])
+    block = [np.arange(starts[i], starts[i + 1]) for i in range(4)]
+
+    def rows_on(m: int, *parts: int) -> np.ndarray:
+        a = np.zeros((m, n))
+        cols = np.concatenate([block[p] for p in parts])
+        a[:, cols] = rng.standard_normal((m, cols.size))
+        return a
+
+    rows_and_weights = [(rows_on(int(rng.integers(1, 4)), 0, 1), 1.0),
+                        (rows_on(int(rng.integers(1, 4)), 0, 1), 1.0),
+                        (rows_on(int(rng.integers(2, 7)), 0, 2), 2.0),
+                        (rows_on(int(rng.integers(1, 3)), 3), 1.0),
+                        (np.eye(n), 0.1)]
+    levels = [(a, rng.standard_normal(a.shape[0]), w) for a, w in rows_and_weights]
+    lower = upper = None
+    if bounded:
+        width = float(rng.choice([0.05, 0.3, 2.0]))
+        lower, upper = -width * rng.uniform(0.2, 1.0, n), width * rng.uniform(0.2, 1.0, n)
+    _compare((levels, lower, upper, float(rng.choice([1e-6, 1e-3])), None, 1e-9), 1e-9,
+             relative=True)
+
+
+@needs_core
 @pytest.mark.parametrize("damping", [0.0, 1e-6, 1e-3])
 @pytest.mark.parametrize("seed", range(25))
 def test_both_cores_agree_on_wide_levels_of_full_row_rank(seed: int, damping: float) -> None:

@@ -81,16 +81,18 @@ QPResult dual_qp_from(Mat J, Vec y, const Mat& C, const Vec& l, const Vec& u, in
   std::vector<char> row_active(m, 0);
   std::vector<char> skipped(2 * m, 0);  // constraints left aside (see kSkipTol)
   Vec row_norm = C.rowwise().norm();
-  Vec n(r), d(r), z(r), rv(r);
+  Vec n(r), d(r), z(r), rv(r), c_y(m);
 
   int it = 0;
   while (true) {
-    // Step 1: the most violated constraint (violation scaled by the row's norm).
+    // Step 1: the most violated constraint (violation scaled by the row's norm), on C y made
+    // in one product down C's contiguous columns rather than row by row.
     Eigen::Index p = -1;
     double worst = 0.0, b_p = 0.0;
+    c_y.noalias() = C * y;
     for (Eigen::Index i = 0; i < m; ++i) {
       if (row_active[i] || row_norm[i] == 0.0) continue;
-      const double cy = C.row(i).dot(y);
+      const double cy = c_y[i];
       if (std::isfinite(l[i]) && !skipped[2 * i]) {
         const double s = cy - l[i];
         if (s < -kPrimalTol * (1.0 + std::abs(l[i])) && s / row_norm[i] < worst) {

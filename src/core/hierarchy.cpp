@@ -53,14 +53,21 @@ struct Limits {
     c.resize(m, zv.cols());
     l.resize(m);
     u.resize(m);
+    // The box rows gathered column by column (contiguous in C and in Z V).
+    for (Eigen::Index col = 0; col < zv.cols(); ++col) {
+      const double* from = zv.col(col).data();
+      double* to = c.col(col).data();
+      for (Eigen::Index j = 0; j < nb; ++j) to[j] = from[rows_in[j]];
+    }
     for (Eigen::Index j = 0; j < nb; ++j) {
       const Eigen::Index i = rows_in[j];
-      c.row(j) = zv.row(i);
       l[j] = std::min(lo[i] - x[i] + margin, 0.0);
       u[j] = std::max(hi[i] - x[i] - margin, 0.0);
     }
     if (gen.rows()) {
-      c.bottomRows(gen.rows()).noalias() = gen * zv;
+      // A few rows times a few dozen columns: dot products of contiguous rows and columns,
+      // without the packing of a general matrix product.
+      c.bottomRows(gen.rows()).noalias() = gen.lazyProduct(zv);
       gx.noalias() = gen * x;
       for (Eigen::Index j = 0; j < gen.rows(); ++j) {
         l[nb + j] = std::min(glo[j] - gx[j] + margin, 0.0);
@@ -210,22 +217,36 @@ void level_decompose(const Mat& m_mat, const Mat* z_basis, Mat& u, Vec& s, Mat& 
   }
 }
 
-// |L^-1|_F² of the lower triangle L of `l` (n x n), by forward substitution column by column
-// (about n³/6 multiply-adds): wide_level_damped's rank certificate, which needs no inverse
-// besides.  (tall_level and wide_level keep Eigen's inverse: their dual QP starts from it.)
-double lower_inverse_squared_norm(const Mat& l) {
+// The inverse of the lower triangle L of `l` (n x n; what lies above its diagonal is not read)
+// by forward substitution column by column, about n³/6 multiply-adds: column j of L^-1 is zero
+// above row j, which a triangular solve on the identity (n³/2, through Eigen's blocked kernel)
+// does not use.  Returns |L^-1|_F², summed as the columns are made: the rank certificates'
+// bound 1 / |L^-1|_F² <= s_min(L)².  `inv` (nullptr: not kept) receives L^-1.
+double lower_inverse(const Mat& l, Mat* inv) {
   const Eigen::Index n = l.rows();
   Vec col(n);
+  if (inv != nullptr) inv->setZero(n, n);
   double total = 0.0;
   for (Eigen::Index j = 0; j < n; ++j) {
-    for (Eigen::Index i = j; i < n; ++i) {  // column j of L^-1 is zero above row j
+    for (Eigen::Index i = j; i < n; ++i) {
       double v = i == j ? 1.0 : 0.0;
       for (Eigen::Index k = j; k < i; ++k) v -= l(i, k) * col[k];
       col[i] = v / l(i, i);
       total += col[i] * col[i];
     }
+    if (inv != nullptr) inv->col(j).tail(n - j) = col.tail(n - j);
   }
   return total;
+}
+
+// G = X'X (both halves) as dot products of X's contiguous columns: for the few-dozen-column
+// matrices of a level, several times cheaper than Eigen's blocked rank update.
+void gram_of(const Mat& x, Mat& g) {
+  const Eigen::Index m = x.cols();
+  g.resize(m, m);
+  for (Eigen::Index j = 0; j < m; ++j) {
+    for (Eigen::Index i = j; i < m; ++i) g(i, j) = g(j, i) = x.col(i).dot(x.col(j));
+  }
 }
 
 // An upper bound of s_max(R) = |R|_2 within a factor m^(1/16) (1.17 at m = 12), by the
@@ -236,17 +257,10 @@ double lower_inverse_squared_norm(const Mat& l) {
 double spectral_norm_bound(const Mat& r_mat) {
   const Eigen::Index m = r_mat.cols();
   Mat g(m, m), sq(m, m);
-  // X'X as dot products of contiguous columns, the lower half mirrored (G G = G'G for a
-  // symmetric G).
-  auto gram = [m, &g](const Mat& x) {
-    for (Eigen::Index j = 0; j < m; ++j) {
-      for (Eigen::Index i = j; i < m; ++i) g(i, j) = g(j, i) = x.col(i).dot(x.col(j));
-    }
-  };
-  gram(r_mat);
+  gram_of(r_mat, g);
   double log_bound = 0.0;  // log |G^(2^j)|_inf after j squarings
   for (int j = 0; j <= 2; ++j) {
-    if (j > 0) gram(sq);
+    if (j > 0) gram_of(sq, g);  // G G = G'G for a symmetric G
     const double norm = g.cwiseAbs().rowwise().sum().maxCoeff();
     if (!(norm > 0.0 && std::isfinite(norm))) return norm == 0.0 ? 0.0 : kInf;
     log_bound = 2.0 * log_bound + std::log(norm);
@@ -320,17 +334,14 @@ TallAnswer tall_level(const Mat& m_mat, const Vec& c, const Mat* z_basis, const 
                       double lam, const HierarchyInput& in, const Limits& limits, double excess,
                       bool force_fallback) {
   TallAnswer ans;
-  const Eigen::Index r = m_mat.cols();
-  Mat gram = Mat::Zero(r, r);
-  gram.selfadjointView<Eigen::Lower>().rankUpdate(m_mat.transpose());
-  const double trace = gram.trace();
-  Mat hess = gram.selfadjointView<Eigen::Lower>();
+  Mat hess;
+  gram_of(m_mat, hess);  // M'M
+  const double trace = hess.trace();
   hess.diagonal().array() += lam;
   Eigen::LLT<Mat> llt(hess);
   if (llt.info() != Eigen::Success || !(trace > 0.0)) return ans;
-  Mat l_inv = Mat::Identity(r, r);
-  llt.matrixL().solveInPlace(l_inv);
-  const double bound = 1.0 / l_inv.squaredNorm() - lam;  // <= s_min²
+  Mat l_inv;
+  const double bound = 1.0 / lower_inverse(llt.matrixLLT(), &l_inv) - lam;  // <= s_min²
   const double floor_rank = 10.0 * in.rank_tol * std::max(1.0, std::sqrt(trace));
   if (!(bound > 1e-4 * trace && bound > floor_rank * floor_rank)) return ans;
   // g = lambda Z'x - M'c, y = -H^-1 g (the damping pulls x + Z y toward 0).
@@ -345,37 +356,45 @@ TallAnswer tall_level(const Mat& m_mat, const Vec& c, const Mat* z_basis, const 
 
 // M' = Q [R; 0] for a wide M (m < r rows): rt = R' (m x m, lower triangular) and zq = Z Q
 // (n x r; with Z = I, Q itself).  Q's first m columns span M's rows, the others its null
-// space, so M Q = [R' 0].  With Z = I, the columns of M that are exactly zero are null
-// directions as they are: only the others are factored (as level_decompose does), and their
-// unit vectors follow Q's null columns.  False when fewer columns are used than M has rows
-// (M is then rank-deficient: the SVD decides).
+// space, so M Q = [R' 0].  The columns of M that are exactly zero are null directions as they
+// are: with Z = I the joints the level's tasks do not move (the arms and the head for the
+// feet), below solved levels the directions of Z those joints keep (the legs and the other arm
+// for an observer promoted on one arm).  Only the other columns are factored, Q = [P_u Q_u, P_0]
+// (P_u, P_0 selecting the used and the zero columns), so Z Q = [Z_u Q_u, Z_0]: the reflectors
+// turn the used columns of Z alone.  False when fewer columns are used than M has rows (M is
+// then rank-deficient: the SVD decides).
 bool wide_qr(const Mat& m_mat, const Mat* z_basis, Mat& rt, Mat& zq) {
   const Eigen::Index m = m_mat.rows(), r = m_mat.cols();
   if (m == 0 || m >= r) return false;
   auto lower_of = [m](const Mat& qr) -> Mat {
     return qr.topRows(m).triangularView<Eigen::Upper>().toDenseMatrix().transpose();
   };
-  if (z_basis == nullptr) {
-    std::vector<Eigen::Index> used, unused;
-    used.reserve(r);
-    for (Eigen::Index j = 0; j < r; ++j) {
-      ((m_mat.col(j).array() == 0.0).all() ? unused : used).push_back(j);
-    }
-    const Eigen::Index n_used = static_cast<Eigen::Index>(used.size());
-    if (n_used < m) return false;
-    if (n_used < r) {
-      Mat m_used_t(n_used, m);
-      for (Eigen::Index j = 0; j < n_used; ++j) m_used_t.row(j) = m_mat.col(used[j]).transpose();
-      Eigen::HouseholderQR<Mat> qr(m_used_t);
-      rt = lower_of(qr.matrixQR());
+  std::vector<Eigen::Index> used, unused;
+  used.reserve(r);
+  for (Eigen::Index j = 0; j < r; ++j) {
+    ((m_mat.col(j).array() == 0.0).all() ? unused : used).push_back(j);
+  }
+  const Eigen::Index n_used = static_cast<Eigen::Index>(used.size());
+  if (n_used < m) return false;
+  if (n_used < r) {
+    Mat m_used_t(n_used, m);
+    for (Eigen::Index j = 0; j < n_used; ++j) m_used_t.row(j) = m_mat.col(used[j]).transpose();
+    Eigen::HouseholderQR<Mat> qr(m_used_t);
+    rt = lower_of(qr.matrixQR());
+    if (z_basis == nullptr) {
       const Mat q_used = qr.householderQ();  // n_used x n_used
       zq = Mat::Zero(r, r);
       for (Eigen::Index j = 0; j < n_used; ++j) {
         for (Eigen::Index i = 0; i < n_used; ++i) zq(used[i], j) = q_used(i, j);
       }
       for (Eigen::Index j = 0; j < r - n_used; ++j) zq(unused[j], n_used + j) = 1.0;
-      return true;
+    } else {
+      zq.resize(z_basis->rows(), r);
+      for (Eigen::Index j = 0; j < n_used; ++j) zq.col(j) = z_basis->col(used[j]);
+      zq.leftCols(n_used).applyOnTheRight(qr.householderQ());
+      for (Eigen::Index j = 0; j < r - n_used; ++j) zq.col(n_used + j) = z_basis->col(unused[j]);
     }
+    return true;
   }
   Eigen::HouseholderQR<Mat> qr(m_mat.transpose());
   rt = lower_of(qr.matrixQR());
@@ -411,14 +430,13 @@ TallAnswer wide_level(const Mat& rt, const Mat& zq, const Vec& c, const Vec& x, 
     ans.ill_conditioned = true;
     return ans;
   }
-  Mat h1 = Mat::Zero(m, m);
-  h1.selfadjointView<Eigen::Lower>().rankUpdate(rt.transpose());  // R R' = rt' rt
+  Mat h1;
+  gram_of(rt, h1);  // R R' = rt' rt
   h1.diagonal().array() += lam;
   Eigen::LLT<Mat> llt(h1);
   if (llt.info() != Eigen::Success || !(trace > 0.0)) return ans;
-  Mat l_inv = Mat::Identity(m, m);
-  llt.matrixL().solveInPlace(l_inv);
-  const double bound = 1.0 / l_inv.squaredNorm() - lam;  // <= s_min²
+  Mat l_inv;
+  const double bound = 1.0 / lower_inverse(llt.matrixLLT(), &l_inv) - lam;  // <= s_min²
   if (!(bound > 1e-4 * trace && bound > floor_rank * floor_rank)) {
     ans.ill_conditioned = true;
     return ans;
@@ -441,7 +459,7 @@ TallAnswer wide_level(const Mat& rt, const Mat& zq, const Vec& c, const Vec& x, 
   };
   auto grad_of = [&h1, &g, lam, m, r](const Vec& y) {
     Vec grad = g;
-    grad.head(m).noalias() += h1.selfadjointView<Eigen::Lower>() * y.head(m);
+    grad.head(m).noalias() += h1 * y.head(m);
     grad.tail(r - m) += lam * y.tail(r - m);
     return grad;
   };
@@ -477,7 +495,7 @@ TallAnswer wide_level_damped(const Mat& rt, const Mat& zq, const Vec& c, const V
   const Eigen::Index m = rt.rows(), r = zq.cols();
   const double trace = rt.squaredNorm();  // |M|_F² >= s_max²
   if (!(lam > 0.0 && trace > 0.0 && (trace + lam) / lam <= kMaxHessianCondition)) return ans;
-  const double inv_sq = lower_inverse_squared_norm(rt);  // 1 / inv_sq <= s_min²
+  const double inv_sq = lower_inverse(rt, nullptr);  // 1 / inv_sq <= s_min²
   if (!std::isfinite(inv_sq)) return ans;
   const double margin = rank_margin(exact_rows);
   double s_max_bound = std::sqrt(trace);
@@ -529,11 +547,11 @@ TallAnswer wide_level_damped(const Mat& rt, const Mat& zq, const Vec& c, const V
     return j0;
   };
   auto grad_of = [&rt, &g, lam, m, r](const Vec& y) {  // H y + g, H = blockdiag(R R', 0) + lam
-    Mat h1 = Mat::Zero(m, m);
-    h1.selfadjointView<Eigen::Lower>().rankUpdate(rt.transpose());  // R R' = rt' rt
+    Mat h1;
+    gram_of(rt, h1);  // R R' = rt' rt
     h1.diagonal().array() += lam;
     Vec grad = g;
-    grad.head(m).noalias() += h1.selfadjointView<Eigen::Lower>() * y.head(m);
+    grad.head(m).noalias() += h1 * y.head(m);
     grad.tail(r - m) += lam * y.tail(r - m);
     return grad;
   };
