@@ -10,8 +10,8 @@ the user's levels.  New policies are new functions in :data:`POLICIES`.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -137,10 +137,16 @@ def promoted_levels(
 def _at_level(promotion: Promotion, level: int) -> Promotion:
     """``dataclasses.replace(promotion, level=level)`` without its field-by-field re-init (a
     fifth of pass 2's Python time on pick-a-book): the same fields, ``level`` set."""
-    placed = object.__new__(type(promotion))
-    placed.__dict__.update(promotion.__dict__)
-    object.__setattr__(placed, "level", level)
-    return placed
+    return _promotion_of({**promotion.__dict__, "level": level})
+
+
+def _promotion_of(fields: dict[str, Any]) -> Promotion:
+    """The :class:`Promotion` of ``fields`` (every field named) without the frozen
+    dataclass's ``__init__``, which sets its ten fields one ``object.__setattr__`` at a time
+    (about 2 µs a promotion, several promotions an update); equal to ``Promotion(**fields)``."""
+    promotion = object.__new__(Promotion)
+    promotion.__dict__.update(fields)
+    return promotion
 
 
 def find_promotions(
@@ -290,11 +296,12 @@ def find_promotions_compiled(
             kind, asked = result.state, result.delta
         else:
             kind, asked = STATES[outcome], corrected[c]
-        promotions.append(Promotion(
-            observer=oset.observers[i], obstacle_index=k, distance=float(state.distances[i, k]),
-            end_distance=float(end[c, k]), state=kind, delta=delta[c],
-            corrected=asked + obstacle_motion[k] if moved else asked,  # type: ignore[index]
-            jacobian=jacobian[c], normal=normals[c, k]))
+        promotions.append(_promotion_of({
+            "observer": oset.observers[i], "obstacle_index": k,
+            "distance": float(state.distances[i, k]), "end_distance": float(end[c, k]),
+            "state": kind, "delta": delta[c],
+            "corrected": asked + obstacle_motion[k] if moved else asked,  # type: ignore[index]
+            "level": -1, "jacobian": jacobian[c], "normal": normals[c, k]}))
     return promotions
 
 
@@ -389,4 +396,6 @@ def second_pass(first: HierarchyProblem, promotions: Sequence[Promotion],
     above, between = len(promoted), len(self_levels)
     user_levels = (*range(above, above + keep),
                    *range(above + keep + between, above + between + len(user)))
-    return SecondPass(replace(first, levels=levels), tuple(placed), user_levels)
+    problem = HierarchyProblem(levels, first.lower, first.upper, first.damping,
+                               first.inequalities)  # dataclasses.replace, without its lookups
+    return SecondPass(problem, tuple(placed), user_levels)

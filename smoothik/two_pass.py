@@ -20,6 +20,7 @@ The paper is pass 1, the observers and pass 2. The guard and the refinement are 
 from __future__ import annotations
 
 import math
+import operator
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -473,7 +474,8 @@ class IK:
 def _same_objects(cached: Sequence[object], given: Sequence[object]) -> bool:
     """Whether ``given`` holds the very objects of ``cached``, in order (identity, not value:
     frozen inputs, so the same objects mean the same data)."""
-    return len(cached) == len(given) and all(a is b for a, b in zip(cached, given, strict=True))
+    # map(operator.is_): the comparison loop in C, about a fifth of a generator's time.
+    return len(cached) == len(given) and all(map(operator.is_, cached, given))
 
 
 def _failed(ctx: UpdateContext, corrected: tuple[EffectorCorrection, ...],
