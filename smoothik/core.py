@@ -40,6 +40,7 @@ import numpy as np
 
 from smoothik.errors import UnknownName
 from smoothik.problem import LinearInequalities
+from smoothik.records import frozen_record
 
 if TYPE_CHECKING:
     from smoothik.hierarchy import HierarchySolver
@@ -214,8 +215,9 @@ def _solution(solver: HierarchySolver, out: tuple[Any, ...],
             if how not in ("solved", "solved_fallback"):
                 status[k] = how
         names = tuple(status)
-    return HierarchySolution(x=x, residuals=residuals, status=names, iterations=iters,
-                             solve_time_s=times, ranks=ranks)
+    return frozen_record(HierarchySolution, {"x": x, "residuals": residuals, "status": names,
+                                             "iterations": iters, "solve_time_s": times,
+                                             "ranks": ranks})
 
 
 def solve_compiled(

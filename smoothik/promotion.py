@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -29,6 +29,7 @@ from smoothik.observers import (
     observer_motion,
 )
 from smoothik.problem import HierarchyProblem, LevelRows
+from smoothik.records import frozen_record
 from smoothik.robot import Kinematics
 from smoothik.selfcollision import SelfPass, SelfPromotion
 from smoothik.viscosity import ViscosityLaw
@@ -137,16 +138,7 @@ def promoted_levels(
 def _at_level(promotion: Promotion, level: int) -> Promotion:
     """``dataclasses.replace(promotion, level=level)`` without its field-by-field re-init (a
     fifth of pass 2's Python time on pick-a-book): the same fields, ``level`` set."""
-    return _promotion_of({**promotion.__dict__, "level": level})
-
-
-def _promotion_of(fields: dict[str, Any]) -> Promotion:
-    """The :class:`Promotion` of ``fields`` (every field named) without the frozen
-    dataclass's ``__init__``, which sets its ten fields one ``object.__setattr__`` at a time
-    (about 2 µs a promotion, several promotions an update); equal to ``Promotion(**fields)``."""
-    promotion = object.__new__(Promotion)
-    promotion.__dict__.update(fields)
-    return promotion
+    return frozen_record(Promotion, {**promotion.__dict__, "level": level})
 
 
 def find_promotions(
@@ -296,7 +288,7 @@ def find_promotions_compiled(
             kind, asked = result.state, result.delta
         else:
             kind, asked = STATES[outcome], corrected[c]
-        promotions.append(_promotion_of({
+        promotions.append(frozen_record(Promotion, {
             "observer": oset.observers[i], "obstacle_index": k,
             "distance": float(state.distances[i, k]), "end_distance": float(end[c, k]),
             "state": kind, "delta": delta[c],

@@ -38,6 +38,7 @@ from smoothik.observers import Observer, ObserverSet, observe_at
 from smoothik.options import Avoidance, Safeguards, SolverOptions
 from smoothik.problem import HierarchyProblem
 from smoothik.promotion import Promotion, SecondPass, promotions_after, second_pass
+from smoothik.records import frozen_record
 from smoothik.refine import Refiner, TopLevel
 from smoothik.robot import Kinematics, Robot
 from smoothik.selfcollision import SelfCollision, SelfPromotion
@@ -300,12 +301,14 @@ class IK:
                              top)
         clock.lap("integrate")
         user_levels = list(pass2.user_levels if pass2 else range(len(ctx.levels)))
-        return StepResult(
-            landing.q, landing.dq, landing.solution, first, second,
-            pass2.promoted if pass2 else (), corrected, ctx.state.distances,
-            landing.solution.residuals[user_levels], clock.done(), step_scale=landing.scale,
-            outside_limits=ctx.outside_limits, self_distances=ctx.self_distances,
-            self_promoted=tuple(self_promoted), problems=tuple(problems))
+        return frozen_record(StepResult, {
+            "q": landing.q, "dq": landing.dq, "solution": landing.solution, "first": first,
+            "second": second, "promoted": pass2.promoted if pass2 else (),
+            "corrected_effectors": corrected, "observer_distances": ctx.state.distances,
+            "user_residuals": landing.solution.residuals[user_levels],
+            "timings": clock.done(), "ok": True, "failure": None, "step_scale": landing.scale,
+            "outside_limits": ctx.outside_limits, "self_distances": ctx.self_distances,
+            "self_promoted": tuple(self_promoted), "problems": tuple(problems)})
 
     def build_problem(
         self,
