@@ -16,6 +16,7 @@ import numpy as np
 from smoothik.errors import InvalidInput
 from smoothik.geometry import ObstacleBatch
 from smoothik.observers import ObserverSet, ObserverState, observe, placements
+from smoothik.records import frozen_record
 from smoothik.robot import Kinematics
 from smoothik.selfcollision import SelfCollision, SelfPass
 from smoothik.tasks.base import Level
@@ -85,9 +86,12 @@ class UpdateContext:
             start_distances = observe(observers, kin, before, frames).distances
         self_pass = (SelfPass(self_collision, kin, core=core) if self_collision is not None
                      else None)
-        return cls(kin.q, kin, levels, bounds[0], bounds[1], obstacles, observers, state,
-                   obstacle_motion, start_distances, self_pass, avoid, mode == "hard",
-                   outside_limits)
+        return frozen_record(cls, {
+            "q": kin.q, "kin": kin, "levels": levels, "lower": bounds[0], "upper": bounds[1],
+            "obstacles": obstacles, "observers": observers, "state": state,
+            "obstacle_motion": obstacle_motion, "start_distances": start_distances,
+            "self_pass": self_pass, "avoid": avoid, "hard_only": mode == "hard",
+            "outside_limits": outside_limits})
 
     @property
     def start(self) -> np.ndarray:

@@ -5,9 +5,9 @@ A frozen dataclass's generated ``__init__`` sets each field through ``object.__s
 than a compiled kernel call.  :func:`frozen_record` fills the instance's ``__dict__`` in one
 update instead; the record is the one ``cls(**fields)`` makes (the same fields, equal, as
 frozen).  Only for the package's own dataclasses without ``__post_init__`` or ``__slots__``,
-every field named: :class:`~smoothik.StepResult`, :class:`~smoothik.HierarchySolution` and
-:class:`~smoothik.promotion.Promotion` (tests/test_records.py checks each against its
-``__init__``).
+every field named: :class:`~smoothik.StepResult`, :class:`~smoothik.HierarchySolution`,
+:class:`~smoothik.promotion.Promotion` and :class:`~smoothik.context.UpdateContext`
+(tests/test_records.py checks each against its ``__init__``).
 """
 
 from __future__ import annotations

@@ -10,16 +10,17 @@ import numpy as np
 import pytest
 
 import smoothik as sik
+from smoothik.context import UpdateContext
 from smoothik.hierarchy import HierarchySolution
 from smoothik.promotion import Promotion
 from smoothik.records import frozen_record
 from smoothik.scenes.chain import chain_observers
 
-FAST_RECORDS = (sik.StepResult, HierarchySolution, Promotion)
+FAST_RECORDS = (sik.StepResult, HierarchySolution, Promotion, UpdateContext)
 
 
-def _chain_result(chain15: sik.Robot, core: str) -> sik.StepResult:
-    """An update of the chain that promotes an observer (so pass 2 runs)."""
+def _chain_result(chain15: sik.Robot, core: str) -> tuple[sik.StepResult, UpdateContext]:
+    """An update of the chain that promotes an observer (so pass 2 runs), and its context."""
     levels = [sik.Level([sik.PositionTask("tip", [0.15, 0.30, 0.0], gain=0.5, max_step=0.02)]),
               sik.Level([sik.PostureTask(np.zeros(15), gain=0.05)])]
     obstacles = [sik.Sphere([0.55, 0.35, 0.0], 0.15, zone=0.1)]
@@ -28,7 +29,7 @@ def _chain_result(chain15: sik.Robot, core: str) -> sik.StepResult:
     for _ in range(60):
         result = ik.step(q, levels, obstacles, chain_observers())
         if result.promoted:
-            return result
+            return result, ik._context(q, levels, obstacles, chain_observers(), None, None)
         q = result.q
     raise AssertionError("the chain must promote an observer within 60 updates")
 
@@ -48,8 +49,8 @@ def test_fast_record_classes_have_a_plain_init(cls: type) -> None:
 
 @pytest.mark.parametrize("core", ["compiled", "python"])
 def test_records_of_an_update_are_those_of_their_init(chain15: sik.Robot, core: str) -> None:
-    result = _chain_result(chain15, core)
-    records: list[Any] = [result, result.first, result.second, *result.promoted]
+    result, context = _chain_result(chain15, core)
+    records: list[Any] = [result, result.first, result.second, *result.promoted, context]
     assert all(r is not None for r in records)
     for record in records:
         cls = type(record)
