@@ -239,6 +239,28 @@ def test_corner_of_two_hard_obstacles_is_left_by_projections() -> None:
     np.testing.assert_array_equal(result.eta, [1.0, 1.0])
 
 
+def test_the_safety_projection_takes_read_only_normals() -> None:
+    # The exact projection runs on daqp, whose binding refuses read-only buffers: frozen
+    # normals (a caller's) must give the same correction as a fresh array, not fall back to
+    # the pushes.  Random corners of 2-3 half-spaces, most of which need the projection.
+    rng = np.random.default_rng(0)
+    projected = 0
+    for _ in range(200):
+        planes = [HalfSpace(rng.normal(size=3), rng.normal(scale=0.05), zone=0.1)
+                  for _ in range(int(rng.integers(2, 4)))]
+        p, delta = rng.normal(scale=0.1, size=3), rng.normal(scale=0.1, size=3)
+        d0, d1, n = (np.array(v) for v in zip(*(end_state(o, p, delta) for o in planes),
+                                              strict=True))
+        fresh = correct(delta, d0, d1, n, 0.1)
+        frozen = n.copy()
+        frozen.setflags(write=False)
+        got = correct(delta, d0, d1, frozen, 0.1)
+        np.testing.assert_array_equal(got.delta, fresh.delta)
+        assert got.pushes == fresh.pushes
+        projected += fresh.pushes > 0
+    assert projected > 50
+
+
 def test_hard_only_ignores_zones_but_not_obstacles() -> None:
     p, delta = np.array([0.0, 0.0, 0.66]), np.array([0.0, 0.0, -0.06])
     np.testing.assert_array_equal(correct_displacement(p, delta, BALL, hard_only=True), delta)
