@@ -320,9 +320,8 @@ def _project(shift: FloatArray, nrm: FloatArray, bound: FloatArray
     # daqp's binding refuses read-only buffers: a caller's frozen normals would raise below
     # and silently leave the exact projection to the pushes (1 117 of 3 000 random corners).
     nrm_c = np.require(nrm, np.float64, ("C", "W"))
-    bound_c = np.require(bound, np.float64, ("C", "W"))
     try:
-        x, _, flag, info = daqp.solve(_EYE3, -shift, nrm_c, np.full(k, np.inf), bound_c,
+        x, _, flag, info = daqp.solve(_EYE3, -shift, nrm_c, np.full(k, np.inf), bound,
                                       np.zeros(k, dtype=np.intc), **_DAQP_OPTIONS)
     except Exception:  # noqa: BLE001 - a failed projection falls back to the pushes
         return None

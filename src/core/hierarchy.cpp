@@ -153,6 +153,30 @@ void svd_of(const Mat& m_mat, Mat& u, Vec& s, Mat& v) {
 }
 
 // M = U diag(s) V' with U thin (m x min(m, r)), V full (r x r), s sorted down; returns
+// The columns of M that are exactly zero (`unused`: null directions as they are) and the
+// others (`used`), each in order.
+void split_zero_columns(const Mat& m_mat, std::vector<Eigen::Index>& used,
+                        std::vector<Eigen::Index>& unused) {
+  used.reserve(m_mat.cols());
+  for (Eigen::Index j = 0; j < m_mat.cols(); ++j) {
+    ((m_mat.col(j).array() == 0.0).all() ? unused : used).push_back(j);
+  }
+}
+
+// The r x r basis [P_u B, P_0] of a basis B of the used coordinates (n_used x n_used): B's
+// columns on the used rows, then the unit vectors of the unused ones.
+Mat embed_used(const Mat& b_used, const std::vector<Eigen::Index>& used,
+               const std::vector<Eigen::Index>& unused) {
+  const Eigen::Index n_used = static_cast<Eigen::Index>(used.size());
+  const Eigen::Index r = n_used + static_cast<Eigen::Index>(unused.size());
+  Mat basis = Mat::Zero(r, r);
+  for (Eigen::Index j = 0; j < n_used; ++j) {
+    for (Eigen::Index i = 0; i < n_used; ++i) basis(used[i], j) = b_used(i, j);
+  }
+  for (Eigen::Index j = 0; j < r - n_used; ++j) basis(unused[j], n_used + j) = 1.0;
+  return basis;
+}
+
 // zv = Z V (n x r), Z the null-space basis of the levels above (nullptr: Z = I, n = r).
 //
 // A wide M (the usual level: a few rows, many free directions) goes through the QR of M'
@@ -168,10 +192,7 @@ void level_decompose(const Mat& m_mat, const Mat* z_basis, Mat& u, Vec& s, Mat& 
   const Eigen::Index m = m_mat.rows(), r = m_mat.cols();
   if (z_basis == nullptr && m > 0) {
     std::vector<Eigen::Index> used, unused;
-    used.reserve(r);
-    for (Eigen::Index j = 0; j < r; ++j) {
-      ((m_mat.col(j).array() == 0.0).all() ? unused : used).push_back(j);
-    }
+    split_zero_columns(m_mat, used, unused);
     const Eigen::Index n_used = static_cast<Eigen::Index>(used.size());
     if (n_used > 0 && n_used < r) {
       Mat m_used(m, n_used);
@@ -185,11 +206,7 @@ void level_decompose(const Mat& m_mat, const Mat* z_basis, Mat& u, Vec& s, Mat& 
       s.head(k_used) = s_used;
       u = Mat::Zero(m, k);
       u.leftCols(k_used) = u_used.leftCols(k_used);
-      zv = Mat::Zero(r, r);
-      for (Eigen::Index j = 0; j < n_used; ++j) {
-        for (Eigen::Index i = 0; i < n_used; ++i) zv(used[i], j) = v_used(i, j);
-      }
-      for (Eigen::Index j = 0; j < r - n_used; ++j) zv(unused[j], n_used + j) = 1.0;
+      zv = embed_used(v_used, used, unused);
       return;
     }
   }
@@ -370,10 +387,7 @@ bool wide_qr(const Mat& m_mat, const Mat* z_basis, Mat& rt, Mat& zq) {
     return qr.topRows(m).triangularView<Eigen::Upper>().toDenseMatrix().transpose();
   };
   std::vector<Eigen::Index> used, unused;
-  used.reserve(r);
-  for (Eigen::Index j = 0; j < r; ++j) {
-    ((m_mat.col(j).array() == 0.0).all() ? unused : used).push_back(j);
-  }
+  split_zero_columns(m_mat, used, unused);
   const Eigen::Index n_used = static_cast<Eigen::Index>(used.size());
   if (n_used < m) return false;
   if (n_used < r) {
@@ -382,12 +396,7 @@ bool wide_qr(const Mat& m_mat, const Mat* z_basis, Mat& rt, Mat& zq) {
     Eigen::HouseholderQR<Mat> qr(m_used_t);
     rt = lower_of(qr.matrixQR());
     if (z_basis == nullptr) {
-      const Mat q_used = qr.householderQ();  // n_used x n_used
-      zq = Mat::Zero(r, r);
-      for (Eigen::Index j = 0; j < n_used; ++j) {
-        for (Eigen::Index i = 0; i < n_used; ++i) zq(used[i], j) = q_used(i, j);
-      }
-      for (Eigen::Index j = 0; j < r - n_used; ++j) zq(unused[j], n_used + j) = 1.0;
+      zq = embed_used(qr.householderQ(), used, unused);  // Q_u is n_used x n_used
     } else {
       zq.resize(z_basis->rows(), r);
       for (Eigen::Index j = 0; j < n_used; ++j) zq.col(j) = z_basis->col(used[j]);
