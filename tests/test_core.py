@@ -72,8 +72,11 @@ def _level_objectives(levels: Any, damping: float, x: np.ndarray) -> np.ndarray:
 
 
 def _compare(problem: tuple[Any, ...], dq_tol: float, relative: bool,
-             objective_tol: float | None = None) -> None:
+             objective_tol: float | None = None, exact: np.ndarray | None = None) -> None:
     """The compiled answer against the reference's: statuses, ranks, Δq, residuals, bounds.
+
+    ``exact``: the problem's answer computed in high precision (:func:`_exact_hierarchy`); Δq is
+    then held to it instead of to the reference's Δq, whose own rounding it measures.
 
     ``objective_tol``: where a residual differs by more than RES_TOL, accept it when every
     level's objective agrees to ``objective_tol`` (relative to max(1, f)).  For the scenes'
@@ -91,7 +94,12 @@ def _compare(problem: tuple[Any, ...], dq_tol: float, relative: bool,
     assert _same_statuses(ref.status, got.status), (ref.status, got.status)
     assert ref.ranks == got.ranks
     scale = max(1.0, float(np.abs(ref.x).max())) if relative else 1.0
-    assert np.abs(got.x - ref.x).max() <= dq_tol * scale
+    if exact is None:
+        assert np.abs(got.x - ref.x).max() <= dq_tol * scale
+    else:
+        assert np.abs(got.x - exact).max() <= dq_tol * scale, (
+            np.abs(got.x - exact).max() / scale, "the reference's error:",
+            np.abs(ref.x - exact).max() / scale)
     residuals_agree = np.all(np.abs(got.residuals - ref.residuals)
                              <= RES_TOL * np.maximum(1.0, ref.residuals))
     if not residuals_agree and objective_tol is not None:
@@ -370,7 +378,41 @@ def test_both_cores_agree_on_ill_conditioned_wide_levels(seed: int, ratio: float
     if seed % 4 == 3:
         ineq = LinearInequalities(rng.standard_normal((2, n)), np.full(2, -0.05),
                                   np.full(2, 0.05))
-    _compare((levels, lower, upper, damping, ineq, 1e-9), 1e-9, relative=True)
+    # Unbounded, the answer is the closed form, computable in 40 digits: at a condition of 1e8
+    # each core's rounding reaches about 1e-9 relative (the reference's 2e-9 on seed 1), so the
+    # compiled answer is held to the exact one rather than to the reference's rounding.
+    exact = _exact_hierarchy(levels, damping) if lower is None else None
+    _compare((levels, lower, upper, damping, ineq, 1e-9), 1e-9, relative=True, exact=exact)
+
+
+def _exact_hierarchy(levels: list[tuple[Any, ...]], damping: float,
+                     digits: int = 40) -> np.ndarray:
+    """The answer of an unbounded hierarchy of full-rank levels in ``digits`` decimal digits
+    (mpmath): level k's step y minimises ``‖√W (A (x + Z y) − b)‖² + λ ‖x + Z y‖²`` in the
+    null space Z of the levels above, which it then leaves as the null space of ``√W A Z``."""
+    import mpmath
+
+    with mpmath.workdps(digits):
+        n = np.asarray(levels[0][0]).shape[1]
+        x = mpmath.zeros(n, 1)
+        z = mpmath.eye(n)
+        for level in levels:
+            a = np.asarray(level[0], dtype=float)
+            w = np.broadcast_to(np.asarray(level[2] if len(level) > 2 else 1.0, dtype=float),
+                                (a.shape[0],))
+            sqrt_w = mpmath.diag([mpmath.sqrt(mpmath.mpf(v)) for v in w])
+            a_mp = mpmath.matrix(a.tolist())
+            m_mat = sqrt_w * a_mp * z
+            c = sqrt_w * (mpmath.matrix(np.asarray(level[1], dtype=float).tolist()) - a_mp * x)
+            hessian = m_mat.T * m_mat + damping * mpmath.eye(z.cols)
+            y = mpmath.lu_solve(hessian, m_mat.T * c - damping * (z.T * x))
+            x = x + z * y
+            rank = min(m_mat.rows, m_mat.cols)
+            if rank == z.cols:
+                break  # no freedom left: the levels below cannot move x
+            q, _ = mpmath.qr(m_mat.T, mode="full")  # its last columns span the null space
+            z = z * q[:, rank:]
+        return np.array([float(x[i]) for i in range(n)])
 
 
 @needs_core

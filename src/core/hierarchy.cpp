@@ -77,6 +77,97 @@ struct Limits {
   }
 };
 
+// The Householder QR of a level-sized matrix (a few dozen rows, a dozen columns), M = Q R, in
+// Eigen's layout and with Eigen's reflectors (makeHouseholder's sign and scaling): R on and above
+// the diagonal, reflector k's essential part v_k below it, its coefficient tau_k, and
+// Q = H_0 H_1 ... with H_k = I - tau_k [1; v_k] [1; v_k]' acting on rows k and below.  Written
+// out, with Q formed and applied by the same loops, because at these sizes Eigen's kernels
+// spend about as many instructions again on setting up their per-column block expressions and
+// matrix-vector products as on the arithmetic.
+class SmallQR {
+ public:
+  explicit SmallQR(Mat a) : qr_(std::move(a)) { factor(); }
+  const Mat& matrixQR() const { return qr_; }
+
+  // Q itself (rows x rows).
+  Mat q() const {
+    Mat q = Mat::Identity(qr_.rows(), qr_.rows());
+    // From the last reflector back: H_k then touches only the block Q(k:, k:).
+    for (Eigen::Index k = tau_.size() - 1; k >= 0; --k) {
+      for (Eigen::Index j = k; j < q.cols(); ++j) reflect(k, q.col(j).data());
+    }
+    return q;
+  }
+
+  // b <- b Q (b has rows() columns), applied column by column: contiguous columns of b.
+  template <class Block>
+  void apply_on_the_right(Block&& b) const {
+    const Eigen::Index rows = qr_.rows();
+    Vec w(b.rows());
+    for (Eigen::Index k = 0; k < tau_.size(); ++k) {
+      const double tau = tau_[k];
+      if (tau == 0.0) continue;
+      const double* v = qr_.col(k).data();
+      // w = b [1; v_k] on columns k and after; then b -= tau w [1; v_k]'.  (Assigned as
+      // a block: w never resizes.)
+      w.head(w.size()) = b.col(k);
+      for (Eigen::Index j = k + 1; j < rows; ++j) w += v[j] * b.col(j);
+      w *= tau;
+      b.col(k) -= w;
+      for (Eigen::Index j = k + 1; j < rows; ++j) b.col(j) -= v[j] * w;
+    }
+  }
+
+  // Q' d.
+  Vec apply_transpose(Vec d) const {
+    for (Eigen::Index k = 0; k < tau_.size(); ++k) reflect(k, d.data());
+    return d;
+  }
+
+ private:
+  // x <- H_k x for a column x of rows() entries.
+  void reflect(Eigen::Index k, double* x) const {
+    const double tau = tau_[k];
+    if (tau == 0.0) return;
+    const double* v = qr_.col(k).data();
+    double w = x[k];
+    for (Eigen::Index i = k + 1; i < qr_.rows(); ++i) w += v[i] * x[i];
+    w *= tau;
+    x[k] -= w;
+    for (Eigen::Index i = k + 1; i < qr_.rows(); ++i) x[i] -= w * v[i];
+  }
+
+  void factor() {
+    const Eigen::Index rows = qr_.rows(), cols = qr_.cols();
+    const Eigen::Index size = std::min(rows, cols);
+    tau_.resize(size);
+    // makeHouseholder's threshold: a tail this small is taken as zero (no reflection).
+    constexpr double kTiny = std::numeric_limits<double>::min();
+    for (Eigen::Index k = 0; k < size; ++k) {
+      double* v = qr_.col(k).data();
+      double tail_sq = 0.0;
+      for (Eigen::Index i = k + 1; i < rows; ++i) tail_sq += v[i] * v[i];
+      const double c0 = v[k];
+      double tau = 0.0, beta = c0;
+      if (tail_sq <= kTiny) {
+        for (Eigen::Index i = k + 1; i < rows; ++i) v[i] = 0.0;
+      } else {
+        beta = std::sqrt(c0 * c0 + tail_sq);
+        if (c0 >= 0.0) beta = -beta;
+        const double scale = 1.0 / (c0 - beta);
+        for (Eigen::Index i = k + 1; i < rows; ++i) v[i] *= scale;
+        tau = (beta - c0) / beta;
+      }
+      tau_[k] = tau;
+      v[k] = beta;
+      for (Eigen::Index j = k + 1; j < cols; ++j) reflect(k, qr_.col(j).data());
+    }
+  }
+
+  Mat qr_;
+  Vec tau_;
+};
+
 // The SVD of M (rows >= cols), U thin: the eigenvectors of M'M give V nearly, several times
 // cheaper than a Jacobi SVD, and one-sided Jacobi rotations on the columns of M V finish it.
 // The squares alone would lose the small singular values (their error is eps s_max² in s²,
@@ -211,16 +302,16 @@ void level_decompose(const Mat& m_mat, const Mat* z_basis, Mat& u, Vec& s, Mat& 
     }
   }
   if (m < r) {
-    Eigen::HouseholderQR<Mat> qr(m_mat.transpose());
+    SmallQR qr(m_mat.transpose());
     const Mat rt = qr.matrixQR().topRows(m).triangularView<Eigen::Upper>().toDenseMatrix()
                        .transpose();  // m x m
     Mat w;
     svd_of(rt, u, s, w);
     if (z_basis == nullptr) {
-      zv = qr.householderQ();  // r x r
+      zv = qr.q();  // r x r
     } else {
       zv = *z_basis;
-      zv.applyOnTheRight(qr.householderQ());
+      qr.apply_on_the_right(zv);
     }
     zv.leftCols(m) = zv.leftCols(m) * w;
     return;
@@ -393,25 +484,25 @@ bool wide_qr(const Mat& m_mat, const Mat* z_basis, Mat& rt, Mat& zq) {
   if (n_used < r) {
     Mat m_used_t(n_used, m);
     for (Eigen::Index j = 0; j < n_used; ++j) m_used_t.row(j) = m_mat.col(used[j]).transpose();
-    Eigen::HouseholderQR<Mat> qr(m_used_t);
+    SmallQR qr(m_used_t);
     rt = lower_of(qr.matrixQR());
     if (z_basis == nullptr) {
-      zq = embed_used(qr.householderQ(), used, unused);  // Q_u is n_used x n_used
+      zq = embed_used(qr.q(), used, unused);  // Q_u is n_used x n_used
     } else {
       zq.resize(z_basis->rows(), r);
       for (Eigen::Index j = 0; j < n_used; ++j) zq.col(j) = z_basis->col(used[j]);
-      zq.leftCols(n_used).applyOnTheRight(qr.householderQ());
+      qr.apply_on_the_right(zq.leftCols(n_used));
       for (Eigen::Index j = 0; j < r - n_used; ++j) zq.col(n_used + j) = z_basis->col(unused[j]);
     }
     return true;
   }
-  Eigen::HouseholderQR<Mat> qr(m_mat.transpose());
+  SmallQR qr(m_mat.transpose());
   rt = lower_of(qr.matrixQR());
   if (z_basis == nullptr) {
-    zq = qr.householderQ();
+    zq = qr.q();
   } else {
     zq = *z_basis;
-    zq.applyOnTheRight(qr.householderQ());
+    qr.apply_on_the_right(zq);
   }
   return true;
 }
@@ -519,12 +610,12 @@ TallAnswer wide_level_damped(const Mat& rt, const Mat& zq, const Vec& c, const V
   Mat k_mat = Mat::Zero(2 * m, m);
   k_mat.topRows(m) = rt.triangularView<Eigen::Lower>();
   k_mat.bottomRows(m).diagonal().setConstant(sqrt_lam);
-  Eigen::HouseholderQR<Mat> qr(k_mat);
+  SmallQR qr(k_mat);
   const Vec zx = zq.transpose() * x;
   Vec d(2 * m);
   d.head(m) = c;
   d.tail(m) = -sqrt_lam * zx.head(m);
-  const Vec qd = qr.householderQ().transpose() * d;
+  const Vec qd = qr.apply_transpose(d);
   const Mat t_up = qr.matrixQR().topRows(m).triangularView<Eigen::Upper>();
   // g as wide_level's (the gradient at t = 0), for the null part and the optimality check.
   Vec g = lam * zx;
