@@ -238,18 +238,21 @@ def land(ctx: UpdateContext, problem: HierarchyProblem, solution: HierarchySolut
     def measured(q_try: np.ndarray) -> np.ndarray:
         return observe_at(ctx.observers, ctx.kin.robot, q_try, ctx.obstacles).distances
 
-    def safe_at(q_try: np.ndarray, landed: np.ndarray | None = None) -> bool:
-        """Whether ``q_try`` keeps every pair as allowed (``landed``: the observer–obstacle
-        distances there, when already measured)."""
-        if obstacles:
-            landed = measured(q_try) if landed is None else landed
-            if not (landed >= allowed).all():
-                return False
+    def self_safe_at(q_try: np.ndarray) -> bool:
+        """Whether ``q_try`` keeps every self-collision pair as allowed."""
         return (self_pass is None or allowed_self is None
                 or bool((self_pass.distances_at(q_try) >= allowed_self).all()))
 
+    def safe_at(q_try: np.ndarray) -> bool:
+        """Whether ``q_try`` keeps every pair as allowed."""
+        if obstacles and not (measured(q_try) >= allowed).all():
+            return False
+        return self_safe_at(q_try)
+
     landed = measured(q_next) if obstacles else None
-    if rows.obstacles is not None and landed is not None and not (landed >= allowed).all():
+    # The landing's observer–obstacle check, made once: the retry's test and the halving's.
+    clear = landed is None or bool((landed >= allowed).all())
+    if rows.obstacles is not None and landed is not None and not clear:
         # Second-order correction first (one more solve): tighten each close pair's row by
         # what the real motion lost against its linear prediction, so that only the pairs at
         # fault give way — halving the whole step would also halve the push of an observer a
@@ -266,9 +269,9 @@ def land(ctx: UpdateContext, problem: HierarchyProblem, solution: HierarchySolut
                 q_retry = integrate(retry.x)
                 landed_retry = measured(q_retry)
                 if (landed_retry >= allowed).all():
-                    solution, dq, q_next, landed = retry, retry.x, q_retry, landed_retry
+                    solution, dq, q_next, clear = retry, retry.x, q_retry, True
     # One halving loop for both checks, each landing measured once.
-    safe = safe_at(q_next, landed)
+    safe = clear and self_safe_at(q_next)
     scale, halvings = 1.0, 0
     while not safe and halvings < MAX_STEP_HALVINGS:
         scale *= 0.5
