@@ -96,7 +96,7 @@ class Kinematics:
             self._com_jacobian = pin.jacobianCenterOfMass(model, data, False).copy()
             self._com = data.com[0].copy()
         else:
-            self._com_jacobian = np.zeros((3, model.nv))
+            self._com_jacobian = robot._no_com_jacobian
             self._com = _NO_COM
 
     @property
@@ -133,7 +133,8 @@ class Kinematics:
 
     @property
     def com_jacobian(self) -> np.ndarray:
-        """(3, nv) Jacobian of the centre of mass (zeros unless computed ``with_com``)."""
+        """(3, nv) Jacobian of the centre of mass; without ``with_com``, zeros (one read-only
+        array of the robot's, shared)."""
         self._check()
         return self._com_jacobian
 
@@ -242,6 +243,10 @@ class Robot:
         self._frame_ids = {name: i for i, name in enumerate(self.frame_names)}
         # Counts the computations on ``data``: a Kinematics of an earlier one is stale.
         self._kinematics_generation = 0
+        # The centre of mass Jacobian of kinematics computed without it: read-only zeros,
+        # shared (not allocated by every update and refinement).
+        self._no_com_jacobian = np.zeros((3, model.nv))
+        self._no_com_jacobian.setflags(write=False)
         # frame index -> (nv,) support mask (frame_support), filled as frames are asked for.
         self._frame_supports: dict[int, np.ndarray] = {}
         self.q0 = pin.neutral(model) if q0 is None else self.validate_q(q0, "q0").copy()
@@ -274,6 +279,7 @@ class Robot:
     def __setstate__(self, state: dict[str, object]) -> None:
         self.__dict__.update(state)
         self._make_placement_views()
+        self._no_com_jacobian.setflags(write=False)  # unpickled arrays are writable
         # Making a view computes kinematics on the data: a Kinematics unpickled with this
         # robot no longer holds what the data does.
         self._kinematics_generation += 1
