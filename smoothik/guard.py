@@ -29,6 +29,7 @@ from smoothik.geometry import ObstacleBatch
 from smoothik.hierarchy import HierarchySolution
 from smoothik.observers import ObserverSet, ObserverState, cross, observe_at
 from smoothik.problem import HierarchyProblem, LinearInequalities
+from smoothik.records import frozen_record
 from smoothik.robot import Kinematics
 
 __all__ = [
@@ -102,7 +103,9 @@ def approach_rows(oset: ObserverSet, kin: Kinematics, state: ObserverState,
         if found is None:
             return None
         i_obs, k_obs, rows, lower = found
-        return ApproachRows(LinearInequalities.unchecked(rows, lower), i_obs, k_obs)
+        return frozen_record(ApproachRows, {
+            "limits": LinearInequalities.unchecked(rows, lower), "observer_index": i_obs,
+            "obstacle_index": k_obs})
     i_obs, k_obs = close_pairs(state, obstacles, reach)
     if not i_obs.size:
         return None
@@ -181,7 +184,8 @@ def guard_rows(ctx: UpdateContext) -> GuardRows:
     if self_rows is not None:
         held = self_rows.held_at(start)
         inequalities = held if inequalities is None else inequalities.stacked(held)
-    return GuardRows(rows, self_rows, inequalities)
+    return frozen_record(GuardRows, {"obstacles": rows, "self_pairs": self_rows,
+                                     "inequalities": inequalities})
 
 
 @dataclass(frozen=True)
@@ -229,7 +233,7 @@ def land(ctx: UpdateContext, problem: HierarchyProblem, solution: HierarchySolut
     dq = solution.x
     q_next = integrate(dq)
     if not (obstacles or self_pairs):
-        return Landing(q_next, dq, solution)
+        return frozen_record(Landing, {"q": q_next, "dq": dq, "solution": solution, "scale": 1.0})
     allowed = np.minimum(ctx.state.distances, -PENETRATION_TOL_M) - _ROUNDING_M
     self_pass = ctx.self_pass if self_pairs else None
     allowed_self = (np.minimum(self_pass.state.distances, -PENETRATION_TOL_M) - _ROUNDING_M
@@ -281,7 +285,7 @@ def land(ctx: UpdateContext, problem: HierarchyProblem, solution: HierarchySolut
     if not safe:
         scale, q_next = 0.0, ctx.q.copy()
     if scale == 1.0:
-        return Landing(q_next, dq, solution)
+        return frozen_record(Landing, {"q": q_next, "dq": dq, "solution": solution, "scale": 1.0})
     dq = scale * dq  # report what is applied, not what was solved
     return Landing(q_next, dq, _applied(solution, problem, dq), scale)
 

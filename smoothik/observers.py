@@ -26,6 +26,7 @@ from smoothik.geometry import (
     Sphere,
 )
 from smoothik.geometry.query import packed_coal_parameters
+from smoothik.records import frozen_record
 from smoothik.robot import Kinematics, Robot, homogeneous_of
 
 OBSERVER_MOTIONS = ("jacobian", "exact")
@@ -215,8 +216,10 @@ def _measure_native(oset: ObserverSet, obstacles: ObstacleBatch, oMf: object) ->
     native = obstacles.native_kernel
     others = oset.other_index
     if not others.size:
-        return ObserverState(*native.observe_spheres(
-            oMf, oset.frame_ids[s], oset.sphere_centres_local, oset.radii[s]))
+        anchors, local, dist, normals = native.observe_spheres(
+            oMf, oset.frame_ids[s], oset.sphere_centres_local, oset.radii[s])
+        return frozen_record(ObserverState, {"anchors": anchors, "local_anchors": local,
+                                             "distances": dist, "normals": normals})
     # Spheres and other shapes: the spheres in their rows of the whole set's arrays, the
     # others through coal, as the reference measures them, on their own frames' placements
     # (sliced as _placements slices them: the same arithmetic).
@@ -229,7 +232,8 @@ def _measure_native(oset: ObserverSet, obstacles: ObstacleBatch, oMf: object) ->
             oMf, *oset.coal_shapes, others, query.request.gjk_tolerance,
             query.epa_tolerances, anchors, local, dist, normals)
         if not left:
-            return ObserverState(anchors, local, dist, normals)
+            return frozen_record(ObserverState, {"anchors": anchors, "local_anchors": local,
+                                                 "distances": dist, "normals": normals})
         # No normal from coal, or a failed query: the reference's own handling.
         others = others[left]
     for i, h in zip(others, homogeneous_of(oMf, oset.frame_ids[others]), strict=True):

@@ -130,7 +130,7 @@ def promoted_levels(
         else:
             A = np.vstack([p.normal @ p.jacobian for p in group])
             b = np.array([p.normal @ p.corrected for p in group])
-        blocks.append(LevelRows(A, b))
+        blocks.append(frozen_record(LevelRows, {"A": A, "b": b, "w": 1.0}))
         placed += [_at_level(p, level) for p in group]
     return blocks, placed
 
@@ -388,6 +388,8 @@ def second_pass(first: HierarchyProblem, promotions: Sequence[Promotion],
     above, between = len(promoted), len(self_levels)
     user_levels = (*range(above, above + keep),
                    *range(above + keep + between, above + between + len(user)))
-    problem = HierarchyProblem(levels, first.lower, first.upper, first.damping,
-                               first.inequalities)  # dataclasses.replace, without its lookups
-    return SecondPass(problem, tuple(placed), user_levels)
+    problem = frozen_record(HierarchyProblem, {  # dataclasses.replace, without its lookups
+        "levels": levels, "lower": first.lower, "upper": first.upper, "damping": first.damping,
+        "inequalities": first.inequalities})
+    return frozen_record(SecondPass, {"problem": problem, "promoted": tuple(placed),
+                                      "user_levels": user_levels})

@@ -23,6 +23,7 @@ from smoothik.hierarchy import HierarchySolver
 from smoothik.limits import JointLimits
 from smoothik.observers import ObserverSet, observe
 from smoothik.problem import HierarchyProblem, LevelRows, LinearInequalities
+from smoothik.records import frozen_record
 from smoothik.robot import Kinematics, Robot
 from smoothik.stack import Stack, level_items
 from smoothik.tasks.base import Level
@@ -52,7 +53,8 @@ class TopLevel:
         """The highest level with tasks (empty levels are skipped, as the solver does), its
         error and Jacobian read from the rows pass 1 was built from (``A = J``)."""
         k = next(k for k, lv in enumerate(levels) if lv.tasks)  # validate_levels: one has
-        return cls(levels[k], stack.errors[k], stack.levels[k].A)
+        return frozen_record(cls, {"level": levels[k], "error": stack.errors[k],
+                                   "jacobian": stack.levels[k].A})
 
 
 @dataclass(frozen=True)

@@ -26,6 +26,7 @@ from smoothik.errors import EmptyStack, InvalidInput, ShapeMismatch
 from smoothik.geometry import MovingObstacle, Obstacle, ObstacleBatch
 from smoothik.geometry.checks import readonly
 from smoothik.problem import LevelRows
+from smoothik.records import frozen_record
 from smoothik.robot import Kinematics, Robot
 from smoothik.tasks.base import Level, Task
 from smoothik.tasks.specs import task_spec
@@ -112,9 +113,12 @@ def _compiled_stack(levels: Sequence[Level], kin: Kinematics) -> Stack:
             point = (points[n] if point.local is None
                      else kin.point_position(point.frame, point.local))
             n += 1
-        refs.append(EffectorRef(task, k, row, point))
-    return Stack(tuple(LevelRows(A, b, w) for A, b, w, _ in rows_of_levels), tuple(refs),
-                 tuple(e for *_, e in rows_of_levels))
+        refs.append(frozen_record(EffectorRef, {"task": task, "level": k, "row": row,
+                                                "point": point}))
+    return frozen_record(Stack, {
+        "levels": tuple([frozen_record(LevelRows, {"A": A, "b": b, "w": w})
+                         for A, b, w, _ in rows_of_levels]),
+        "effectors": tuple(refs), "errors": tuple([e for *_, e in rows_of_levels])})
 
 
 @dataclass(frozen=True)
@@ -294,4 +298,5 @@ def correct_effectors(
     if not records:
         return stack, ()
     corrected = tuple(level.with_target(b) for level, b in zip(stack.levels, b_new, strict=True))
-    return Stack(corrected, stack.effectors, stack.errors), tuple(records)
+    return frozen_record(Stack, {"levels": corrected, "effectors": stack.effectors,
+                                 "errors": stack.errors}), tuple(records)

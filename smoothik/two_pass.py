@@ -367,8 +367,10 @@ class IK:
         # Read from the rows now: the refinement recomputes the kinematics (on the same
         # data) at each trial configuration.
         top = TopLevel.highest(ctx.levels, stack) if self.safeguards.refine_top_level else None
-        return (HierarchyProblem(stack.levels, ctx.lower, ctx.upper, self.damping,
-                                 rows.inequalities), corrected, rows, top)
+        problem = frozen_record(HierarchyProblem, {
+            "levels": stack.levels, "lower": ctx.lower, "upper": ctx.upper,
+            "damping": self.damping, "inequalities": rows.inequalities})
+        return problem, corrected, rows, top
 
     def _land(self, ctx: UpdateContext, problem: HierarchyProblem,
               solution: HierarchySolution, rows: GuardRows, top: TopLevel | None) -> Landing:
