@@ -269,30 +269,35 @@ def correct_effectors(
     points = np.array([e.point for e in stack.effectors])
     asked = np.array([stack.levels[e.level].b[e.row : e.row + 3] for e in stack.effectors])
     zones = obstacles.zones
-    b_new = [level.b.copy() for level in stack.levels]
-    records = []
     code = law_code(law, hard_only)
+    # (effector, state, corrected displacement) of the effectors that may have changed.
+    outcomes: list[tuple[int, str, np.ndarray]]
     if obstacles.native_kernel is not None and code is not None:
         # Every effector in one call; a point needing the bounded rule's projection (state
         # -1) is corrected by the reference from the distances the call measured.
         states, deltas, d0, d1, n1 = _core_switch.extension().correct_points(
             obstacles.native_kernel, points, asked, zones, code, hard_only, overlap == "paper")
-        outcomes: list[tuple[str, np.ndarray]] = []
+        outcomes = []
         for i, s in enumerate(states.tolist()):
-            if s >= 0:
-                outcomes.append((STATES[s], readonly(deltas[i])))
-            else:
-                outcomes.append(_outcome(correct_checked(asked[i], d0[i], d1[i], n1[i], zones,
-                                                         law, hard_only=hard_only,
-                                                         overlap=overlap)))
+            if s > 0:  # 0: free, left as asked
+                outcomes.append((i, STATES[s], readonly(deltas[i])))
+            elif s < 0:
+                outcomes.append((i, *_outcome(correct_checked(
+                    asked[i], d0[i], d1[i], n1[i], zones, law, hard_only=hard_only,
+                    overlap=overlap))))
     else:
         d0, _ = obstacles.sphere_distances(points)
         d1, n1 = obstacles.sphere_distances(points + asked)
-        outcomes = [_outcome(correct_on(obstacles.core, asked[i], d0[i], d1[i], n1[i], zones,
-                                        law, hard_only=hard_only, overlap=overlap))
+        outcomes = [(i, *_outcome(correct_on(obstacles.core, asked[i], d0[i], d1[i], n1[i],
+                                             zones, law, hard_only=hard_only, overlap=overlap)))
                     for i in range(len(stack.effectors))]
-    for i, (eff, (state, delta)) in enumerate(zip(stack.effectors, outcomes, strict=True)):
+    b_new: list[np.ndarray] = []  # the targets copied at the first correction (most have none)
+    records = []
+    for i, state, delta in outcomes:
         if state != "free":
+            eff = stack.effectors[i]
+            if not b_new:
+                b_new = [level.b.copy() for level in stack.levels]
             b_new[eff.level][eff.row : eff.row + 3] = delta
             records.append(EffectorCorrection(eff.task.name, state, asked[i], delta))
     if not records:
