@@ -9,6 +9,7 @@ the user's levels.  New policies are new functions in :data:`POLICIES`.
 
 from __future__ import annotations
 
+import operator
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -69,12 +70,15 @@ class Promotion:
 
 PromotionPolicy = Callable[[Sequence[Promotion]], list[list[Promotion]]]
 
+_end_distance = operator.attrgetter("end_distance")
+
 
 def paper(promotions: Sequence[Promotion]) -> list[list[Promotion]]:
     """The paper's policy: hard-colliding observers in one level above all others, then one
     level per smooth-colliding observer, sorted by distance — the closest highest."""
     hard = [p for p in promotions if p.state == "hard"]
-    smooth = sorted((p for p in promotions if p.state != "hard"), key=lambda p: p.end_distance)
+    # attrgetter: the key read in C, not by a Python call per promotion.
+    smooth = sorted([p for p in promotions if p.state != "hard"], key=_end_distance)
     return ([hard] if hard else []) + [[p] for p in smooth]
 
 

@@ -144,7 +144,7 @@ def level_items(level: Level, kin: Kinematics, k: int = 0,
     if plan is not None:
         items_of_specs, spec_effectors = plan
         if effectors is not None:
-            effectors.extend((task, k, row, point) for task, row, point in spec_effectors)
+            effectors.extend([(task, k, row, point) for task, row, point in spec_effectors])
         return items_of_specs
     row = 0
     items: list[Any] = []
