@@ -300,12 +300,13 @@ class IK:
         landing = self._land(ctx, problems[-1], second if second is not None else first, rows,
                              top)
         clock.lap("integrate")
-        user_levels = list(pass2.user_levels if pass2 else range(len(ctx.levels)))
+        # take: the rows of the user's levels without a fancy index's conversion of a list.
+        user_levels = pass2.user_levels if pass2 else tuple(range(len(ctx.levels)))
         return frozen_record(StepResult, {
             "q": landing.q, "dq": landing.dq, "solution": landing.solution, "first": first,
             "second": second, "promoted": pass2.promoted if pass2 else (),
             "corrected_effectors": corrected, "observer_distances": ctx.state.distances,
-            "user_residuals": landing.solution.residuals[user_levels],
+            "user_residuals": landing.solution.residuals.take(user_levels),
             "timings": clock.done(), "ok": True, "failure": None, "step_scale": landing.scale,
             "outside_limits": ctx.outside_limits, "self_distances": ctx.self_distances,
             "self_promoted": tuple(self_promoted), "problems": tuple(problems)})
