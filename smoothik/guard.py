@@ -233,7 +233,7 @@ def land(ctx: UpdateContext, problem: HierarchyProblem, solution: HierarchySolut
     dq = solution.x
     q_next = integrate(dq)
     if not (obstacles or self_pairs):
-        return frozen_record(Landing, {"q": q_next, "dq": dq, "solution": solution, "scale": 1.0})
+        return _whole_step(q_next, dq, solution)
     allowed = np.minimum(ctx.state.distances, -PENETRATION_TOL_M) - _ROUNDING_M
     self_pass = ctx.self_pass if self_pairs else None
     allowed_self = (np.minimum(self_pass.state.distances, -PENETRATION_TOL_M) - _ROUNDING_M
@@ -242,6 +242,9 @@ def land(ctx: UpdateContext, problem: HierarchyProblem, solution: HierarchySolut
     def measured(q_try: np.ndarray) -> np.ndarray:
         return observe_at(ctx.observers, ctx.kin.robot, q_try, ctx.obstacles).distances
 
+    def clear_of_obstacles(landed: np.ndarray) -> bool:
+        return bool((landed >= allowed).all())
+
     def self_safe_at(q_try: np.ndarray) -> bool:
         """Whether ``q_try`` keeps every self-collision pair as allowed."""
         return (self_pass is None or allowed_self is None
@@ -249,13 +252,13 @@ def land(ctx: UpdateContext, problem: HierarchyProblem, solution: HierarchySolut
 
     def safe_at(q_try: np.ndarray) -> bool:
         """Whether ``q_try`` keeps every pair as allowed."""
-        if obstacles and not (measured(q_try) >= allowed).all():
+        if obstacles and not clear_of_obstacles(measured(q_try)):
             return False
         return self_safe_at(q_try)
 
     landed = measured(q_next) if obstacles else None
     # The landing's observer–obstacle check, made once: the retry's test and the halving's.
-    clear = landed is None or bool((landed >= allowed).all())
+    clear = landed is None or clear_of_obstacles(landed)
     if rows.obstacles is not None and landed is not None and not clear:
         # Second-order correction first (one more solve): tighten each close pair's row by
         # what the real motion lost against its linear prediction, so that only the pairs at
@@ -271,8 +274,7 @@ def land(ctx: UpdateContext, problem: HierarchyProblem, solution: HierarchySolut
                 retry = None
             if retry is not None:
                 q_retry = integrate(retry.x)
-                landed_retry = measured(q_retry)
-                if (landed_retry >= allowed).all():
+                if clear_of_obstacles(measured(q_retry)):
                     solution, dq, q_next, clear = retry, retry.x, q_retry, True
     # One halving loop for both checks, each landing measured once.
     safe = clear and self_safe_at(q_next)
@@ -285,9 +287,14 @@ def land(ctx: UpdateContext, problem: HierarchyProblem, solution: HierarchySolut
     if not safe:
         scale, q_next = 0.0, ctx.q.copy()
     if scale == 1.0:
-        return frozen_record(Landing, {"q": q_next, "dq": dq, "solution": solution, "scale": 1.0})
+        return _whole_step(q_next, dq, solution)
     dq = scale * dq  # report what is applied, not what was solved
     return Landing(q_next, dq, _applied(solution, problem, dq), scale)
+
+
+def _whole_step(q_next: np.ndarray, dq: np.ndarray, solution: HierarchySolution) -> Landing:
+    """The landing of the solved step applied whole (the usual one, made every update)."""
+    return frozen_record(Landing, {"q": q_next, "dq": dq, "solution": solution, "scale": 1.0})
 
 
 def _applied(solution: HierarchySolution, problem: HierarchyProblem,
