@@ -243,7 +243,8 @@ def land(ctx: UpdateContext, problem: HierarchyProblem, solution: HierarchySolut
         return observe_at(ctx.observers, ctx.kin.robot, q_try, ctx.obstacles).distances
 
     def clear_of_obstacles(landed: np.ndarray) -> bool:
-        return bool((landed >= allowed).all())
+        # The ufunc's reduce over every pair: ndarray.all goes through a Python wrapper.
+        return bool(np.logical_and.reduce(landed >= allowed, axis=None))
 
     def self_safe_at(q_try: np.ndarray) -> bool:
         """Whether ``q_try`` keeps every self-collision pair as allowed."""

@@ -122,7 +122,7 @@ class LinearInequalities:
     def held_at(self, start: np.ndarray) -> LinearInequalities:
         """The rows relaxed, where needed, so that ``start`` satisfies them: a row ``start``
         violates may not get worse than ``start`` makes it."""
-        if not start.any():
+        if not np.logical_or.reduce(start):  # start.any() without its Python wrapper
             return self
         at_start = self.matrix @ start
         if (at_start >= self.lower).all() and (at_start <= self.upper).all():

@@ -91,9 +91,10 @@ class Kinematics:
         self._data = data
         self._generation = generation
         if with_com:
-            # Reuses the joint Jacobians computed above instead of a second forward pass;
-            # copies, as data.com and data.Jcom are overwritten by the next computation.
-            self._com_jacobian = pin.jacobianCenterOfMass(model, data, False).copy()
+            # Reuses the joint Jacobians computed above instead of a second forward pass.
+            # Kept apart from data.com and data.Jcom, which the next computation overwrites:
+            # jacobianCenterOfMass returns a new array already (by value), data.com[0] a view.
+            self._com_jacobian = pin.jacobianCenterOfMass(model, data, False)
             self._com = data.com[0].copy()
         else:
             self._com_jacobian = robot._no_com_jacobian
@@ -249,6 +250,8 @@ class Robot:
         self._no_com_jacobian.setflags(write=False)
         # frame index -> (nv,) support mask (frame_support), filled as frames are asked for.
         self._frame_supports: dict[int, np.ndarray] = {}
+        # What validate_q checks every update, read once (nq through Boost.Python each time).
+        self._q_shape = (int(model.nq),)
         self.q0 = pin.neutral(model) if q0 is None else self.validate_q(q0, "q0").copy()
         self.q0.setflags(write=False)
         self.lower_limits = model.lowerPositionLimit.copy()
@@ -324,11 +327,12 @@ class Robot:
             arr = np.asarray(q, dtype=float)
         except (TypeError, ValueError):
             raise InvalidInput(name, q, f"a vector of size nq={self.nq} of numbers") from None
-        if arr.shape != (self.nq,):
+        if arr.shape != self._q_shape:
             raise InvalidInput(name, q, f"a vector of size nq={self.nq}")
         # A finite sum says every value is finite in one NumPy call; only a sum that is not
-        # (NaN, inf, or an overflow of huge values) needs the element-wise check.
-        if not math.isfinite(arr.sum()) and not np.isfinite(arr).all():
+        # (NaN, inf, or an overflow of huge values) needs the element-wise check.  (The
+        # ufunc's reduce itself: ndarray.sum goes through a Python wrapper first.)
+        if not math.isfinite(np.add.reduce(arr)) and not np.isfinite(arr).all():
             raise InvalidInput(name, q, "finite values")
         return arr
 

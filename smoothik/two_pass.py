@@ -480,8 +480,10 @@ class IK:
 def _same_objects(cached: Sequence[object], given: Sequence[object]) -> bool:
     """Whether ``given`` holds the very objects of ``cached``, in order (identity, not value:
     frozen inputs, so the same objects mean the same data)."""
-    # map(operator.is_): the comparison loop in C, about a fifth of a generator's time.
-    return len(cached) == len(given) and all(map(operator.is_, cached, given))
+    # The same tuple passed again is the usual case; else map(operator.is_): the comparison
+    # loop in C, about a fifth of a generator's time.
+    return cached is given or (len(cached) == len(given)
+                               and all(map(operator.is_, cached, given)))
 
 
 def _failed(ctx: UpdateContext, corrected: tuple[EffectorCorrection, ...],
