@@ -127,8 +127,7 @@ def promoted_levels(
             if rows == "position":
                 A, b = p.jacobian.copy(), p.corrected.copy()
             else:
-                # (n·c).reshape(1): the scalar as a 1-element array without a list's conversion.
-                A, b = (p.normal @ p.jacobian).reshape(1, -1), (p.normal @ p.corrected).reshape(1)
+                A, b = (p.normal @ p.jacobian).reshape(1, -1), np.array([p.normal @ p.corrected])
         elif rows == "position":
             A = np.vstack([p.jacobian for p in group])
             b = np.concatenate([p.corrected for p in group])
